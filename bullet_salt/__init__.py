@@ -1,0 +1,9 @@
+"""bullet-salt: particle saltation on an obliquely oscillating plate, exact mass-point
+reference and PyBullet cross-validation (Kobayakawa et al.)."""
+from .events import EVENT_COLUMNS, EVENT_SCHEMA, check_table
+from .params import Fluid, Particle, Plate, Scene, load_scene
+from .simulate import simulate
+
+__all__ = ["Plate", "Particle", "Fluid", "Scene", "load_scene", "simulate", "EVENT_COLUMNS",
+           "EVENT_SCHEMA", "check_table"]
+__version__ = "0.1.0"

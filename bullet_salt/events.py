@@ -1,0 +1,139 @@
+"""The impact-event table: the one contract between backends and everything downstream.
+
+One row per event of one particle. An event is an ``"impact"`` (the particle hits the plate)
+or a ``"release"`` (a particle resting or sliding on the plate leaves it because the normal
+force reaches zero). The flight columns describe the interval that starts at the event and
+ends at the particle's next event; ``contact`` says that this interval is spent in contact
+with the plate (after an inelastic collapse) rather than in free flight. The last event of a
+particle keeps its row with NaN in the flight columns.
+
+All columns are SI (m, s, m/s, rad). Statistics, theory, figures and reports read only this
+table, never a backend.
+"""
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+#: column -> (dtype, unit, meaning). The single place where the schema is defined.
+EVENT_SCHEMA: dict[str, tuple[str, str, str]] = {
+    "particle": ("int64", "-", "particle index in the batch, from 0"),
+    "bounce": ("int64", "-", "event index per particle, from 0 (after the skipped transient)"),
+    "kind": ("object", "-", "'impact' or 'release'"),
+    "t": ("float64", "s", "time of the event"),
+    "phase": ("float64", "rad", "plate phase (ωt + phase) mod 2π, in [0, 2π)"),
+    "x": ("float64", "m", "particle x (tangential) at the event"),
+    "y": ("float64", "m", "particle y (normal, contact point, from the oscillation centre)"),
+    "vx_in": ("float64", "m/s", "particle x velocity just before the event"),
+    "vy_in": ("float64", "m/s", "particle y velocity just before the event"),
+    "vx_out": ("float64", "m/s", "particle x velocity just after the event"),
+    "vy_out": ("float64", "m/s", "particle y velocity just after the event"),
+    "vsx": ("float64", "m/s", "plate x velocity at the event"),
+    "vsy": ("float64", "m/s", "plate y velocity at the event"),
+    "plate_down": ("bool", "-", "vsy < 0: the plate moves downward at the event"),
+    "contact": ("bool", "-", "the interval after this event is spent in contact with the plate"),
+    "flight_time": ("float64", "s", "time to the next event"),
+    "height": ("float64", "m", "highest particle y until the next event (from the oscillation centre)"),
+    "rise": ("float64", "m", "height - y"),
+    "distance": ("float64", "m", "x at the next event - x here"),
+    "mean_vx": ("float64", "m/s", "distance / flight_time"),
+    "backward": ("bool", "-", "distance < 0"),
+}
+EVENT_COLUMNS: tuple[str, ...] = tuple(EVENT_SCHEMA)
+FLIGHT_COLUMNS = ("flight_time", "height", "rise", "distance", "mean_vx")
+KINDS = ("impact", "release")
+KIND_CODE = {"impact": 0, "release": 1}
+
+
+def build_table(data: dict[str, np.ndarray], attrs: dict[str, Any]) -> pd.DataFrame:
+    """Assemble an event table from per-event arrays.
+
+    ``data`` needs ``particle, kind_code (0 impact, 1 release), t, phase, x, y, vx_in, vy_in,
+    vx_out, vy_out, vsx, vsy, contact`` sorted by (particle, t). Derived columns (``bounce``,
+    ``plate_down``, the flight columns from the next event, and ``height`` via ``data['height']``,
+    the maximum y until the next event) are computed here so every backend derives them the
+    same way.
+    """
+    n = len(data["t"])
+    particle = np.asarray(data["particle"], dtype=np.int64)
+    t = np.asarray(data["t"], dtype=np.float64)
+    x = np.asarray(data["x"], dtype=np.float64)
+    y = np.asarray(data["y"], dtype=np.float64)
+    same_next = np.zeros(n, dtype=bool)
+    if n > 1:
+        same_next[:-1] = particle[1:] == particle[:-1]
+    nxt = np.minimum(np.arange(n) + 1, max(n - 1, 0))
+    flight_time = np.where(same_next, t[nxt] - t, np.nan) if n else np.empty(0)
+    distance = np.where(same_next, x[nxt] - x, np.nan) if n else np.empty(0)
+    height = np.where(same_next, np.asarray(data["height"], dtype=np.float64), np.nan)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        mean_vx = distance / flight_time
+    bounce = np.zeros(n, dtype=np.int64)
+    if n:
+        starts = np.r_[True, particle[1:] != particle[:-1]]
+        idx = np.arange(n)
+        bounce = idx - np.maximum.accumulate(np.where(starts, idx, 0))
+    kinds = np.array(KINDS, dtype=object)[np.asarray(data["kind_code"], dtype=np.int64)]
+    vsy = np.asarray(data["vsy"], dtype=np.float64)
+    df = pd.DataFrame({
+        "particle": particle,
+        "bounce": bounce,
+        "kind": pd.Series(kinds, dtype=object),
+        "t": t,
+        "phase": np.asarray(data["phase"], dtype=np.float64),
+        "x": x,
+        "y": y,
+        "vx_in": np.asarray(data["vx_in"], dtype=np.float64),
+        "vy_in": np.asarray(data["vy_in"], dtype=np.float64),
+        "vx_out": np.asarray(data["vx_out"], dtype=np.float64),
+        "vy_out": np.asarray(data["vy_out"], dtype=np.float64),
+        "vsx": np.asarray(data["vsx"], dtype=np.float64),
+        "vsy": vsy,
+        "plate_down": vsy < 0.0,
+        "contact": np.asarray(data["contact"], dtype=bool),
+        "flight_time": flight_time,
+        "height": height,
+        "rise": height - y,
+        "distance": distance,
+        "mean_vx": mean_vx,
+        "backward": np.nan_to_num(distance, nan=0.0) < 0.0,
+    })
+    df.attrs.update(attrs)
+    return df
+
+
+def empty_table(attrs: dict[str, Any]) -> pd.DataFrame:
+    """A table with the full schema and no rows."""
+    data = {k: np.empty(0) for k in ("particle", "kind_code", "t", "phase", "x", "y", "vx_in",
+                                      "vy_in", "vx_out", "vy_out", "vsx", "vsy", "contact", "height")}
+    data["particle"] = data["particle"].astype(np.int64)
+    data["kind_code"] = data["kind_code"].astype(np.int64)
+    return build_table(data, attrs)
+
+
+def check_table(df: pd.DataFrame) -> None:
+    """Raise ``ValueError`` if ``df`` does not follow :data:`EVENT_SCHEMA` (columns, dtypes, ranges)."""
+    missing = [c for c in EVENT_COLUMNS if c not in df.columns]
+    if missing:
+        raise ValueError(f"event table lacks columns {missing}")
+    for col, (dtype, _, _) in EVENT_SCHEMA.items():
+        if str(df[col].dtype) != dtype:
+            raise ValueError(f"event table column {col!r} has dtype {df[col].dtype}, expected {dtype}")
+    if not df["kind"].isin(KINDS).all():
+        raise ValueError("event table column 'kind' has values other than 'impact'/'release'")
+    ph = df["phase"].to_numpy()
+    if len(ph) and not ((ph >= 0.0) & (ph < 2 * np.pi)).all():
+        raise ValueError("event table column 'phase' outside [0, 2π)")
+    for col in ("t", "x", "y", "vx_in", "vy_in", "vx_out", "vy_out", "vsx", "vsy"):
+        if not np.isfinite(df[col].to_numpy()).all():
+            raise ValueError(f"event table column {col!r} has non-finite values")
+    for p, g in df.groupby("particle", sort=False):
+        if not (np.diff(g["t"].to_numpy()) >= 0).all():
+            raise ValueError(f"event table: times of particle {p} are not sorted")
+        if not (g["bounce"].to_numpy() == np.arange(len(g))).all():
+            raise ValueError(f"event table: bounce numbers of particle {p} are not 0..n-1")
+        last = g.iloc[-1]
+        if np.isfinite(last["flight_time"]):
+            raise ValueError(f"event table: last event of particle {p} must have NaN flight columns")

@@ -1,0 +1,257 @@
+"""Scene parameters: frozen dataclasses in SI units, validated on construction.
+
+Every bad value raises ``ValueError`` naming the field, the value and the allowed
+range, so the command line can turn it into a one-line message.
+"""
+from __future__ import annotations
+
+import math
+import tomllib
+from dataclasses import asdict, dataclass, field, fields
+from pathlib import Path
+from typing import Any
+
+
+def _check(owner: str, name: str, value: Any, lo: float | None = None, hi: float | None = None,
+           lo_open: bool = False, hi_open: bool = False) -> float:
+    """Return ``value`` as float or raise ValueError naming ``owner.name`` and the range."""
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise ValueError(f"{owner}.{name} must be a number, got {value!r}")
+    v = float(value)
+    lo_s = "-inf" if lo is None else repr(lo)
+    hi_s = "inf" if hi is None else repr(hi)
+    rng = f"{'(' if lo_open or lo is None else '['}{lo_s}, {hi_s}{')' if hi_open or hi is None else ']'}"
+    bad = not math.isfinite(v)
+    if lo is not None and (v < lo or (lo_open and v == lo)):
+        bad = True
+    if hi is not None and (v > hi or (hi_open and v == hi)):
+        bad = True
+    if bad:
+        raise ValueError(f"{owner}.{name} = {value!r} is outside the allowed range {rng}")
+    return v
+
+
+@dataclass(frozen=True)
+class Plate:
+    """Obliquely oscillating plate: x_s = ax sin(ωt + phase), y_s = ay sin(ωt + phase).
+
+    ax, ay: tangential and normal amplitudes [m]; frequency f [Hz] (ω = 2πf);
+    phase [rad] at t = 0.
+    """
+    ax: float
+    ay: float
+    frequency: float
+    phase: float = 0.0
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "ax", _check("Plate", "ax", self.ax, 0.0, 1.0))
+        object.__setattr__(self, "ay", _check("Plate", "ay", self.ay, 0.0, 1.0))
+        object.__setattr__(self, "frequency",
+                           _check("Plate", "frequency", self.frequency, 0.0, 1e6, lo_open=True))
+        object.__setattr__(self, "phase", _check("Plate", "phase", self.phase, -1e3, 1e3))
+
+    @property
+    def omega(self) -> float:
+        """Angular frequency ω = 2πf [rad/s]."""
+        return 2.0 * math.pi * self.frequency
+
+    @property
+    def period(self) -> float:
+        return 1.0 / self.frequency
+
+    @property
+    def speed_amplitude(self) -> float:
+        """Plate speed amplitude A ω [m/s], A = max(ax, ay): the error scale used throughout."""
+        return max(self.ax, self.ay) * self.omega
+
+    def gamma(self, gravity: float = 9.81) -> float:
+        """Dimensionless normal acceleration Γ = ay ω² / g."""
+        return self.ay * self.omega ** 2 / gravity
+
+
+@dataclass(frozen=True)
+class Particle:
+    """A spherical particle treated as a mass point (no rotation).
+
+    diameter D [m], density ρ [kg/m³], normal restitution e in [0, 1],
+    Coulomb friction coefficient μ >= 0.
+    """
+    diameter: float
+    density: float
+    restitution: float
+    friction: float
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "diameter",
+                           _check("Particle", "diameter", self.diameter, 0.0, 1.0, lo_open=True))
+        object.__setattr__(self, "density",
+                           _check("Particle", "density", self.density, 0.0, 1e5, lo_open=True))
+        object.__setattr__(self, "restitution",
+                           _check("Particle", "restitution", self.restitution, 0.0, 1.0))
+        object.__setattr__(self, "friction", _check("Particle", "friction", self.friction, 0.0, 1e3))
+
+    @property
+    def mass(self) -> float:
+        """m = ρ π D³ / 6 [kg]."""
+        return self.density * math.pi * self.diameter ** 3 / 6.0
+
+
+@dataclass(frozen=True)
+class Fluid:
+    """Still fluid around the particle; Stokes drag F = -3πηD v. viscosity η [Pa s]."""
+    viscosity: float = 1.8e-5
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "viscosity",
+                           _check("Fluid", "viscosity", self.viscosity, 0.0, 1e3, lo_open=True))
+
+
+@dataclass(frozen=True)
+class Scene:
+    """Plate + particle + fluid + gravity g [m/s²]; ``drag=False`` switches Stokes drag off."""
+    plate: Plate
+    particle: Particle
+    fluid: Fluid = field(default_factory=Fluid)
+    gravity: float = 9.81
+    drag: bool = True
+
+    def __post_init__(self) -> None:
+        for name, cls in (("plate", Plate), ("particle", Particle), ("fluid", Fluid)):
+            if not isinstance(getattr(self, name), cls):
+                raise ValueError(f"Scene.{name} must be a {cls.__name__}, got {getattr(self, name)!r}")
+        object.__setattr__(self, "gravity",
+                           _check("Scene", "gravity", self.gravity, 0.0, 1e4, lo_open=True))
+        if not isinstance(self.drag, bool):
+            raise ValueError(f"Scene.drag must be true or false, got {self.drag!r}")
+
+    @property
+    def tau(self) -> float:
+        """Stokes relaxation time τ = m / (3πηD) = ρD²/(18η) [s]; inf when drag is off."""
+        if not self.drag:
+            return math.inf
+        p = self.particle
+        return p.density * p.diameter ** 2 / (18.0 * self.fluid.viscosity)
+
+    @property
+    def kdrag(self) -> float:
+        """Drag rate 1/τ [1/s] (0 when drag is off)."""
+        return 0.0 if not self.drag else 1.0 / self.tau
+
+    def replace(self, **changes: Any) -> "Scene":
+        """A copy with fields changed; dotted names reach into parts: ``particle.restitution=0.5``."""
+        parts = {f.name: getattr(self, f.name) for f in fields(self)}
+        sub: dict[str, dict[str, Any]] = {}
+        for key, value in changes.items():
+            if "." in key:
+                part, attr = key.split(".", 1)
+                if part not in ("plate", "particle", "fluid"):
+                    raise ValueError(f"unknown scene parameter {key!r}")
+                sub.setdefault(part, {})[attr] = value
+            elif key in parts:
+                parts[key] = value
+            else:
+                raise ValueError(f"unknown scene parameter {key!r}")
+        for part, attrs in sub.items():
+            obj = parts[part]
+            known = {f.name for f in fields(obj)}
+            for attr in attrs:
+                if attr not in known:
+                    raise ValueError(f"unknown scene parameter {part}.{attr!r}")
+            parts[part] = type(obj)(**{**asdict(obj), **attrs})
+        return Scene(**parts)
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-serialisable nested dict (recorded in every event table's attrs)."""
+        return asdict(self)
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> "Scene":
+        return cls(plate=Plate(**d["plate"]), particle=Particle(**d["particle"]),
+                   fluid=Fluid(**d.get("fluid", {})), gravity=d.get("gravity", 9.81),
+                   drag=d.get("drag", True))
+
+
+# --- TOML scene files -------------------------------------------------------------------------
+
+_PLATE_KEYS = {"ax": True, "ay": True, "frequency": True, "phase": False}
+_PARTICLE_KEYS = {"diameter": True, "density": True, "restitution": True, "friction": True}
+_FLUID_KEYS = {"viscosity": False}
+_SCENE_KEYS = {"gravity": False, "drag": False}
+# Free-text keys allowed anywhere for provenance; they never change the physics.
+_NOTE_KEYS = {"source", "note", "notes", "provenance", "description", "name", "calibration"}
+
+
+def _section(path: Path, where: str, table: Any, spec: dict[str, bool]) -> dict[str, Any]:
+    if not isinstance(table, dict):
+        raise ValueError(f"{path}: [{where}] must be a table")
+    out = {}
+    for key, value in table.items():
+        if key in _NOTE_KEYS:
+            continue
+        if key not in spec:
+            raise ValueError(f"{path}: unknown key '{where}.{key}' (allowed: {', '.join(sorted(spec))})")
+        if where != "scene" or key != "drag":
+            if isinstance(value, bool) or not isinstance(value, (int, float)):
+                raise ValueError(f"{path}: key '{where}.{key}' must be a number, got {value!r}")
+        out[key] = value
+    for key, required in spec.items():
+        if required and key not in out:
+            raise ValueError(f"{path}: missing key '{where}.{key}'")
+    return out
+
+
+def read_scene_file(path: str | Path) -> dict[str, Any]:
+    """Parse and check a scene TOML file; return its raw tables (for tools that need them)."""
+    path = Path(path)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except OSError as exc:
+        raise ValueError(f"{path}: cannot read scene file ({exc.strerror or exc})") from None
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ValueError(f"{path}: not valid TOML ({exc})") from None
+    allowed = {"plate", "fluid", "scene", "particles"} | _NOTE_KEYS
+    for key in data:
+        if key not in allowed:
+            raise ValueError(f"{path}: unknown top-level key '{key}' (allowed: plate, fluid, scene, particles)")
+    if "plate" not in data:
+        raise ValueError(f"{path}: missing table [plate]")
+    if "particles" not in data or not isinstance(data["particles"], dict) or not data["particles"]:
+        raise ValueError(f"{path}: missing table [particles.NAME] (at least one particle)")
+    return data
+
+
+def load_scene(path: str | Path, particle: str = "A") -> Scene:
+    """Read a scene TOML file (``[plate]``, optional ``[fluid]``, ``[scene]``, ``[particles.NAME]``).
+
+    Missing or unknown keys, wrong types and out-of-range values raise ``ValueError`` whose
+    message names the file, the key and the problem.
+    """
+    path = Path(path)
+    data = read_scene_file(path)
+    particles = data["particles"]
+    if particle not in particles:
+        raise ValueError(f"{path}: no particle '{particle}' (file has: {', '.join(particles)})")
+    tables = {
+        "plate": _section(path, "plate", data["plate"], _PLATE_KEYS),
+        "particle": _section(path, f"particles.{particle}", particles[particle], _PARTICLE_KEYS),
+        "fluid": _section(path, "fluid", data.get("fluid", {}), _FLUID_KEYS),
+        "scene": _section(path, "scene", data.get("scene", {}), _SCENE_KEYS),
+    }
+    try:
+        return Scene(plate=Plate(**tables["plate"]), particle=Particle(**tables["particle"]),
+                     fluid=Fluid(**tables["fluid"]), **tables["scene"])
+    except ValueError as exc:
+        msg = str(exc)
+        for cls, where in (("Plate.", "plate."), ("Particle.", f"particles.{particle}."),
+                           ("Fluid.", "fluid."), ("Scene.", "scene.")):
+            if msg.startswith(cls):
+                msg = "key '" + where + msg[len(cls):].replace(" ", "' ", 1)
+                break
+        raise ValueError(f"{path}: {msg}") from None
+
+
+def scene_particles(path: str | Path) -> list[str]:
+    """Names of the particles defined in a scene file."""
+    return list(read_scene_file(path)["particles"])

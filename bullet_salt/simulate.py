@@ -1,0 +1,121 @@
+"""``simulate``: one entry point, two backends, one impact-event table.
+
+Backends are plain functions ``run(scene, starts, n_bounces, t_end, skip, **options)`` that
+return an event table (see :mod:`bullet_salt.events`); ``simulate`` checks the arguments,
+builds the initial states and records the run in ``DataFrame.attrs``.
+"""
+from __future__ import annotations
+
+import importlib
+import math
+from typing import Any, Mapping
+
+import numpy as np
+import pandas as pd
+
+from .params import Scene
+
+#: backend name -> module implementing ``run``
+BACKENDS = {"reference": "bullet_salt.backends.reference", "bullet": "bullet_salt.backends.bullet"}
+
+#: Events discarded per particle before recording when starting from a random state.
+DEFAULT_SKIP = 100
+#: Random start: height of the drop above the top of the plate stroke, uniform in this range [m].
+DROP_HEIGHT_RANGE = (0.1e-3, 1.0e-3)
+
+START_COLUMNS = ("t", "x", "y", "vx", "vy")
+
+
+def random_starts(scene: Scene, n_particles: int, seed: int) -> pd.DataFrame:
+    """Seeded random initial states, one row per particle (columns t, x, y, vx, vy).
+
+    Particle i draws from ``SeedSequence(seed, spawn_key=(i,))``, so its start does not depend on
+    the batch size: the plate phase at release is uniform over one period (t in [0, 1/f)),
+    the particle is dropped from rest at x = 0 from a height uniform in
+    ``DROP_HEIGHT_RANGE`` above the top of the plate stroke (y = ay + drop).
+    """
+    rows = []
+    for i in range(n_particles):
+        rng = np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(i,)))
+        u_t, u_h = rng.random(2)
+        lo, hi = DROP_HEIGHT_RANGE
+        rows.append((u_t * scene.plate.period, 0.0, scene.plate.ay + lo + (hi - lo) * u_h, 0.0, 0.0))
+    return pd.DataFrame(rows, columns=list(START_COLUMNS))
+
+
+def check_starts(scene: Scene, initial_state: Any, n_particles: int | None) -> pd.DataFrame:
+    """Normalise a user's initial state (mapping or DataFrame with t, x, y, vx, vy) and check it.
+
+    Each particle must start on or above the plate surface at its start time.
+    """
+    if isinstance(initial_state, pd.DataFrame):
+        df = initial_state.copy()
+    elif isinstance(initial_state, Mapping):
+        df = pd.DataFrame({k: np.atleast_1d(np.asarray(v, dtype=float)) for k, v in initial_state.items()})
+    else:
+        raise ValueError("initial_state must be a mapping or DataFrame with columns t, x, y, vx, vy")
+    missing = [c for c in START_COLUMNS if c not in df.columns]
+    if missing:
+        raise ValueError(f"initial_state lacks {missing} (needs t, x, y, vx, vy per particle)")
+    df = df[list(START_COLUMNS)].astype(float).reset_index(drop=True)
+    if n_particles is not None and n_particles != 1 and len(df) != n_particles:
+        raise ValueError(f"initial_state has {len(df)} rows but n_particles = {n_particles}")
+    if not np.isfinite(df.to_numpy()).all():
+        raise ValueError("initial_state has NaN or infinite values")
+    p = scene.plate
+    ys = p.ay * np.sin(p.omega * df["t"].to_numpy() + p.phase)
+    below = df["y"].to_numpy() < ys - 1e-12 * max(p.ay, 1e-6)
+    if below.any():
+        i = int(np.flatnonzero(below)[0])
+        raise ValueError(f"initial_state row {i}: y = {df['y'][i]!r} m is below the plate surface "
+                         f"{ys[i]!r} m at t = {df['t'][i]!r} s")
+    return df
+
+
+def simulate(scene: Scene, backend: str = "reference", n_bounces: int = 200,
+             t_end: float | None = None, n_particles: int = 1, seed: int = 0,
+             skip: int | None = None, initial_state: Any = None, **backend_options: Any) -> pd.DataFrame:
+    """Simulate ``n_particles`` independent particles and return their impact-event table.
+
+    Stops after ``n_bounces`` recorded events per particle, or at simulated time ``t_end`` [s]
+    if given (whichever comes first). Without ``initial_state`` each particle starts from a
+    seeded random drop (:func:`random_starts`) and its first ``skip`` events (default
+    ``DEFAULT_SKIP``) are discarded as transient; with ``initial_state`` the particles start
+    exactly there and ``skip`` defaults to 0. ``backend_options`` go to the backend (e.g. the
+    PyBullet ``dt``).
+    """
+    if not isinstance(scene, Scene):
+        raise ValueError(f"scene must be a Scene, got {type(scene).__name__}")
+    if backend not in BACKENDS:
+        raise ValueError(f"backend must be one of {sorted(BACKENDS)}, got {backend!r}")
+    if isinstance(n_bounces, bool) or not isinstance(n_bounces, (int, np.integer)) or n_bounces < 1:
+        raise ValueError(f"n_bounces must be an integer >= 1, got {n_bounces!r}")
+    if t_end is not None:
+        if isinstance(t_end, bool) or not isinstance(t_end, (int, float)) or not math.isfinite(t_end) or t_end <= 0:
+            raise ValueError(f"t_end must be a finite time > 0 s, got {t_end!r}")
+        t_end = float(t_end)
+    if isinstance(n_particles, bool) or not isinstance(n_particles, (int, np.integer)) or n_particles < 1:
+        raise ValueError(f"n_particles must be an integer >= 1, got {n_particles!r}")
+    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
+        raise ValueError(f"seed must be an integer >= 0, got {seed!r}")
+    if initial_state is None:
+        starts = random_starts(scene, int(n_particles), int(seed))
+        skip = DEFAULT_SKIP if skip is None else skip
+    else:
+        starts = check_starts(scene, initial_state, int(n_particles))
+        skip = 0 if skip is None else skip
+    if isinstance(skip, bool) or not isinstance(skip, (int, np.integer)) or skip < 0:
+        raise ValueError(f"skip must be an integer >= 0, got {skip!r}")
+    module = importlib.import_module(BACKENDS[backend])
+    df = module.run(scene, starts, int(n_bounces), t_end, int(skip), **backend_options)
+    df.attrs.update({
+        "scene": scene.to_dict(),
+        "backend": backend,
+        "seed": int(seed),
+        "n_particles": int(len(starts)),
+        "n_bounces": int(n_bounces),
+        "t_end": t_end,
+        "skip": int(skip),
+        "initial_state": "given" if initial_state is not None else "random",
+    })
+    return df
