@@ -1,0 +1,109 @@
+"""Command line: ``bullet-salt SUBCOMMAND``.
+
+Every bad input (unreadable or invalid scene file, bad option value, unwritable output) ends
+with a one-line message on stderr and exit code 2, never a traceback, and never leaves a
+partial output file (outputs are written to a temporary name and renamed).
+
+Subcommands live in their own modules and register themselves here through
+``add_parser(subparsers)`` returning nothing; each sets ``func`` (args -> exit code).
+"""
+from __future__ import annotations
+
+import argparse
+import importlib
+import os
+import sys
+import tempfile
+from pathlib import Path
+from typing import Callable
+
+DEFAULT_SCENE = Path(__file__).resolve().parent.parent / "models" / "paper.toml"
+
+#: modules providing ``add_parser(subparsers)``; missing ones are skipped
+SUBCOMMAND_MODULES = ("bullet_salt.cli_simulate", "bullet_salt.report", "bullet_salt.calibrate",
+                      "bullet_salt.bench", "bullet_salt.sweep", "bullet_salt.rotation")
+
+
+class UsageError(ValueError):
+    """Bad input from the user: reported as one line, exit code 2."""
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message: str):  # argparse's own errors: one line, exit 2
+        print(f"bullet-salt: error: {message}", file=sys.stderr)
+        raise SystemExit(2)
+
+
+def default_scene() -> Path:
+    """The bundled paper scene (``models/paper.toml``); cwd copy preferred if it exists."""
+    local = Path("models/paper.toml")
+    return local if local.is_file() else DEFAULT_SCENE
+
+
+def atomic_write(path: str | Path, write: Callable[[Path], None]) -> None:
+    """Call ``write(tmp)`` on a temporary file next to ``path``, then rename it into place.
+
+    Raises ``UsageError`` if the folder cannot be written; nothing is left behind on failure.
+    """
+    path = Path(path)
+    folder = path.parent if str(path.parent) else Path(".")
+    if not folder.is_dir():
+        raise UsageError(f"output folder {folder} does not exist")
+    try:
+        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp" + path.suffix, dir=folder)
+    except OSError as exc:
+        raise UsageError(f"cannot write to {folder}: {exc.strerror or exc}") from None
+    os.close(fd)
+    try:
+        write(Path(tmp))
+        os.replace(tmp, path)
+    except OSError as exc:
+        raise UsageError(f"cannot write {path}: {exc.strerror or exc}") from None
+    finally:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+
+
+def prepare_out_dir(path: str | Path) -> Path:
+    """Create an output folder (and parents) or raise ``UsageError`` saying why not."""
+    path = Path(path)
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+        probe = tempfile.NamedTemporaryFile(dir=path, prefix=".probe", delete=True)
+        probe.close()
+    except OSError as exc:
+        raise UsageError(f"cannot write to output folder {path}: {exc.strerror or exc}") from None
+    return path
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = _Parser(prog="bullet-salt", description=__doc__.splitlines()[0])
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
+    sub.required = True
+    for name in SUBCOMMAND_MODULES:
+        try:
+            module = importlib.import_module(name)
+        except ModuleNotFoundError as exc:
+            if exc.name == name:
+                continue
+            raise
+        module.add_parser(sub)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return int(args.func(args) or 0)
+    except (UsageError, ValueError, FileNotFoundError, PermissionError) as exc:
+        msg = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+        print(f"bullet-salt: error: {msg}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("bullet-salt: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())
