@@ -1,0 +1,216 @@
+"""Closed-form analysis of Sections 3.3-3.4: collision-phase law, impulse law, Tables 2-3.
+
+Phase convention (see ``docs/conventions.md``). The event table stores the plate phase
+θ = (ωt + φ_plate) mod 2π of Eq. (2), y_s = A_y sin θ: the plate moves up for θ in (-π/2, π/2).
+Section 3.3 uses a phase φ for which the plate moves up for π/2 < φ < 3π/2, and Eqs. (13)-(16)
+hold only for φ = θ + π (mod 2π), i.e. y_s = -A_y sin φ. Every function here that takes a phase
+called ``phi`` uses the paper's φ; :func:`paper_phase` and :func:`plate_phase` convert.
+
+Collision-phase law for a particle arriving at constant downward speed v at a uniformly random
+time, r = v / (A_y ω):
+- r >= 1, Eq. (13): P(φ) = [1 - cos(φ)/r] / 2π on [0, 2π).
+- r < 1, Eq. (14): the same density on [φ0, φ1] and 0 outside. φ1 (Eq. 15, cos(2π - φ1) = r) is
+  the grazing phase: the plate, moving down, reaches speed v, and the particle touches it
+  tangentially. From there the plate outruns the particle; the particle meets it again at
+  φ0 + 2π, where its straight path first re-crosses the plate (Eq. 16), once the plate has
+  slowed below v: on the plate's way back up for r < RISING_RECONTACT_RATIO ≈ 0.7246, still
+  on its way down (more slowly than v) above. Phases in (φ1, φ0 + 2π) are shadowed: no
+  straight path reaches them first. With Eq. (16) the density integrates to exactly 1 over
+  [φ0, φ1].
+- CDF, r < 1: F(φ) = [φ - φ0 - (sin φ - sin φ0)/r] / 2π on [φ0, φ1]. Eq. (18) as printed
+  reads "... - (A_y ω/v) sin φ - sin φ0"; integrating Eq. (14) gives "+ (A_y ω/v) sin φ0"
+  (the bracket around sin φ - sin φ0 is missing in the print). F is continuous (F(φ1) = 1
+  follows from Eq. 16); the density jumps at φ0 and falls continuously to 0 at φ1.
+"""
+from __future__ import annotations
+
+import math
+from typing import Any, Mapping
+
+import numpy as np
+import pandas as pd
+from scipy.optimize import brentq
+
+from .params import Scene
+
+TWO_PI = 2.0 * math.pi
+#: Air density used for the particle Reynolds number of Table 2 [kg/m³] (air at about 20 °C).
+AIR_DENSITY = 1.2
+
+
+# --- phase convention -------------------------------------------------------------------------
+
+def _rising_recontact_ratio() -> float:
+    """Ratio r at which φ0 = π/2 (Eq. 16 with φ0 = π/2): 1 + sqrt(1 - r²) = r (π/2 + arccos r)."""
+    return float(brentq(lambda r: 1.0 + math.sqrt(1.0 - r * r) - r * (math.pi / 2 + math.acos(r)),
+                        0.1, 0.99, xtol=1e-15))
+
+
+def paper_phase(theta: Any) -> Any:
+    """Paper phase φ of Section 3.3 from the plate phase θ of Eq. (2): φ = (θ + π) mod 2π [rad]."""
+    return np.mod(np.asarray(theta, dtype=float) + math.pi, TWO_PI)
+
+
+def plate_phase(phi: Any) -> Any:
+    """Inverse of :func:`paper_phase`: θ = (φ - π) mod 2π [rad]."""
+    return np.mod(np.asarray(phi, dtype=float) - math.pi, TWO_PI)
+
+
+# --- collision-phase law, Eqs. (13)-(18) -------------------------------------------------------
+
+def _check_ratio(ratio: float) -> float:
+    r = float(ratio)
+    if not (r > 0.0) or math.isnan(r):
+        raise ValueError(f"ratio = |v_py1|/(A_y ω) must be > 0, got {ratio!r}")
+    return r
+
+
+def phase_limits(ratio: float) -> tuple[float, float]:
+    """Allowed paper-phase range (φ0, φ1) [rad] of Eqs. (15)-(16); (0, 2π) for ratio >= 1.
+
+    φ1 = 2π - arccos(r) solves Eq. (15); φ0 is the root of Eq. (16),
+    sin φ0 + sin(2π - φ1) = (φ0 + 2π - φ1) r, on (2π - φ1, φ1) (unique there: the left side
+    minus the right decreases strictly and changes sign), found with brentq.
+    """
+    r = _check_ratio(ratio)
+    if r >= 1.0:
+        return 0.0, TWO_PI
+    s = math.acos(r)                      # 2π - φ1
+    phi1 = TWO_PI - s
+
+    def g(p: float) -> float:
+        return math.sin(p) + math.sin(s) - r * (p + s)
+
+    lo, hi = s, phi1
+    if g(lo) <= 0.0:                      # r -> 1 (s < ~1e-5): g(s) = 2(sin s - s cos s) underflows
+        return s, phi1
+    phi0 = brentq(g, lo, hi, xtol=1e-14, rtol=4 * np.finfo(float).eps)
+    return float(phi0), float(phi1)
+
+
+def phase_pdf(phi: Any, ratio: float) -> np.ndarray:
+    """Collision-phase density P(φ) [1/rad] of Eqs. (13)-(14) at paper phase φ (taken mod 2π)."""
+    r = _check_ratio(ratio)
+    p = np.mod(np.asarray(phi, dtype=float), TWO_PI)
+    dens = (1.0 - np.cos(p) / r) / TWO_PI
+    if r >= 1.0:
+        return dens
+    phi0, phi1 = phase_limits(r)
+    return np.where((p >= phi0) & (p <= phi1), np.maximum(dens, 0.0), 0.0)
+
+
+def phase_cdf(phi: Any, ratio: float) -> np.ndarray:
+    """Collision-phase CDF F(φ) of Eqs. (17)-(18) (corrected) for φ in [0, 2π]; clipped outside."""
+    r = _check_ratio(ratio)
+    p = np.clip(np.asarray(phi, dtype=float), 0.0, TWO_PI)
+    if r >= 1.0:
+        return (p - np.sin(p) / r) / TWO_PI
+    phi0, phi1 = phase_limits(r)
+    q = np.clip(p, phi0, phi1)
+    f = (q - phi0 - (np.sin(q) - math.sin(phi0)) / r) / TWO_PI
+    return np.clip(f, 0.0, 1.0)
+
+
+def down_fraction_theory(ratio: float) -> float:
+    """Share of collisions with the plate moving down implied by Eqs. (13)-(14).
+
+    The plate moves down for paper phase φ in (0, π/2) ∪ (3π/2, 2π).
+    """
+    f = phase_cdf
+    return float(f(math.pi / 2, ratio) + 1.0 - f(1.5 * math.pi, ratio))
+
+
+#: Below this ratio the first contact after the shadow (φ0) happens while the plate rises.
+RISING_RECONTACT_RATIO = _rising_recontact_ratio()
+
+
+# --- impulse analysis, Eqs. (11)-(12) and Fig. 7 ---------------------------------------------
+
+def rebound_vx(vx1: Any, vsx: float, vsy: float, vy1: float, e: float, mu: float) -> np.ndarray:
+    """Rebound v_px2 [m/s] from Eqs. (11.1)-(11.3) with the no-reversal cap of Eq. (12).
+
+    vx1: incident tangential velocity(ies); vsx, vsy: plate velocity; vy1 < vsy: incident
+    normal velocity (negative when falling); e, μ: restitution and friction.
+    """
+    vx1 = np.asarray(vx1, dtype=float)
+    dv = mu * (1.0 + e) * (vsy - vy1)       # μ J_y / m
+    fwd = np.maximum(vx1 - dv, vsx)         # slip u > 0: Eq. (11.1), capped at v_sx
+    bwd = np.minimum(vx1 + dv, vsx)         # slip u < 0: Eq. (11.3), capped at v_sx
+    return np.where(vx1 > vsx, fwd, np.where(vx1 < vsx, bwd, vx1))
+
+
+def backward_threshold(vsx: float, vsy: float, vy1: float, e: float, mu: float) -> float:
+    """Incident v_px1 [m/s] below which the rebound is backward (v_px2 < 0).
+
+    With Δ = μ(1+e)(v_sy - v_py1): for v_sx < 0 the rebound is backward iff v_px1 < Δ
+    (Eq. 11.1 above v_sx, and any v_px1 < v_sx stays below v_sx < 0); for v_sx >= 0 it is
+    backward iff v_px1 < -Δ (Eq. 11.3; above v_sx the cap keeps v_px2 >= v_sx >= 0).
+    """
+    dv = mu * (1.0 + e) * (vsy - vy1)
+    return float(dv if vsx < 0.0 else -dv)
+
+
+def impulse_factor_from_threshold(threshold: float, vsx: float, vsy: float, vy1: float) -> float:
+    """μ(1+e) implied by a backward threshold (inverse of :func:`backward_threshold`)."""
+    dv = threshold if vsx < 0.0 else -threshold
+    return float(dv / (vsy - vy1))
+
+
+def fig7_analysis(particles: Mapping[str, tuple[float, float, float]], vsx: float = -0.03,
+                  vsy: float = -0.03, vx1: Any = None) -> dict[str, Any]:
+    """Fig. 7: v_px2(v_px1) and the backward threshold for each particle.
+
+    ``particles`` maps a name to (e, μ, v_py1) with v_py1 [m/s] signed (negative = falling);
+    the paper uses v_sx = v_sy = -30 mm/s and the median incident speeds of Fig. 4.
+    Returns plain data: {"vsx", "vsy", "vx1": list, "particles": {name: {"e", "mu", "vy1",
+    "threshold", "vx2": list}}}.
+    """
+    vx1 = np.linspace(-0.03, 0.06, 181) if vx1 is None else np.asarray(vx1, dtype=float)
+    out: dict[str, Any] = {"vsx": vsx, "vsy": vsy, "vx1": vx1.tolist(), "particles": {}}
+    for name, (e, mu, vy1) in particles.items():
+        out["particles"][name] = {
+            "e": float(e), "mu": float(mu), "vy1": float(vy1),
+            "threshold": backward_threshold(vsx, vsy, vy1, e, mu),
+            "vx2": rebound_vx(vx1, vsx, vsy, vy1, e, mu).tolist(),
+        }
+    return out
+
+
+# --- Tables 2 and 3 ---------------------------------------------------------------------------
+
+def table2_row(scene: Scene, speed: float, air_density: float = AIR_DENSITY) -> dict[str, float]:
+    """Table 2 at particle speed v [m/s]: Re_p = ρ_air D v/η, F_d = 3πηDv [N], F_g = m g [N], F_d/F_g.
+
+    F_d is the Stokes drag of Eq. (5) whatever Re_p is (as in the paper); ``scene.drag`` is
+    ignored here because the table quantifies what drag would be.
+    """
+    p, eta = scene.particle, scene.fluid.viscosity
+    v = abs(float(speed))
+    fd = 3.0 * math.pi * eta * p.diameter * v
+    fg = p.mass * scene.gravity
+    return {"speed": v, "reynolds": air_density * p.diameter * v / eta, "drag_force": fd,
+            "gravity_force": fg, "ratio": fd / fg, "air_density": float(air_density)}
+
+
+def table2_from_events(scene: Scene, df: pd.DataFrame, resolution: Any = None,
+                       air_density: float = AIR_DENSITY) -> dict[str, dict[str, float]]:
+    """Table 2 at the median incident speed |v_py1| of an event table, resolved and all impacts."""
+    from . import stats
+    res = stats.Resolution() if resolution is None else resolution
+    out = {}
+    for key, resolved in (("resolved", True), ("all", False)):
+        v = stats.quantity_values(df, res, resolved)["incident_vy"]
+        out[key] = table2_row(scene, float(np.median(v)) if len(v) else math.nan, air_density)
+    return out
+
+
+def table3(df: pd.DataFrame, resolution: Any = None) -> dict[str, dict[str, float]]:
+    """Table 3: N_down/N_total (collisions) and N_back/N_total (bounces), resolved and all."""
+    from . import stats
+    res = stats.Resolution() if resolution is None else resolution
+    return {key: stats.ratios(df, res, resolved) for key, resolved in (("resolved", True), ("all", False))}
+
+
+def incident_ratio(speed: float, scene: Scene) -> float:
+    """r = |v_py1| / (A_y ω) for a Scene."""
+    return abs(float(speed)) / (scene.plate.ay * scene.plate.omega)
