@@ -1,0 +1,280 @@
+"""The paper's per-particle statistics from an impact-event table (Figs. 2-6, 8; Table 3).
+
+A *flight* is an event row with ``contact`` False and a finite ``flight_time`` (the interval
+to the particle's next event is spent in the air). A *resolved bounce* is a flight that the
+paper's high-speed camera could have seen: ``flight_time >= min_flight_time`` and
+``rise >= min_rise`` (:class:`Resolution`, justification in ``docs/conventions.md``).
+Every statistic is reported twice: over resolved bounces (``"resolved"``) and over every
+flight / impact (``"all"``).
+
+Quantities (SI units), each taken from the row that starts (or, for impacts, ends) a flight:
+- ``height``: highest y of the flight above the oscillation centre (Fig. 1-2 convention) [m]
+- ``rise``: height above the launch point, height - y [m]
+- ``distance``: x at the next event minus x here (Fig. 3) [m]
+- ``flight_time`` [s]; ``mean_vx`` = distance / flight_time (Fig. 8) [m/s]
+- ``rebound_vx``: v_px2 = vx_out of the event that starts the flight (Fig. 6) [m/s]
+- ``incident_vy``: |v_py1| = -vy_in of impact rows (Fig. 4) [m/s]
+- ``phase``: paper phase φ of impact rows (Fig. 5; :func:`bullet_salt.theory.paper_phase`) [rad]
+Resolved impacts are impacts that end a resolved bounce (the previous row of the same
+particle is a resolved flight); an impact whose preceding interval is unknown (first row)
+counts only under ``"all"``.
+
+All results are plain dicts / lists (JSON-serialisable) or DataFrames.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass
+from typing import Any, Iterable, Sequence
+
+import numpy as np
+import pandas as pd
+
+from .theory import paper_phase
+
+FLIGHT_QUANTITIES = ("height", "rise", "distance", "flight_time", "mean_vx", "rebound_vx")
+IMPACT_QUANTITIES = ("incident_vy", "phase")
+QUANTITIES = FLIGHT_QUANTITIES + IMPACT_QUANTITIES
+SUBSETS = ("resolved", "all")
+
+
+@dataclass(frozen=True)
+class Resolution:
+    """Smallest bounce the paper's camera resolves.
+
+    min_flight_time [s]: default 0.25 ms, one frame at 4000 frames/s (about 14 frames per
+    280 Hz period). min_rise [m]: default 5 µm, a few pixels of a microscope camera and
+    1/7 of the 35 µm plate amplitude. Both are assumptions (the paper does not state its
+    camera settings); pass ``Resolution(0.0, 0.0)`` to keep every flight.
+    """
+    min_flight_time: float = 2.5e-4
+    min_rise: float = 5e-6
+
+    def __post_init__(self) -> None:
+        for name in ("min_flight_time", "min_rise"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not (v >= 0.0) or math.isinf(v):
+                raise ValueError(f"Resolution.{name} must be a finite number >= 0, got {v!r}")
+            object.__setattr__(self, name, float(v))
+
+
+# --- selections -------------------------------------------------------------------------------
+
+def flight_mask(df: pd.DataFrame) -> np.ndarray:
+    """Rows that start a free flight (contact False, next event known)."""
+    return (~df["contact"].to_numpy(dtype=bool)) & np.isfinite(df["flight_time"].to_numpy(dtype=float))
+
+
+def resolved_mask(df: pd.DataFrame, resolution: Resolution) -> np.ndarray:
+    """Rows that start a resolved bounce: a flight at least as long and as high as ``resolution``."""
+    ft = df["flight_time"].to_numpy(dtype=float)
+    rise = df["rise"].to_numpy(dtype=float)
+    with np.errstate(invalid="ignore"):
+        big = (ft >= resolution.min_flight_time) & (rise >= resolution.min_rise)
+    return flight_mask(df) & big
+
+
+def impact_mask(df: pd.DataFrame, resolution: Resolution, resolved: bool) -> np.ndarray:
+    """Impact rows; with ``resolved`` only those that end a resolved bounce of the same particle."""
+    imp = (df["kind"] == "impact").to_numpy()
+    if not resolved:
+        return imp
+    prev_ok = np.zeros(len(df), dtype=bool)
+    if len(df) > 1:
+        same = df["particle"].to_numpy()[1:] == df["particle"].to_numpy()[:-1]
+        prev_ok[1:] = resolved_mask(df, resolution)[:-1] & same
+    return imp & prev_ok
+
+
+def quantity_values(df: pd.DataFrame, resolution: Resolution = Resolution(),
+                    resolved: bool = True) -> dict[str, np.ndarray]:
+    """Arrays of every quantity in :data:`QUANTITIES` for resolved bounces or all flights."""
+    fm = resolved_mask(df, resolution) if resolved else flight_mask(df)
+    im = impact_mask(df, resolution, resolved)
+    out = {q: df[q].to_numpy(dtype=float)[fm] for q in ("height", "rise", "distance", "flight_time", "mean_vx")}
+    out["rebound_vx"] = df["vx_out"].to_numpy(dtype=float)[fm]
+    out["incident_vy"] = -df["vy_in"].to_numpy(dtype=float)[im]
+    out["phase"] = np.asarray(paper_phase(df["phase"].to_numpy(dtype=float)[im]))
+    return out
+
+
+# --- summaries --------------------------------------------------------------------------------
+
+def summarize(values: Any) -> dict[str, float]:
+    """n, min, 5 %, median, 95 %, max and mean of finite values (NaN when there are none)."""
+    v = np.asarray(values, dtype=float)
+    v = v[np.isfinite(v)]
+    if not len(v):
+        return {"n": 0, **{k: math.nan for k in ("min", "q05", "median", "q95", "max", "mean")}}
+    q05, med, q95 = np.quantile(v, [0.05, 0.5, 0.95])
+    return {"n": int(len(v)), "min": float(v.min()), "q05": float(q05), "median": float(med),
+            "q95": float(q95), "max": float(v.max()), "mean": float(v.mean())}
+
+
+def ratios(df: pd.DataFrame, resolution: Resolution = Resolution(), resolved: bool = True) -> dict[str, float]:
+    """Table 3: N_back/N_total over bounces (distance < 0) and N_down/N_total over collisions.
+
+    Also ``forward_fraction`` and the counts. NaN when the denominator is 0.
+    """
+    fm = resolved_mask(df, resolution) if resolved else flight_mask(df)
+    im = impact_mask(df, resolution, resolved)
+    nb, ni = int(fm.sum()), int(im.sum())
+    dist = df["distance"].to_numpy(dtype=float)[fm]
+    back = int((dist < 0).sum())
+    down = int(df["plate_down"].to_numpy(dtype=bool)[im].sum())
+    return {"n_bounces": nb, "n_backward": back, "backward_fraction": back / nb if nb else math.nan,
+            "n_impacts": ni, "n_down": down, "down_fraction": down / ni if ni else math.nan,
+            "forward_fraction": float((dist > 0).sum()) / nb if nb else math.nan}
+
+
+def _one_subset(df: pd.DataFrame, resolution: Resolution, resolved: bool) -> dict[str, Any]:
+    vals = quantity_values(df, resolution, resolved)
+    out: dict[str, Any] = {q: summarize(vals[q]) for q in QUANTITIES}
+    out.update(ratios(df, resolution, resolved))
+    return out
+
+
+def bounce_statistics(df: pd.DataFrame, resolution: Resolution = Resolution()) -> dict[str, Any]:
+    """Ranges, quantiles and medians of every quantity plus Table 3 ratios, resolved and all.
+
+    Returns {"resolution": {...}, "resolved": {quantity: summary, ratio: value}, "all": {...}}.
+    """
+    return {"resolution": asdict(resolution),
+            **{key: _one_subset(df, resolution, key == "resolved") for key in SUBSETS}}
+
+
+def ecdf(values: Any) -> dict[str, list[float]]:
+    """Empirical CDF: sorted finite values x and F = i/n, i = 1..n."""
+    v = np.sort(np.asarray(values, dtype=float)[np.isfinite(np.asarray(values, dtype=float))])
+    return {"x": v.tolist(), "F": (np.arange(1, len(v) + 1) / max(len(v), 1)).tolist()}
+
+
+def distributions(df: pd.DataFrame, resolution: Resolution = Resolution()) -> dict[str, dict[str, Any]]:
+    """Empirical CDF of every quantity (incl. the impact-phase CDF of Fig. 5), resolved and all."""
+    return {key: {q: ecdf(v) for q, v in quantity_values(df, resolution, key == "resolved").items()}
+            for key in SUBSETS}
+
+
+# --- sampling spread over independent samples -------------------------------------------------
+
+def split_samples(tables: pd.DataFrame | Sequence[pd.DataFrame], n_events: int | None = 200,
+                  block: bool = False) -> list[pd.DataFrame]:
+    """Independent samples: one per (table, particle), its first ``n_events`` events.
+
+    With ``block`` True each particle is instead cut into consecutive blocks of ``n_events``
+    events (an incomplete last block is dropped); blocks of one trajectory share its attractor
+    and are only approximately independent. ``None`` keeps every event of the particle.
+    """
+    if isinstance(tables, pd.DataFrame):
+        tables = [tables]
+    out = []
+    for df in tables:
+        for _, g in df.groupby("particle", sort=True):
+            g = g.reset_index(drop=True)
+            if n_events is None:
+                out.append(g)
+            elif block:
+                out.extend(g.iloc[i:i + n_events].reset_index(drop=True)
+                           for i in range(0, len(g) - n_events + 1, n_events))
+            else:
+                out.append(g.iloc[:n_events].reset_index(drop=True))
+    return out
+
+
+def _flatten(d: dict[str, Any], prefix: str = "") -> dict[str, float]:
+    flat = {}
+    for k, v in d.items():
+        if isinstance(v, dict):
+            flat.update(_flatten(v, f"{prefix}{k}."))
+        else:
+            flat[f"{prefix}{k}"] = v
+    return flat
+
+
+def sample_table(samples: Iterable[pd.DataFrame], resolution: Resolution = Resolution()) -> pd.DataFrame:
+    """One row per sample, one column per statistic (``resolved.height.median`` etc.)."""
+    rows = []
+    for s in samples:
+        st = bounce_statistics(s, resolution)
+        st.pop("resolution")
+        rows.append(_flatten(st))
+    return pd.DataFrame(rows)
+
+
+def spread(per_sample: pd.DataFrame) -> dict[str, dict[str, float]]:
+    """Mean, standard deviation (ddof=1), 5-95 % range and count of each column over samples."""
+    out = {}
+    for col in per_sample.columns:
+        v = per_sample[col].to_numpy(dtype=float)
+        v = v[np.isfinite(v)]
+        if not len(v):
+            out[col] = {"n": 0, "mean": math.nan, "std": math.nan, "q05": math.nan, "q95": math.nan}
+            continue
+        q05, q95 = np.quantile(v, [0.05, 0.95])
+        out[col] = {"n": int(len(v)), "mean": float(v.mean()),
+                    "std": float(v.std(ddof=1)) if len(v) > 1 else math.nan,
+                    "q05": float(q05), "q95": float(q95)}
+    return out
+
+
+def sampling_spread(tables: pd.DataFrame | Sequence[pd.DataFrame], resolution: Resolution = Resolution(),
+                    n_events: int | None = 200, block: bool = False) -> dict[str, Any]:
+    """Each statistic's mean and spread over independent ``n_events``-event samples.
+
+    Returns {"n_samples", "n_events", "resolution", "stats": {column: {n, mean, std, q05, q95}}}.
+    """
+    samples = split_samples(tables, n_events, block)
+    return {"n_samples": len(samples), "n_events": n_events, "resolution": asdict(resolution),
+            "stats": spread(sample_table(samples, resolution))}
+
+
+# --- multiple attractors ----------------------------------------------------------------------
+
+def gap_clusters(values: Any, min_gap: float = 0.5) -> np.ndarray:
+    """1-D single-linkage clusters of log10(values): a new cluster starts at every gap > ``min_gap``.
+
+    Labels 0, 1, ... in increasing value; non-finite or non-positive values (e.g. a sample
+    with no flight) get label -1.
+    """
+    v = np.asarray(values, dtype=float)
+    labels = np.full(len(v), -1, dtype=np.int64)
+    ok = np.isfinite(v) & (v > 0)
+    if not ok.any():
+        return labels
+    idx = np.flatnonzero(ok)
+    lv = np.log10(v[idx])
+    order = np.argsort(lv)
+    jumps = np.r_[0, (np.diff(lv[order]) > min_gap).astype(np.int64)]
+    labels[idx[order]] = np.cumsum(jumps)
+    return labels
+
+
+def attractors(tables: pd.DataFrame | Sequence[pd.DataFrame], resolution: Resolution = Resolution(),
+               n_events: int | None = 200, feature: str = "flight_time", min_gap: float = 0.5,
+               block: bool = False) -> dict[str, Any]:
+    """Detect distinct long-time states among independent samples and report each separately.
+
+    Each sample is characterised by the median ``feature`` (``flight_time`` or ``rise``, over
+    all flights); samples are clustered on a log10 scale by :func:`gap_clusters` (default gap
+    0.5 decade = factor 3.2, far above the ~0.05-decade scatter of a 200-bounce median within
+    one chaotic state). Returns {"feature", "min_gap", "n_samples", "clusters": [{"label",
+    "share", "n", "feature_min", "feature_max", "spread": sampling spread within the cluster}]}.
+    Label -1 collects samples without any flight (locked onto the plate).
+    """
+    if feature not in ("flight_time", "rise"):
+        raise ValueError(f"feature must be 'flight_time' or 'rise' (positive), got {feature!r}")
+    samples = split_samples(tables, n_events, block)
+    feats = np.array([np.median(quantity_values(s, resolution, False)[feature])
+                      if flight_mask(s).any() else math.nan for s in samples])
+    labels = gap_clusters(feats, min_gap)
+    clusters = []
+    for lab in sorted(set(labels.tolist())):
+        sel = [s for s, l in zip(samples, labels) if l == lab]
+        f = feats[labels == lab]
+        clusters.append({
+            "label": int(lab), "n": len(sel), "share": len(sel) / len(samples),
+            "feature_min": float(np.nanmin(f)) if np.isfinite(f).any() else math.nan,
+            "feature_max": float(np.nanmax(f)) if np.isfinite(f).any() else math.nan,
+            "spread": spread(sample_table(sel, resolution)),
+        })
+    return {"feature": feature, "min_gap": min_gap, "n_samples": len(samples), "clusters": clusters}

@@ -1,0 +1,171 @@
+"""Statistics on hand-made event tables with known answers."""
+import json
+import math
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from bullet_salt import stats, theory
+from bullet_salt.events import build_table, check_table
+
+FIELDS = ("particle", "kind_code", "t", "phase", "x", "y", "vx_in", "vy_in", "vx_out", "vy_out",
+          "vsx", "vsy", "contact", "height")
+
+
+def table(rows, attrs=None):
+    """Event table from dict rows (missing fields default to 0 / False); checked against the schema."""
+    data = {k: np.array([r.get(k, 0) for r in rows]) for k in FIELDS}
+    data["contact"] = data["contact"].astype(bool)
+    df = build_table(data, attrs or {})
+    check_table(df)
+    return df
+
+
+def ev(p, t, x, y=0.0, height=None, kind=0, contact=False, **kw):
+    return {"particle": p, "kind_code": kind, "t": t, "x": x, "y": y, "contact": contact,
+            "height": y if height is None else height, **kw}
+
+
+def hand_table():
+    """One particle: resolved flight, chatter flight, contact interval, release, backward flight.
+
+    row 0 impact -> 10 ms flight, +1 mm, 1 mm high           (resolved, forward)
+    row 1 impact -> 0.1 ms flight, 0 mm, 1 µm high           (chatter: unresolved)
+    row 2 impact -> contact interval (inelastic collapse) until row 3
+    row 3 release -> 8 ms flight, -0.5 mm, 0.5 mm high        (resolved, backward)
+    row 4 impact, last row (NaN flight columns)
+    """
+    return table([
+        ev(0, 0.000, 0.0, height=1e-3, vx_out=0.04, vy_in=-0.20, vsy=-0.01, phase=0.0),
+        ev(0, 0.010, 1e-3, height=1e-6, vx_out=0.02, vy_in=-0.10, vsy=0.02, phase=1.0),
+        ev(0, 0.0101, 1e-3, contact=True, vx_out=0.01, vy_in=-0.01, vsy=-0.03, phase=2.0),
+        ev(0, 0.012, 1.2e-3, kind=1, height=0.5e-3, vx_out=-0.03, vy_in=0.05, vsy=0.05, phase=3.0),
+        ev(0, 0.020, 0.7e-3, vy_in=-0.15, vsy=-0.02, phase=4.0),
+    ])
+
+
+def test_selection_and_known_values():
+    df = hand_table()
+    res = stats.Resolution()
+    assert stats.flight_mask(df).tolist() == [True, True, False, True, False]
+    assert stats.resolved_mask(df, res).tolist() == [True, False, False, True, False]
+    # impacts ending a resolved flight: rows 1 (after row 0) and 4 (after row 3)
+    assert stats.impact_mask(df, res, True).tolist() == [False, True, False, False, True]
+    assert stats.impact_mask(df, res, False).tolist() == [True, True, True, False, True]
+    v = stats.quantity_values(df, res, True)
+    assert v["height"].tolist() == [1e-3, 0.5e-3]
+    assert v["distance"] == pytest.approx([1e-3, -0.5e-3])
+    assert v["mean_vx"] == pytest.approx([0.1, -0.0625])
+    assert v["rebound_vx"].tolist() == [0.04, -0.03]
+    assert v["incident_vy"].tolist() == [0.10, 0.15]
+    assert v["phase"] == pytest.approx(np.mod(np.array([1.0, 4.0]) + math.pi, 2 * math.pi))
+    a = stats.quantity_values(df, res, False)
+    assert len(a["height"]) == 3 and a["incident_vy"].tolist() == [0.20, 0.10, 0.01, 0.15]
+
+
+def test_bounce_statistics_both_subsets_and_ratios():
+    st = stats.bounce_statistics(hand_table())
+    r, a = st["resolved"], st["all"]
+    assert r["height"]["median"] == pytest.approx(0.75e-3)
+    assert r["height"]["min"] == 0.5e-3 and r["height"]["max"] == 1e-3
+    assert a["height"]["median"] == pytest.approx(0.5e-3)
+    assert r["flight_time"]["n"] == 2 and a["flight_time"]["n"] == 3
+    # backward: 1 of 2 resolved bounces; 1 of 3 flights (the chatter flight has distance 0)
+    assert r["backward_fraction"] == 0.5 and a["backward_fraction"] == pytest.approx(1 / 3)
+    assert a["forward_fraction"] == pytest.approx(1 / 3)
+    # down: resolved impacts rows 1 (vsy > 0), 4 (vsy < 0) -> 1/2; all impacts 0,1,2,4 -> 3/4
+    assert r["down_fraction"] == 0.5 and a["down_fraction"] == 0.75
+    assert st["resolution"] == {"min_flight_time": 2.5e-4, "min_rise": 5e-6}
+    assert theory.table3(hand_table())["all"]["down_fraction"] == 0.75
+    json.dumps(st)
+
+
+def test_resolution_threshold_filters():
+    df = hand_table()
+    none = stats.Resolution(0.0, 0.0)
+    assert (stats.resolved_mask(df, none) == stats.flight_mask(df)).all()
+    # the chatter flight (0.1 ms, 1 µm) passes when both limits are below it, not when either is above
+    assert stats.resolved_mask(df, stats.Resolution(5e-5, 5e-7))[1]
+    assert not stats.resolved_mask(df, stats.Resolution(2e-4, 5e-7))[1]
+    assert not stats.resolved_mask(df, stats.Resolution(5e-5, 2e-6))[1]
+    # 9 ms limit drops the 8 ms flight too
+    assert stats.resolved_mask(df, stats.Resolution(9e-3, 0.0)).tolist() == [True, False, False, False, False]
+    with pytest.raises(ValueError, match="min_rise"):
+        stats.Resolution(1e-4, -1.0)
+
+
+def test_resolved_impacts_do_not_cross_particles():
+    df = table([ev(0, 0.0, 0.0, height=1e-3), ev(0, 0.01, 1e-3, vy_in=-0.1),
+                ev(1, 0.0, 0.0, vy_in=-0.3, height=1e-3), ev(1, 0.01, 1e-3, vy_in=-0.2)])
+    assert stats.impact_mask(df, stats.Resolution(), True).tolist() == [False, True, False, True]
+    assert stats.quantity_values(df)["incident_vy"].tolist() == [0.1, 0.2]
+
+
+def test_ecdf_and_distributions():
+    e = stats.ecdf([3.0, 1.0, np.nan, 2.0])
+    assert e == {"x": [1.0, 2.0, 3.0], "F": [1 / 3, 2 / 3, 1.0]}
+    d = stats.distributions(hand_table())
+    assert d["resolved"]["height"]["x"] == [0.5e-3, 1e-3]
+    assert len(d["all"]["phase"]["x"]) == 4
+    json.dumps(d)
+
+
+def chain(p, heights, dt=None, dx=1e-4):
+    """Particle p with one resolved flight of each given height (flight time from ballistics)."""
+    rows, t, x = [], 0.0, 0.0
+    for h in heights:
+        ft = 2 * math.sqrt(2 * h / 9.81) if dt is None else dt
+        rows.append(ev(p, t, x, height=h, vy_in=-math.sqrt(2 * 9.81 * h)))
+        t, x = t + ft, x + dx
+    rows.append(ev(p, t, x, vy_in=-0.1))
+    return rows
+
+
+def test_sampling_spread_over_particles_and_truncation():
+    hs = [1e-4, 2e-4, 4e-4, 8e-4]
+    rows = []
+    for p, h in enumerate(hs):
+        rows += chain(p, [h] * 199 + [5e-3] * 100)      # 300 events; events >= 199 differ
+    df = table(rows)
+    sp = stats.sampling_spread(df, n_events=200)
+    assert sp["n_samples"] == 4
+    m = sp["stats"]["resolved.height.median"]
+    assert m["mean"] == pytest.approx(np.mean(hs)) and m["std"] == pytest.approx(np.std(hs, ddof=1))
+    assert m["q05"] == pytest.approx(np.quantile(hs, 0.05))
+    # with every event the median height of each particle is still its own h (199 of 299 flights)
+    assert stats.sampling_spread(df, n_events=None)["stats"]["resolved.height.max"]["mean"] == 5e-3
+    # a list of tables (one per seed) is the same as one multi-particle table
+    parts = [df[df.particle == p] for p in range(4)]
+    sp2 = stats.sampling_spread(parts, n_events=200)
+    assert sp2["stats"]["resolved.height.median"] == m
+    # blocks: particle 0 cut into one full block of 200 (second block of 100 dropped)
+    assert len(stats.split_samples(parts[0], 200, block=True)) == 1
+    assert len(stats.split_samples(parts[0], 100, block=True)) == 3
+    json.dumps(sp)
+
+
+def test_attractor_detection_two_clusters_and_locked():
+    rng = np.random.default_rng(3)
+    rows = []
+    for p in range(14):   # 10 high-bounce samples (~1 mm), 4 low-bounce (~10 µm), lognormal ±0.05 dec
+        h0 = 1e-3 if p < 10 else 1e-5
+        rows += chain(p, list(h0 * 10 ** rng.normal(0, 0.05, 40)))
+    rows += [ev(14, 0.0, 0.0, contact=True), ev(14, 0.01, 1e-4)]   # locked: only contact
+    df = table(rows)
+    rep = stats.attractors(df, feature="rise", n_events=None)
+    cl = {c["label"]: c for c in rep["clusters"]}
+    assert sorted(cl) == [-1, 0, 1]
+    assert cl[0]["n"] == 4 and cl[1]["n"] == 10 and cl[-1]["n"] == 1
+    assert cl[1]["share"] == pytest.approx(10 / 15)
+    assert cl[0]["feature_max"] < 3e-5 < 3e-4 < cl[1]["feature_min"]
+    assert cl[1]["spread"]["all.rise.median"]["mean"] == pytest.approx(1e-3, rel=0.1)
+    json.dumps(rep)
+    # one state with the same scatter: a single cluster
+    one = table([r for r in rows if r["particle"] < 10])
+    assert [c["label"] for c in stats.attractors(one, feature="rise", n_events=None)["clusters"]] == [0]
+
+
+def test_gap_clusters():
+    lab = stats.gap_clusters([1.0, 1.2, 10.0, 0.9, 11.0, 0.0, np.nan, 200.0], min_gap=0.5)
+    assert lab.tolist() == [0, 0, 1, 0, 1, -1, -1, 2]
