@@ -1,0 +1,729 @@
+"""PyBullet backend: the paper's mass-point scene in Bullet's rigid-body solver (DIRECT mode).
+
+Scene. One very heavy dynamic box is the plate; before every step its pose is reset to the exact
+x_s(t_n), y_s(t_n) and its velocity to the value the contact solver should use (see
+``plate_velocity_lag``). Each particle is a dynamic sphere with zero inertia (a mass point: Bullet
+stores 1/I = 0, so it never rotates), restitution e and friction μ (the plate has e = μ = 1 and
+Bullet combines the two bodies by product), no rolling/spinning friction, no sleeping, no damping
+other than the Stokes drag. Spheres never collide with each other (collision groups/masks) and
+sit apart in Bullet's y direction so their bounding boxes never overlap: one ``stepSimulation``
+advances the whole batch. Bullet's z axis is the paper's normal y; Bullet's x is the paper's x.
+
+Units. Inside Bullet lengths are in units of ``L`` (default max(ax, ay), or D for a still plate),
+time in units of the step (``T = dt`` by default, so Bullet's step is 1) and mass in units of the
+particle mass. Users see SI only.
+
+Time grid. Steps sit on the absolute grid t_n = n dt, so a particle's discretisation does not
+depend on the batch it runs in. Bullet's semi-implicit Euler is read as a staggered (leapfrog)
+scheme: positions are states at t_n, the stored velocity is the velocity at t_n - dt/2. With the
+exact drag coupling the velocity recursion equals the exact flight map, so free flight is exact
+(to round-off without drag, to O(k² dt³) per step with drag).
+
+Drag. ``drag_coupling="exact"`` uses Bullet's linear damping, v <- v (1 - d)^dt, with
+1 - d = exp(-k T), and gravity scaled by (1 - e^{-k dt})/(k dt): the velocity recursion is then
+the exact solution of dv/dt = -g - k v for any dt/τ. ``"force"`` applies -k m v with one
+``applyExternalForce`` per sphere per step (explicit Euler: unstable once dt > 2τ); it exists to
+show where that breaks.
+
+Events (one ``getContactPoints`` call per step for the whole batch). A sphere whose contact
+carries a positive normal impulse is "in contact" during that step.
+- impact: a sphere in flight gets a contact. Its position at t_n (contact point) and its
+  pre-solve velocity (post-solve velocity minus the contact impulse; the velocity at
+  t_n + dt/2 of the incoming flight) define the incoming exact flight; the impact time is the
+  root of the exact gap y(t) - y_s(t) inside the step (Newton from the linear interpolation of
+  the gap). vx_in, vy_in are that flight at the root; vx_out, vy_out are the post-solve velocity
+  carried back from t_n + dt/2 to the root with the exact flight law; x, y, plate state at the
+  root.
+- contact: if the sphere is in contact again at the next step, the impact row gets
+  ``contact=True`` and the sphere stays on the plate until a step without impulse.
+- release: the first step without impulse after a contact interval; the event is placed at that
+  step's start t_n, with the velocity carried from t_n + dt/2 to t_n and y = y_s(t_n).
+"""
+from __future__ import annotations
+
+import heapq
+import math
+import time as _time
+from dataclasses import asdict, dataclass, fields, replace
+from typing import Any
+
+import numpy as np
+import pandas as pd
+import pybullet as pb
+
+from ..events import build_table
+from ..params import Scene
+
+#: Default physical time step [s]: the rebound-error targets (median |Δvy| <= 0.005 Aω,
+#: max <= 0.02 Aω) are met at 1e-5 s for the paper's plate (see docs/bullet.md).
+DEFAULT_DT = 1e-5
+
+DRAG_COUPLINGS = ("exact", "force")
+
+END_NAMES = ("n_bounces", "t_end")
+
+
+@dataclass(frozen=True)
+class BulletSettings:
+    """Every Bullet engine parameter that matters here, set explicitly (internal units).
+
+    Lengths are in units of the backend's length unit L, velocities in L/T, where T is the time
+    unit; with the default T = dt, Bullet's step is 1. Defaults and their reasons: docs/bullet.md.
+    """
+    solver_iterations: int = 10            # sequential-impulse iterations (isolated contacts converge in 1-2)
+    solver_residual_threshold: float = 0.0  # never stop early on an absolute (scale-dependent) residual
+    restitution_velocity_threshold: float = 0.0  # Bullet default 0.2 zeroes e for slow impacts
+    use_split_impulse: bool = True           # penetration recovery moves positions, not velocities
+    split_impulse_penetration_threshold: float = 1e30  # always split (Bullet: penetration > threshold -> Baumgarte)
+    contact_slop: float = 0.0                # Bullet default 1e-5 shifts the contact
+    contact_erp: float = 1.0                 # split-impulse position correction: remove penetration in one step
+    erp: float = 0.2                         # non-contact constraints (none in this scene); pinned anyway
+    friction_erp: float = 0.2                # pinned; irrelevant with split impulse
+    global_cfm: float = 0.0                  # rigid contacts
+    warm_starting_factor: float = 0.0        # impulses are not carried between steps
+    enable_cone_friction: bool = False       # pyramid (box) friction: in 2-D the x direction is exact
+    deterministic_overlapping_pairs: bool = True  # contact order independent of insertion history
+    contact_breaking_threshold: float = 0.02  # manifold keeps points closer than 0.02 r; also pads AABBs (0.02 L)
+    contact_processing_threshold: float = 0.0  # only touching contacts are solved (no speculative contacts)
+    allowed_ccd_penetration: float = 0.0     # pinned; CCD is off (ccd swept radius 0)
+    num_sub_steps: int = 0                   # one solver step per stepSimulation call
+    plate_margin: float = 0.0                # box collision margin (box-sphere contact is exact)
+    plate_mass_ratio: float = 1e12           # plate mass / particle mass (impulses move it by 1e-12)
+    plate_half_extent: float = 2e4           # plate half width in x [L] (Bullet misses box contacts beyond ~1e5)
+    recenter_distance: float = 1e4           # spheres farther out in x are shifted back by 2^13 L multiples
+    plate_velocity_lag: float = 0.5          # plate velocity given to the solver is v_s(t_n - lag dt) - g dt
+    watch_margin: float = 0.1                # contact checks start when a flight nears y = ay + 0.1 L ...
+    watch_lead_steps: int = 3                # ... minus 3 steps
+    sphere_spacing: float = 3.0              # centre spacing in Bullet y, in diameters (AABBs never overlap)
+    length_unit: float | None = None         # L [m]; None: max(ax, ay), or D for a still plate
+    time_unit: float | None = None           # T [s]; None: dt
+    mass_unit: float | None = None           # M [kg]; None: particle mass
+
+    def __post_init__(self) -> None:
+        for f in fields(self):
+            v = getattr(self, f.name)
+            if f.name in ("length_unit", "time_unit", "mass_unit"):
+                if v is not None and (isinstance(v, bool) or not isinstance(v, (int, float))
+                                      or not math.isfinite(v) or v <= 0):
+                    raise ValueError(f"BulletSettings.{f.name} must be a positive number or None, got {v!r}")
+            elif f.type in ("bool",):
+                if not isinstance(v, bool):
+                    raise ValueError(f"BulletSettings.{f.name} must be true or false, got {v!r}")
+            elif f.type == "int":
+                if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 0:
+                    raise ValueError(f"BulletSettings.{f.name} must be an integer >= 0, got {v!r}")
+            else:
+                if isinstance(v, bool) or not isinstance(v, (int, float)) or math.isnan(v):
+                    raise ValueError(f"BulletSettings.{f.name} must be a number, got {v!r}")
+        if self.solver_iterations < 1:
+            raise ValueError(f"BulletSettings.solver_iterations must be >= 1, got {self.solver_iterations}")
+        if self.plate_mass_ratio < 1e3:
+            raise ValueError("BulletSettings.plate_mass_ratio must be >= 1e3 (the plate must not recoil)")
+        if self.sphere_spacing < 1.5:
+            raise ValueError("BulletSettings.sphere_spacing must be >= 1.5 diameters")
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain dict (recorded in ``df.attrs["solver"]``)."""
+        return asdict(self)
+
+
+# ---------------------------------------------------------------------------------------------
+# exact flight (pure Python: used per event, also for negative times)
+
+def _e12(s: float, k: float) -> tuple[float, float]:
+    """E1 = (1 - e^{-ks})/k, E2 = (s - E1)/k for any sign of s (k = 0: s, s²/2)."""
+    x = k * s
+    if abs(x) < 1e-3:
+        e1 = s * (1.0 - x * (0.5 - x * (1.0 / 6.0 - x / 24.0)))
+        e2 = s * s * (0.5 - x * (1.0 / 6.0 - x * (1.0 / 24.0 - x / 120.0)))
+        return e1, e2
+    e1 = -math.expm1(-x) / k
+    return e1, (s - e1) / k
+
+
+def flight_state(s: float, x: float, y: float, vx: float, vy: float, g: float, k: float
+                 ) -> tuple[float, float, float, float]:
+    """Exact free flight over time s (s may be negative): gravity -g in y, drag rate k."""
+    e1, e2 = _e12(s, k)
+    ek = math.exp(-k * s)
+    return x + vx * e1, y + vy * e1 - g * e2, vx * ek, vy * ek - g * e1
+
+
+def flight_velocity(s: float, vx: float, vy: float, g: float, k: float) -> tuple[float, float]:
+    """Velocity after an exact free flight of time s (s may be negative)."""
+    e1 = _e12(s, k)[0]
+    ek = math.exp(-k * s)
+    return vx * ek, vy * ek - g * e1
+
+
+# ---------------------------------------------------------------------------------------------
+# units
+
+@dataclass(frozen=True)
+class Units:
+    """Internal unit system: length L [m], time T [s], mass M [kg]."""
+    length: float
+    time: float
+    mass: float
+
+    @property
+    def velocity(self) -> float:
+        return self.length / self.time
+
+    @property
+    def acceleration(self) -> float:
+        return self.length / self.time ** 2
+
+
+def choose_units(scene: Scene, dt: float, settings: BulletSettings) -> Units:
+    """The backend's internal units for ``scene`` (see :class:`BulletSettings`)."""
+    p = scene.plate
+    amp = max(p.ax, p.ay)
+    length = settings.length_unit or (amp if amp > 0 else scene.particle.diameter)
+    return Units(length=float(length), time=float(settings.time_unit or dt),
+                 mass=float(settings.mass_unit or scene.particle.mass))
+
+
+# ---------------------------------------------------------------------------------------------
+# the engine wrapper: the only place that holds pybullet handles
+
+class BulletWorld:
+    """A DIRECT-mode Bullet world with one driven plate and ``n`` mass-point spheres.
+
+    All arguments and results are internal units (see :class:`Units`); ``run`` converts.
+    """
+
+    def __init__(self, scene: Scene, n: int, dt: float, settings: BulletSettings, units: Units,
+                 drag_coupling: str = "exact"):
+        self.settings = settings
+        self.units = units
+        self.n = n
+        s = settings
+        q = scene.particle
+        u = units
+        self.dt = dt / u.time                                   # step [T]
+        self.radius = 0.5 * q.diameter / u.length               # [L]
+        self.mass = q.mass / u.mass                             # [M]
+        self.g = scene.gravity / u.acceleration                 # physical gravity [L/T²]
+        self.k = scene.kdrag * u.time                           # drag rate [1/T]
+        self.drag_coupling = drag_coupling
+        kdt = self.k * self.dt
+        if drag_coupling == "exact" and kdt > 0:
+            # v <- v (1-d)^dt then v += g_b dt: exact flight map for one step
+            self.damping = -math.expm1(-self.k)                 # 1 - d = e^{-k T}
+            self.g_bullet = self.g * (-math.expm1(-kdt)) / kdt  # g (1 - e^{-k dt}) / (k dt)
+        else:
+            self.damping = 0.0
+            self.g_bullet = self.g
+        self.cid = pb.connect(pb.DIRECT)
+        c = self.cid
+        pb.resetSimulation(physicsClientId=c)
+        pb.setPhysicsEngineParameter(
+            fixedTimeStep=self.dt, numSubSteps=s.num_sub_steps, numSolverIterations=s.solver_iterations,
+            solverResidualThreshold=s.solver_residual_threshold,
+            restitutionVelocityThreshold=s.restitution_velocity_threshold,
+            useSplitImpulse=int(s.use_split_impulse),
+            splitImpulsePenetrationThreshold=s.split_impulse_penetration_threshold,
+            contactSlop=s.contact_slop, erp=s.erp, contactERP=s.contact_erp, frictionERP=s.friction_erp,
+            globalCFM=s.global_cfm, warmStartingFactor=s.warm_starting_factor,
+            enableConeFriction=int(s.enable_cone_friction),
+            deterministicOverlappingPairs=int(s.deterministic_overlapping_pairs),
+            contactBreakingThreshold=s.contact_breaking_threshold,
+            allowedCcdPenetration=s.allowed_ccd_penetration,
+            physicsClientId=c)
+        pb.setGravity(0.0, 0.0, -self.g_bullet, physicsClientId=c)
+        # plate: heavy dynamic box, top face at z = 0 in its own frame offset
+        self.plate_half_thickness = 1.0
+        n_half_y = 0.5 * (n - 1) * s.sphere_spacing * 2 * self.radius + 10 * self.radius + 1.0
+        box = pb.createCollisionShape(pb.GEOM_BOX, halfExtents=[s.plate_half_extent, n_half_y,
+                                                                self.plate_half_thickness],
+                                      physicsClientId=c)
+        plate_mass = s.plate_mass_ratio * self.mass
+        self.plate = pb.createMultiBody(baseMass=plate_mass, baseCollisionShapeIndex=box,
+                                        basePosition=[0, 0, -self.plate_half_thickness],
+                                        useMaximalCoordinates=True, physicsClientId=c)
+        pb.changeDynamics(self.plate, -1, mass=plate_mass, localInertiaDiagonal=[0.0, 0.0, 0.0],
+                          restitution=1.0, lateralFriction=1.0, rollingFriction=0.0,
+                          spinningFriction=0.0, linearDamping=0.0, angularDamping=0.0,
+                          contactProcessingThreshold=s.contact_processing_threshold,
+                          collisionMargin=s.plate_margin, frictionAnchor=0,
+                          activationState=pb.ACTIVATION_STATE_DISABLE_SLEEPING,
+                          physicsClientId=c)
+        pb.setCollisionFilterGroupMask(self.plate, -1, 2, 1, physicsClientId=c)
+        sph = pb.createCollisionShape(pb.GEOM_SPHERE, radius=self.radius, physicsClientId=c)
+        self.spheres: list[int] = []
+        self.y_lane = [(i - 0.5 * (n - 1)) * s.sphere_spacing * 2 * self.radius for i in range(n)]
+        for i in range(n):
+            b = pb.createMultiBody(baseMass=self.mass, baseCollisionShapeIndex=sph,
+                                   basePosition=[0.0, self.y_lane[i], 10.0 + self.radius],
+                                   useMaximalCoordinates=True, physicsClientId=c)
+            # mass and zero inertia in one call (a zero-inertia body is a non-rotating mass point)
+            pb.changeDynamics(b, -1, mass=self.mass, localInertiaDiagonal=[0.0, 0.0, 0.0],
+                              restitution=q.restitution, lateralFriction=q.friction,
+                              rollingFriction=0.0, spinningFriction=0.0,
+                              linearDamping=self.damping, angularDamping=0.0,
+                              contactProcessingThreshold=s.contact_processing_threshold,
+                              frictionAnchor=0, ccdSweptSphereRadius=0.0,
+                              activationState=pb.ACTIVATION_STATE_DISABLE_SLEEPING,
+                              physicsClientId=c)
+            pb.setCollisionFilterGroupMask(b, -1, 1, 2, physicsClientId=c)
+            self.spheres.append(b)
+        self.index = {b: i for i, b in enumerate(self.spheres)}
+
+    def close(self) -> None:
+        if self.cid is not None:
+            pb.disconnect(physicsClientId=self.cid)
+            self.cid = None
+
+    def __enter__(self) -> "BulletWorld":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    # per-sphere access (used at events and at start only)
+    def set_sphere(self, i: int, x: float, y_bottom: float, vx: float, vz: float) -> None:
+        b = self.spheres[i]
+        pb.resetBasePositionAndOrientation(b, [x, self.y_lane[i], y_bottom + self.radius], [0, 0, 0, 1],
+                                           physicsClientId=self.cid)
+        pb.resetBaseVelocity(b, [vx, 0.0, vz], [0.0, 0.0, 0.0], physicsClientId=self.cid)
+
+    def shift_sphere(self, i: int, dx: float) -> None:
+        """Translate sphere i by -dx in x, keeping its velocity (the plate is uniform in x)."""
+        b = self.spheres[i]
+        pos = pb.getBasePositionAndOrientation(b, physicsClientId=self.cid)[0]
+        lin, ang = pb.getBaseVelocity(b, physicsClientId=self.cid)
+        pb.resetBasePositionAndOrientation(b, [pos[0] - dx, pos[1], pos[2]], [0, 0, 0, 1],
+                                           physicsClientId=self.cid)
+        pb.resetBaseVelocity(b, lin, ang, physicsClientId=self.cid)
+
+    def sphere_state(self, i: int) -> tuple[float, float, float, float]:
+        """(x, bottom height, vx, vz) of sphere i now (internal units)."""
+        b = self.spheres[i]
+        pos = pb.getBasePositionAndOrientation(b, physicsClientId=self.cid)[0]
+        vel = pb.getBaseVelocity(b, physicsClientId=self.cid)[0]
+        return pos[0], pos[2] - self.radius, vel[0], vel[2]
+
+    def dynamics_info(self, body: int) -> tuple:
+        return pb.getDynamicsInfo(body, -1, physicsClientId=self.cid)
+
+    def engine_parameters(self) -> dict:
+        return pb.getPhysicsEngineParameters(physicsClientId=self.cid)
+
+    def hot_calls(self):
+        """Bound pybullet callables for the stepping loop (avoid attribute lookups per step)."""
+        c = self.cid
+        plate = self.plate
+
+        def set_plate(pos, vel, _r=pb.resetBasePositionAndOrientation, _v=pb.resetBaseVelocity,
+                      _o=(0.0, 0.0, 0.0, 1.0), _z=(0.0, 0.0, 0.0)):
+            _r(plate, pos, _o, physicsClientId=c)
+            _v(plate, vel, _z, physicsClientId=c)
+
+        def step(_s=pb.stepSimulation):
+            _s(physicsClientId=c)
+
+        def contacts(_g=pb.getContactPoints):
+            return _g(bodyA=plate, physicsClientId=c)
+
+        return set_plate, step, contacts
+
+
+# ---------------------------------------------------------------------------------------------
+# event extraction helpers (per event, internal units)
+
+def _gap_root(t_n: float, dt: float, x_n: float, y_n: float, vx_m: float, vy_m: float,
+              g: float, k: float, ax: float, ay: float, w: float, ph: float
+              ) -> tuple[float, bool]:
+    """Impact time in [t_n - dt, t_n] from the incoming exact flight (state at t_n: position
+    (x_n, y_n), velocity (vx_m, vy_m) at t_n + dt/2). Returns (t_c, bracketed)."""
+    vx_n, vy_n = flight_velocity(-0.5 * dt, vx_m, vy_m, g, k)
+
+    def h(s: float) -> tuple[float, float]:
+        _, yy, _, vv = flight_state(s, x_n, y_n, vx_n, vy_n, g, k)
+        th = w * (t_n + s) + ph
+        return yy - ay * math.sin(th), vv - ay * w * math.cos(th)
+
+    h0 = h(0.0)[0]
+    hm = h(-dt)[0]
+    if not (hm > 0.0 and h0 <= 0.0):
+        return t_n, False
+    lo, hi = -dt, 0.0
+    s = -dt * h0 / (h0 - hm)          # linear interpolation of the gap
+    for _ in range(20):
+        hv, dv = h(s)
+        if hv > 0.0:
+            lo = s
+        else:
+            hi = s
+        step = hv / dv if dv != 0.0 else 0.0
+        s_new = s - step
+        if not (lo < s_new < hi):
+            s_new = 0.5 * (lo + hi)
+        if abs(s_new - s) <= 1e-14 * dt:
+            s = s_new
+            break
+        s = s_new
+    return t_n + s, True
+
+
+def _apex(vy: float, g: float, k: float) -> float:
+    """Time to the apex of a flight starting with upward velocity vy > 0."""
+    return math.log1p(k * vy / g) / k if k > 0 else vy / g
+
+
+# ---------------------------------------------------------------------------------------------
+
+def run(scene: Scene, starts: pd.DataFrame, n_bounces: int, t_end: float | None, skip: int,
+        dt: float = DEFAULT_DT, settings: BulletSettings | None = None,
+        drag_coupling: str = "exact", max_steps: int | None = None) -> pd.DataFrame:
+    """Run the batch in one Bullet world; see :func:`bullet_salt.simulate.simulate`.
+
+    dt: physical time step [s]; settings: :class:`BulletSettings` (default: ``BulletSettings()``);
+    drag_coupling: "exact" (damping + scaled gravity, stable for any dt/τ) or "force"
+    (explicit ``applyExternalForce``); max_steps: safety cap on the number of steps (default:
+    100 simulated seconds or t_end).
+    """
+    if isinstance(dt, bool) or not isinstance(dt, (int, float)) or not math.isfinite(dt) or dt <= 0:
+        raise ValueError(f"dt must be a time step > 0 s, got {dt!r}")
+    dt = float(dt)
+    if dt > 0.05 * scene.plate.period:
+        raise ValueError(f"dt = {dt!r} s is too large: it must be <= 1/20 of the plate period "
+                         f"({0.05 * scene.plate.period:.3g} s)")
+    if drag_coupling not in DRAG_COUPLINGS:
+        raise ValueError(f"drag_coupling must be one of {DRAG_COUPLINGS}, got {drag_coupling!r}")
+    settings = BulletSettings() if settings is None else settings
+    if not isinstance(settings, BulletSettings):
+        raise ValueError("settings must be a BulletSettings")
+    units = choose_units(scene, dt, settings)
+    n = len(starts)
+    p, q = scene.plate, scene.particle
+    t_wall = _time.perf_counter()
+    world = BulletWorld(scene, n, dt, settings, units, drag_coupling)
+    try:
+        out = _run_world(world, scene, starts, n_bounces, t_end, skip, dt, max_steps)
+    finally:
+        world.close()
+    data, ends, counters = out
+    attrs = {
+        "solver": {"name": "bullet", "pybullet_api": int(pb.getAPIVersion()), "dt": dt,
+                   "drag_coupling": drag_coupling, "settings": settings.to_dict(),
+                   "units": asdict(units)},
+        "ended_by": ends,
+        "unbracketed_impacts": counters["unbracketed"],
+        "steps": counters["steps"],
+        "contact_queries": counters["contact_queries"],
+        "wall_time_s": _time.perf_counter() - t_wall,
+    }
+    return build_table(data, attrs)
+
+
+def free_flight(scene: Scene, x: float, y: float, vx: float, vy: float, n_steps: int,
+                dt: float = DEFAULT_DT, settings: BulletSettings | None = None,
+                drag_coupling: str = "exact") -> dict[str, np.ndarray]:
+    """Fly one sphere for ``n_steps`` steps far from the plate; SI in and out.
+
+    Starts at t = 0 at (x, y) [m] (sphere bottom) with velocity (vx, vy) [m/s]; returns arrays
+    ``t, x, y, vx, vy`` at t_n = n dt (n = 0..n_steps), velocities carried from t_n - dt/2 to
+    t_n with the exact flight law (the backend's reading of Bullet's staggered state).
+    """
+    settings = BulletSettings() if settings is None else settings
+    if drag_coupling not in DRAG_COUPLINGS:
+        raise ValueError(f"drag_coupling must be one of {DRAG_COUPLINGS}, got {drag_coupling!r}")
+    u = choose_units(scene, dt, settings)
+    L, T, V = u.length, u.time, u.velocity
+    out = {c: np.empty(n_steps + 1) for c in ("t", "x", "y", "vx", "vy")}
+    with BulletWorld(scene, 1, dt, settings, u, drag_coupling) as wd:
+        g, k, h = wd.g, wd.k, 0.5 * wd.dt
+        # the plate is parked far below and falls freely; the sphere never reaches it
+        pb.resetBasePositionAndOrientation(wd.plate, [0, 0, y / L - 1e4 * (1 + wd.radius)],
+                                           [0, 0, 0, 1], physicsClientId=wd.cid)
+        vxh, vyh = flight_velocity(-h, vx / V, vy / V, g, k)
+        wd.set_sphere(0, x / L, y / L, vxh, vyh)
+        b, c = wd.spheres[0], wd.cid
+        mk = wd.mass * k
+        for nstep in range(n_steps + 1):
+            xs, ys, vxs, vys = wd.sphere_state(0)
+            vxs, vys = flight_velocity(h, vxs, vys, g, k)
+            out["t"][nstep] = nstep * dt
+            out["x"][nstep], out["y"][nstep] = xs * L, ys * L
+            out["vx"][nstep], out["vy"][nstep] = vxs * V, vys * V
+            if drag_coupling == "force" and k > 0:
+                vel = pb.getBaseVelocity(b, physicsClientId=c)[0]
+                pb.applyExternalForce(b, -1, (-mk * vel[0], 0.0, -mk * vel[2]), (0.0, 0.0, 0.0),
+                                      pb.LINK_FRAME, physicsClientId=c)
+            pb.stepSimulation(physicsClientId=c)
+    return out
+
+
+def _time_to_level(y: float, vy: float, level: float, g: float, k: float) -> float:
+    """A lower bound on the time until an exact flight from (y, vy) descends to ``level``.
+
+    Used only to schedule contact checks, so it must err early: from the exact apex (or from
+    now when falling), the drag-free fall time is shorter than the true one (drag only slows a
+    fall). Returns 0 if y <= level."""
+    if y <= level:
+        return 0.0
+    s, v0 = 0.0, -vy
+    if vy > 0.0:
+        s = _apex(vy, g, k)
+        y = flight_state(s, 0.0, y, 0.0, vy, g, k)[1]
+        v0 = 0.0
+    f = y - level
+    if f <= 0.0:
+        return s
+    return s + 2.0 * f / (v0 + math.sqrt(v0 * v0 + 2.0 * g * f))
+
+
+def _run_world(world: BulletWorld, scene: Scene, starts: pd.DataFrame, n_bounces: int,
+               t_end: float | None, skip: int, dt_si: float, max_steps: int | None):
+    """The stepping loop. Returns (data dict in SI, ended_by list, counters).
+
+    Contact points are read only on steps where some sphere may touch the plate: a sphere in
+    flight is "watched" from a few steps before its exact flight (from the Bullet state read at
+    its last event) descends to the top of the plate stroke plus a margin.
+    """
+    u = world.units
+    p = scene.plate
+    n = world.n
+    L, T, V = u.length, u.time, u.velocity
+    dt = world.dt                      # [T]
+    g, k = world.g, world.k
+    ax, ay = p.ax / L, p.ay / L
+    w = p.omega * T
+    ph = p.phase
+    st = world.settings
+    lag = st.plate_velocity_lag
+    force_drag = world.drag_coupling == "force" and k > 0
+    watch_level = ay + st.watch_margin
+    watch_lead = st.watch_lead_steps
+
+    # --- start states: exact flight to the common grid start n0 (positions at t_n0,
+    #     velocities at t_n0 - dt/2)
+    t_si = starts["t"].to_numpy(dtype=float)
+    n0 = int(math.floor(t_si.min() / dt_si))
+    t0 = n0 * dt                       # [T]
+    watch_from = [n0] * n
+    for i, row in enumerate(starts.itertuples(index=False)):
+        ti = row.t / T
+        x, y, vx, vy = row.x / L, row.y / L, row.vx / V, row.vy / V
+        s_back = t0 - ti               # <= 0
+        xb, yb, vxb, vyb = flight_state(s_back, x, y, vx, vy, g, k)
+        # check the backward flight stays above the plate
+        for j in range(1, 33):
+            s = s_back * j / 32
+            yy = flight_state(s, x, y, vx, vy, g, k)[1]
+            if yy < ay * math.sin(w * (ti + s) + ph) - 1e-9 * max(ay, 1.0):
+                raise ValueError(f"initial_state row {i}: the batch starts at t = {t0 * T!r} s and "
+                                 f"the particle's flight back to it crosses the plate; give all "
+                                 f"particles starts at the same time or above the plate stroke")
+        vxh, vyh = flight_velocity(-0.5 * dt, vxb, vyb, g, k)
+        world.set_sphere(i, xb, yb, vxh, vyh)
+        s_w = _time_to_level(yb, vyb, watch_level, g, k)
+        watch_from[i] = n0 + max(0, int(s_w / dt) - watch_lead)
+
+    end_step = None if t_end is None else int(math.ceil(t_end / dt_si))
+    cap = max_steps if max_steps is not None else int(math.ceil(100.0 / dt_si))
+    last_step = n0 + cap if end_step is None else min(end_step, n0 + cap)
+
+    # per-sphere bookkeeping
+    FLIGHT, PENDING, CONTACT = 0, 1, 2
+    mode = [FLIGHT] * n
+    rows: list[list[list[float]]] = [[] for _ in range(n)]   # recorded rows (internal units)
+    nev = [0] * n
+    done = [False] * n
+    n_done = 0
+    last_impact_row: list[list[float] | None] = [None] * n
+    x_offset = [0.0] * n               # accumulated recentering shifts [L]
+    recenter = st.recenter_distance
+    counters = {"unbracketed": 0, "steps": 0, "contact_queries": 0}
+    index = world.index
+    spheres = world.spheres
+    half = 0.5 * dt
+    cl, sl = math.cos(w * lag * dt), math.sin(w * lag * dt)
+    axw, ayw = ax * w, ay * w
+    dz = world.g_bullet * dt - g * dt   # plate: solver sees v - g_b dt; target v_s(t - lag dt) - g dt
+    hz = world.plate_half_thickness
+    sin, cos = math.sin, math.cos
+    cid = world.cid
+    plate = world.plate
+    apply_force = pb.applyExternalForce
+    get_vel = pb.getBaseVelocity
+    reset_pose = pb.resetBasePositionAndOrientation
+    reset_vel = pb.resetBaseVelocity
+    step_sim = pb.stepSimulation
+    get_contacts = pb.getContactPoints
+    quat = (0.0, 0.0, 0.0, 1.0)
+    zero3 = (0.0, 0.0, 0.0)
+    mk = world.mass * k
+    cpt = st.contact_processing_threshold
+    heap = sorted((watch_from[i], i) for i in range(n))
+    heapq.heapify(heap)
+    watched: set[int] = set()
+
+    def record(i: int, row: list[float]) -> None:
+        nonlocal n_done
+        if nev[i] >= skip and not done[i]:
+            rows[i].append(row)
+            if len(rows[i]) >= n_bounces + 1:
+                # the (n_bounces+1)-th row only closed the previous one's flight
+                rows[i].pop()
+                done[i] = True
+                n_done += 1
+        nev[i] += 1
+
+    def unwatch(i: int, step_now: int) -> None:
+        """Sphere i just started a flight: schedule its next contact checks."""
+        x, yb, vx, vz = world.sphere_state(i)
+        vx1, vz1 = flight_velocity(half, vx, vz, g, k)     # velocity at the next grid time
+        s_w = _time_to_level(yb, vz1, watch_level, g, k)
+        nxt = step_now + 1 + int(s_w / dt) - watch_lead
+        if nxt > step_now + 1:
+            watched.discard(i)
+            heapq.heappush(heap, (nxt, i))
+
+    in_contact_prev: set[int] = set()
+    step_n = n0
+    reason = 1
+    while True:
+        if n_done == n:
+            reason = 0
+            break
+        if step_n >= last_step:
+            reason = 1
+            break
+        t = step_n * dt
+        th = w * t + ph
+        sn, cs = sin(th), cos(th)
+        cs_l = cs * cl + sn * sl       # cos(th - w lag dt)
+        reset_pose(plate, (ax * sn, 0.0, ay * sn - hz), quat, cid)
+        reset_vel(plate, (axw * cs_l, 0.0, ayw * cs_l + dz), zero3, cid)
+        if force_drag:
+            for b in spheres:
+                vel = get_vel(b, cid)[0]
+                apply_force(b, -1, (-mk * vel[0], 0.0, -mk * vel[2]), zero3, pb.LINK_FRAME, cid)
+        step_sim(cid)
+        while heap and heap[0][0] <= step_n:
+            watched.add(heapq.heappop(heap)[1])
+        if not watched:
+            step_n += 1
+            continue
+        counters["contact_queries"] += 1
+        now: dict[int, tuple] = {}
+        for cp in get_contacts(plate, -1, -2, -2, cid):
+            # solved this step: touching (unsolved points keep a stale impulse) with impulse > 0
+            if cp[9] > 0.0 and cp[8] <= cpt:
+                now[index[cp[2]]] = cp
+        if now or in_contact_prev:
+            for i, cp in now.items():
+                m = mode[i]
+                if m == FLIGHT:
+                    xc = _impact(world, i, cp, t, dt, g, k, ax, ay, w, ph, x_offset[i], record,
+                                 last_impact_row, counters)
+                    if abs(xc) > recenter:
+                        shift = round(xc / 8192.0) * 8192.0
+                        world.shift_sphere(i, shift)
+                        x_offset[i] += shift
+                    mode[i] = PENDING
+                elif m == PENDING:
+                    row = last_impact_row[i]
+                    if row is not None:
+                        row[11] = 1.0
+                    mode[i] = CONTACT
+            for i in in_contact_prev:
+                if i not in now:
+                    if mode[i] == CONTACT:
+                        x, yb, vx, vz = world.sphere_state(i)
+                        vx0, vz0 = flight_velocity(-half, vx, vz, g, k)
+                        x0 = x - dt * vx
+                        s0, c0 = sn, cs
+                        record(i, [1.0, t, th, x0 + x_offset[i], ay * s0, vx0, ayw * c0, vx0,
+                                   ayw * c0, axw * c0, ayw * c0, 0.0, math.nan])
+                    mode[i] = FLIGHT
+                    unwatch(i, step_n)
+            in_contact_prev = set(now)
+        step_n += 1
+    counters["steps"] = step_n - n0
+    ends = [END_NAMES[0] if done[i] else END_NAMES[reason] for i in range(n)]
+    return _to_si(rows, world, scene, T, L, V), ends, counters
+
+
+def _impact(world, i, cp, t, dt, g, k, ax, ay, w, ph, x_off, record, last_impact_row, counters):
+    """Turn a new contact of sphere i at the step starting at t into an impact row; returns
+    the sphere's current x in Bullet (for recentering)."""
+    x_now, zb, vx1b, vz1b = world.sphere_state(i)
+    m = world.mass
+    # impulse on the sphere: normal force along -normalOnB (normalOnB points from B to A)
+    nrm = cp[7]
+    jn = cp[9] * dt / m
+    jx = -jn * nrm[0]
+    jz = -jn * nrm[2]
+    d1, d2 = cp[11], cp[13]
+    jx -= (cp[10] * d1[0] + cp[12] * d2[0]) * dt / m
+    jz -= (cp[10] * d1[2] + cp[12] * d2[2]) * dt / m
+    vxm, vzm = vx1b - jx, vz1b - jz        # pre-solve velocity = incoming flight at t + dt/2
+    pos_b = cp[6]                           # contact point on the sphere at t
+    x_n, y_n = pos_b[0], pos_b[2]
+    tc, ok = _gap_root(t, dt, x_n, y_n, vxm, vzm, g, k, ax, ay, w, ph)
+    if not ok:
+        counters["unbracketed"] += 1
+    s_in = tc - (t + 0.5 * dt)
+    vx_n, vy_n = flight_velocity(-0.5 * dt, vxm, vzm, g, k)
+    xc, yc, vxi, vyi = flight_state(tc - t, x_n, y_n, vx_n, vy_n, g, k)
+    vxo, vyo = flight_velocity(s_in, vx1b, vz1b, g, k)
+    thc = w * tc + ph
+    sc, cc = math.sin(thc), math.cos(thc)
+    row = [0.0, tc, thc, xc + x_off, ay * sc if ok else yc, vxi, vyi, vxo, vyo, ax * w * cc, ay * w * cc, 0.0,
+           math.nan]
+    record(i, row)
+    last_impact_row[i] = row
+    return x_now
+
+
+def _to_si(rows, world, scene, T, L, V):
+    """Rows (internal units) -> build_table data dict (SI), with the height column."""
+    p = scene.plate
+    g, k = world.g, world.k
+    ay = p.ay / L
+    w = p.omega * T
+    ph = p.phase
+    cols = {c: [] for c in ("particle", "kind_code", "t", "phase", "x", "y", "vx_in", "vy_in",
+                            "vx_out", "vy_out", "vsx", "vsy", "contact", "height")}
+    for i, rr in enumerate(rows):
+        for j, row in enumerate(rr):
+            nxt = rr[j + 1] if j + 1 < len(rr) else None
+            y0 = row[4]
+            hmax = y0
+            if nxt is not None:
+                hmax = max(hmax, nxt[4])
+                if row[11] > 0.5:
+                    # contact interval: the particle rides on the plate: max of y_s over it
+                    th_a, th_b = row[2], nxt[2]
+                    if ((0.5 * math.pi - th_a) % (2 * math.pi)) <= th_b - th_a:
+                        hmax = max(hmax, ay)
+                elif row[8] > 0.0:
+                    ua = _apex(row[8], g, k)
+                    if ua < nxt[1] - row[1]:
+                        hmax = max(hmax, flight_state(ua, 0.0, y0, 0.0, row[8], g, k)[1])
+            cols["particle"].append(i)
+            cols["kind_code"].append(int(row[0]))
+            cols["t"].append(row[1] * T)
+            cols["phase"].append(row[2] % (2 * math.pi))
+            cols["x"].append(row[3] * L)
+            cols["y"].append(row[4] * L)
+            cols["vx_in"].append(row[5] * V)
+            cols["vy_in"].append(row[6] * V)
+            cols["vx_out"].append(row[7] * V)
+            cols["vy_out"].append(row[8] * V)
+            cols["vsx"].append(row[9] * V)
+            cols["vsy"].append(row[10] * V)
+            cols["contact"].append(row[11] > 0.5)
+            cols["height"].append(hmax * L)
+    data = {kname: np.asarray(v) for kname, v in cols.items()}
+    data["particle"] = data["particle"].astype(np.int64)
+    data["kind_code"] = data["kind_code"].astype(np.int64)
+    data["contact"] = data["contact"].astype(bool)
+    for kname in data:
+        if kname not in ("particle", "kind_code", "contact"):
+            data[kname] = data[kname].astype(np.float64)
+    return data
