@@ -413,6 +413,7 @@ def run(scene: Scene, starts: pd.DataFrame, n_bounces: int, t_end: float | None,
         "unbracketed_impacts": counters["unbracketed"],
         "steps": counters["steps"],
         "contact_queries": counters["contact_queries"],
+        "loop_time_s": counters["loop_s"],
         "wall_time_s": _time.perf_counter() - t_wall,
     }
     return build_table(data, attrs)
@@ -536,7 +537,7 @@ def _run_world(world: BulletWorld, scene: Scene, starts: pd.DataFrame, n_bounces
     last_impact_row: list[list[float] | None] = [None] * n
     x_offset = [0.0] * n               # accumulated recentering shifts [L]
     recenter = st.recenter_distance
-    counters = {"unbracketed": 0, "steps": 0, "contact_queries": 0}
+    counters = {"unbracketed": 0, "steps": 0, "contact_queries": 0, "loop_s": 0.0}
     index = world.index
     spheres = world.spheres
     half = 0.5 * dt
@@ -557,7 +558,7 @@ def _run_world(world: BulletWorld, scene: Scene, starts: pd.DataFrame, n_bounces
     zero3 = (0.0, 0.0, 0.0)
     mk = world.mass * k
     cpt = st.contact_processing_threshold
-    heap = sorted((watch_from[i], i) for i in range(n))
+    heap = sorted((watch_from[i], 0, 0, i) for i in range(n))
     heapq.heapify(heap)
     watched: set[int] = set()
 
@@ -572,26 +573,37 @@ def _run_world(world: BulletWorld, scene: Scene, starts: pd.DataFrame, n_bounces
                 n_done += 1
         nev[i] += 1
 
-    def unwatch(i: int, step_now: int) -> None:
-        """Sphere i just started a flight: schedule its next contact checks."""
+    gen = [0] * n                      # schedule generation per sphere (stale heap entries skipped)
+
+    def schedule(i: int, step_now: int) -> None:
+        """Sphere i is in flight after step ``step_now``: decide when it must be watched.
+
+        Above the watch level: unwatch until a lower bound of its descent time minus the lead.
+        Below it but rising past it: stay watched, re-decide once it should be above.
+        Otherwise stay watched until its next event."""
         x, yb, vx, vz = world.sphere_state(i)
-        vx1, vz1 = flight_velocity(half, vx, vz, g, k)     # velocity at the next grid time
-        s_w = _time_to_level(yb, vz1, watch_level, g, k)
-        nxt = step_now + 1 + int(s_w / dt) - watch_lead
-        if nxt > step_now + 1:
-            watched.discard(i)
-            heapq.heappush(heap, (nxt, i))
+        vz1 = flight_velocity(half, vx, vz, g, k)[1]      # velocity at the next grid time
+        gen[i] += 1
+        if yb > watch_level:
+            s_w = _time_to_level(yb, vz1, watch_level, g, k)
+            nxt = step_now + 1 + int(s_w / dt) - watch_lead
+            if nxt > step_now + 1:
+                watched.discard(i)
+                heapq.heappush(heap, (nxt, gen[i], 0, i))
+            return
+        if vz1 > 0.0:
+            ua = _apex(vz1, g, k)
+            if flight_state(ua, 0.0, yb, 0.0, vz1, g, k)[1] > watch_level:
+                d = watch_level - yb
+                disc = vz1 * vz1 - 2.0 * g * d
+                s_up = 2.0 * d / (vz1 + math.sqrt(disc)) if disc > 0.0 else ua
+                heapq.heappush(heap, (step_now + 2 + int(s_up / dt), gen[i], 1, i))
 
     in_contact_prev: set[int] = set()
-    step_n = n0
-    reason = 1
-    while True:
-        if n_done == n:
-            reason = 0
-            break
-        if step_n >= last_step:
-            reason = 1
-            break
+    reason = 1 if n_done < n else 0
+    step_n = n0 - 1
+    t_loop = _time.perf_counter()
+    for step_n in range(n0, last_step if reason else n0):
         t = step_n * dt
         th = w * t + ph
         sn, cs = sin(th), cos(th)
@@ -604,9 +616,14 @@ def _run_world(world: BulletWorld, scene: Scene, starts: pd.DataFrame, n_bounces
                 apply_force(b, -1, (-mk * vel[0], 0.0, -mk * vel[2]), zero3, pb.LINK_FRAME, cid)
         step_sim(cid)
         while heap and heap[0][0] <= step_n:
-            watched.add(heapq.heappop(heap)[1])
+            _, gi, kind, i = heapq.heappop(heap)
+            if gi != gen[i]:
+                continue
+            if kind == 0:
+                watched.add(i)
+            elif mode[i] == FLIGHT:
+                schedule(i, step_n)
         if not watched:
-            step_n += 1
             continue
         counters["contact_queries"] += 1
         now: dict[int, tuple] = {}
@@ -625,6 +642,7 @@ def _run_world(world: BulletWorld, scene: Scene, starts: pd.DataFrame, n_bounces
                         world.shift_sphere(i, shift)
                         x_offset[i] += shift
                     mode[i] = PENDING
+                    gen[i] += 1
                 elif m == PENDING:
                     row = last_impact_row[i]
                     if row is not None:
@@ -636,14 +654,16 @@ def _run_world(world: BulletWorld, scene: Scene, starts: pd.DataFrame, n_bounces
                         x, yb, vx, vz = world.sphere_state(i)
                         vx0, vz0 = flight_velocity(-half, vx, vz, g, k)
                         x0 = x - dt * vx
-                        s0, c0 = sn, cs
-                        record(i, [1.0, t, th, x0 + x_offset[i], ay * s0, vx0, ayw * c0, vx0,
-                                   ayw * c0, axw * c0, ayw * c0, 0.0, math.nan])
+                        record(i, [1.0, t, th, x0 + x_offset[i], ay * sn, vx0, ayw * cs, vx0,
+                                   ayw * cs, axw * cs, ayw * cs, 0.0, math.nan])
                     mode[i] = FLIGHT
-                    unwatch(i, step_n)
+                    schedule(i, step_n)
             in_contact_prev = set(now)
-        step_n += 1
-    counters["steps"] = step_n - n0
+            if n_done == n:
+                reason = 0
+                break
+    counters["loop_s"] = _time.perf_counter() - t_loop
+    counters["steps"] = step_n + 1 - n0
     ends = [END_NAMES[0] if done[i] else END_NAMES[reason] for i in range(n)]
     return _to_si(rows, world, scene, T, L, V), ends, counters
 

@@ -1,0 +1,147 @@
+"""Single-impact fidelity harness: a backend's rebound against the exact impact law.
+
+A case is a plate phase θ at impact, a relative normal approach speed w = v_sy - v_y1 > 0 and a
+tangential slip class. The particle is started a few time steps before the impact on the exact
+flight run backwards from the chosen incident velocity (so integration drift of a long flight
+does not mix into the impact error), passed to :func:`bullet_salt.simulate` as
+``initial_state``, and the first event is compared with Eqs. (6), (11), (12) evaluated at the
+true impact instant. Errors of velocities are reported in units of the plate speed amplitude Aω.
+
+Slip classes (u = v_x1 - v_sx, Δ = μ (1 + e) w is the largest slip friction can remove):
+"forward" u = +3Δ (slides forward throughout), "backward" u = -3Δ, "cap" u = +Δ/2 (the slip is
+stopped: v_x2 = v_sx, the no-reversal cap of Eq. 12).
+"""
+from __future__ import annotations
+
+import math
+from typing import Any, Iterable
+
+import numpy as np
+import pandas as pd
+
+from .params import Scene
+from .physics import impact_law
+from .simulate import simulate
+
+SLIPS = {"forward": 3.0, "backward": -3.0, "cap": 0.5}
+#: default relative normal approach speeds, in units of Aω
+NORMAL_SPEEDS = (0.3, 1.0, 3.0)
+
+
+def _flight(s: float, x: float, y: float, vx: float, vy: float, g: float, k: float):
+    # exact flight for either sign of s (the backend's helper, kept import-light here)
+    from .backends.bullet import flight_state
+    return flight_state(s, x, y, vx, vy, g, k)
+
+
+def impact_case(scene: Scene, phase: float, normal_speed: float, slip: str,
+                cycles: int = 10) -> dict[str, float]:
+    """Incident state of one case: impact time t_c [s] (plate phase ``phase`` after ``cycles``
+    periods), position and incident velocity, plate velocity and the exact rebound."""
+    p, q = scene.plate, scene.particle
+    aw = p.speed_amplitude
+    th = phase % (2 * math.pi)
+    tc = (th - p.phase) / p.omega
+    tc += cycles * p.period if tc >= 0 else (cycles + 1) * p.period
+    vsx, vsy = p.ax * p.omega * math.cos(th), p.ay * p.omega * math.cos(th)
+    vy1 = vsy - normal_speed * aw
+    dv = q.friction * (1.0 + q.restitution) * (vsy - vy1)
+    vx1 = vsx + SLIPS[slip] * dv
+    vx2, vy2 = impact_law(vx1, vy1, vsx, vsy, q.restitution, q.friction)
+    return {"t_c": tc, "x": 0.0, "y": p.ay * math.sin(th), "vx1": vx1, "vy1": vy1,
+            "vsx": vsx, "vsy": vsy, "vx2": float(vx2), "vy2": float(vy2)}
+
+
+def start_before(scene: Scene, case: dict[str, float], lead: float) -> dict[str, list[float]]:
+    """``initial_state`` a time ``lead`` [s] before the impact, on the exact incoming flight."""
+    x, y, vx, vy = _flight(-lead, case["x"], case["y"], case["vx1"], case["vy1"], scene.gravity,
+                           scene.kdrag)
+    return {"t": [case["t_c"] - lead], "x": [x], "y": [y], "vx": [vx], "vy": [vy]}
+
+
+def single_impact(scene: Scene, phase: float, normal_speed: float, slip: str,
+                  backend: str = "bullet", dt: float = 1e-5, lead_steps: float = 3.37,
+                  **options: Any) -> dict[str, Any]:
+    """Run one case and return its errors (velocities / Aω, impact time in s and in steps)."""
+    case = impact_case(scene, phase, normal_speed, slip)
+    start = start_before(scene, case, lead_steps * dt)
+    if backend == "bullet":
+        options = {"dt": dt, **options}
+    df = simulate(scene, backend=backend, n_bounces=1, initial_state=start, **options)
+    aw = scene.plate.speed_amplitude
+    if len(df) == 0 or df["kind"].iloc[0] != "impact":
+        raise RuntimeError(f"no impact recorded for phase={phase}, w={normal_speed}, slip={slip}")
+    r = df.iloc[0]
+    return {"phase": phase % (2 * math.pi), "normal_speed": normal_speed, "slip": slip,
+            "dvx": (r.vx_out - case["vx2"]) / aw, "dvy": (r.vy_out - case["vy2"]) / aw,
+            "dvx_in": (r.vx_in - case["vx1"]) / aw, "dvy_in": (r.vy_in - case["vy1"]) / aw,
+            "dt_impact": r.t - case["t_c"], "dt_impact_steps": (r.t - case["t_c"]) / dt,
+            "contact": bool(r.contact)}
+
+
+def impact_errors(scene: Scene, backend: str = "bullet", dt: float = 1e-5, n_phases: int = 12,
+                  normal_speeds: Iterable[float] = NORMAL_SPEEDS,
+                  slips: Iterable[str] = tuple(SLIPS), **options: Any) -> pd.DataFrame:
+    """The grid of cases (phases 2πj/n_phases + π/(2 n_phases), so no case sits on a turning
+    point) as one row per case."""
+    rows = []
+    for j in range(n_phases):
+        phase = 2 * math.pi * (j + 0.25) / n_phases
+        for w in normal_speeds:
+            for s in slips:
+                rows.append(single_impact(scene, phase, w, s, backend=backend, dt=dt, **options))
+    return pd.DataFrame(rows)
+
+
+def summarize(errors: pd.DataFrame) -> dict[str, float]:
+    """Median and max of |Δvx|/Aω, |Δvy|/Aω and |impact time error| [s]."""
+    out = {}
+    for col in ("dvx", "dvy", "dt_impact"):
+        a = errors[col].abs().to_numpy()
+        out[f"median_{col}"] = float(np.median(a))
+        out[f"max_{col}"] = float(a.max())
+    out["n_cases"] = int(len(errors))
+    return out
+
+
+def drop_drift(scene: Scene, height: float = 1e-3, dt: float = 1e-5, **options: Any) -> dict[str, float]:
+    """Free-flight drift: drop from rest ``height`` [m] onto a still plate; errors of the fall
+    time [s] and of the impact speed (relative) against the exact flight."""
+    still = scene.replace(**{"plate.ax": 0.0, "plate.ay": 0.0})
+    g, k = scene.gravity, scene.kdrag
+    # exact fall time: y(s) = height + flight = 0, Newton on the monotone fall
+    s = math.sqrt(2 * height / g)
+    for _ in range(100):
+        _, y, _, v = _flight(s, 0.0, height, 0.0, 0.0, g, k)
+        ds = -y / v
+        s += ds
+        if abs(ds) < 1e-15 * s:
+            break
+    v_exact = _flight(s, 0.0, height, 0.0, 0.0, g, k)[3]
+    df = simulate(still, backend="bullet", n_bounces=1, dt=dt,
+                  initial_state={"t": [0.0], "x": [0.0], "y": [height], "vx": [0.0], "vy": [0.0]},
+                  **options)
+    r = df.iloc[0]
+    return {"fall_time_s": s, "fall_time_error_s": float(r.t - s),
+            "impact_speed_m_s": -v_exact, "impact_speed_rel_error": float((r.vy_in - v_exact) / -v_exact)}
+
+
+def first_impacts(scene: Scene, n: int = 3, dt: float = 1e-5, drop: float = 0.5e-3,
+                  t0: float = 1.23e-3, **options: Any) -> pd.DataFrame:
+    """Bullet against the exact reference over the first ``n`` impacts of one trajectory
+    (dropped from rest ``drop`` above the top of the stroke at t0): time errors [s and steps]
+    and rebound errors / Aω."""
+    st = {"t": [t0], "x": [0.0], "y": [scene.plate.ay + drop], "vx": [0.0], "vy": [0.0]}
+    b = simulate(scene, backend="bullet", n_bounces=n, initial_state=st, dt=dt, **options)
+    r = simulate(scene, backend="reference", n_bounces=n, initial_state=st)
+    aw = scene.plate.speed_amplitude
+    m = min(len(b), len(r))
+    return pd.DataFrame({
+        "impact": np.arange(m),
+        "t_ref": r["t"].to_numpy()[:m],
+        "dt_impact": (b["t"].to_numpy() - r["t"].to_numpy())[:m] if m else [],
+        "dt_impact_steps": ((b["t"].to_numpy()[:m] - r["t"].to_numpy()[:m]) / dt),
+        "dvx_out": (b["vx_out"].to_numpy()[:m] - r["vx_out"].to_numpy()[:m]) / aw,
+        "dvy_out": (b["vy_out"].to_numpy()[:m] - r["vy_out"].to_numpy()[:m]) / aw,
+        "kind_match": b["kind"].to_numpy()[:m] == r["kind"].to_numpy()[:m],
+    })
