@@ -245,3 +245,15 @@ def test_still_plate_elastic_gains_no_energy(scenes):
     v0 = math.sqrt(2 * g * h0)
     assert np.abs(heights - h0).max() <= 40 * v0 * g * dt / g * 1.01  # bounded random walk
     assert abs(np.mean(dv)) < 0.5 * g * dt
+
+
+def test_contact_watch_misses_nothing(scenes):
+    """Reading contacts only when a sphere can touch gives the same table, bit for bit, as
+    reading them on every step (watch margin 1e12 L)."""
+    sc = scenes["C"]
+    a = simulate(sc, backend="bullet", n_bounces=60, n_particles=2, seed=1, skip=5)
+    b = simulate(sc, backend="bullet", n_bounces=60, n_particles=2, seed=1, skip=5,
+                 settings=BulletSettings(watch_margin=1e12))
+    assert a.attrs["contact_queries"] < 0.5 * b.attrs["contact_queries"]
+    assert b.attrs["contact_queries"] == b.attrs["steps"]
+    pd.testing.assert_frame_equal(a, b, check_exact=True, check_like=False)
