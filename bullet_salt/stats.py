@@ -13,7 +13,9 @@ Quantities (SI units), each taken from the row that starts (or, for impacts, end
 - ``distance``: x at the next event minus x here (Fig. 3) [m]
 - ``flight_time`` [s]; ``mean_vx`` = distance / flight_time (Fig. 8) [m/s]
 - ``rebound_vx``: v_px2 = vx_out of the event that starts the flight (Fig. 6) [m/s]
-- ``incident_vy``: |v_py1| = -vy_in of impact rows (Fig. 4) [m/s]
+- ``incident_vy``: v_py1 as a downward speed, -vy_in of impact rows (Fig. 4) [m/s]; kept
+  signed: under ``"all"`` chatter impacts in which the rising plate catches a still-rising
+  particle give negative values (for paper particle C most impacts are of this kind)
 - ``phase``: paper phase φ of impact rows (Fig. 5; :func:`bullet_salt.theory.paper_phase`) [rad]
 Resolved impacts are impacts that end a resolved bounce (the previous row of the same
 particle is a resolved flight); an impact whose preceding interval is unknown (first row)
@@ -251,20 +253,27 @@ def gap_clusters(values: Any, min_gap: float = 0.5) -> np.ndarray:
 
 def attractors(tables: pd.DataFrame | Sequence[pd.DataFrame], resolution: Resolution = Resolution(),
                n_events: int | None = 200, feature: str = "flight_time", min_gap: float = 0.5,
-               block: bool = False) -> dict[str, Any]:
+               block: bool = False, statistic: str = "mean") -> dict[str, Any]:
     """Detect distinct long-time states among independent samples and report each separately.
 
-    Each sample is characterised by the median ``feature`` (``flight_time`` or ``rise``, over
-    all flights); samples are clustered on a log10 scale by :func:`gap_clusters` (default gap
-    0.5 decade = factor 3.2, far above the ~0.05-decade scatter of a 200-bounce median within
-    one chaotic state). Returns {"feature", "min_gap", "n_samples", "clusters": [{"label",
-    "share", "n", "feature_min", "feature_max", "spread": sampling spread within the cluster}]}.
+    Each sample is characterised by the mean (``statistic``) of ``feature`` (``flight_time`` or
+    ``rise``) over all its flights; samples are clustered on a log10 scale by
+    :func:`gap_clusters` with a default gap of 0.5 decade (factor 3.2). Measured with the
+    reference backend (30 seeds x 200 events each of paper particles A, B, C) the log10 mean
+    flight time scatters by <= 0.053 decade (std) with no gap above 0.044 decade within one
+    state. The median over all flights is a poor feature: when chatter makes up about half of
+    the flights it jumps between the chatter and bounce populations (gaps up to 0.50 decade for C).
+    Returns {"feature", "statistic", "min_gap", "n_samples", "clusters": [{"label", "share", "n",
+    "feature_min", "feature_max", "spread": sampling spread within the cluster}]}.
     Label -1 collects samples without any flight (locked onto the plate).
     """
     if feature not in ("flight_time", "rise"):
         raise ValueError(f"feature must be 'flight_time' or 'rise' (positive), got {feature!r}")
+    if statistic not in ("mean", "median"):
+        raise ValueError(f"statistic must be 'mean' or 'median', got {statistic!r}")
+    reduce = np.mean if statistic == "mean" else np.median
     samples = split_samples(tables, n_events, block)
-    feats = np.array([np.median(quantity_values(s, resolution, False)[feature])
+    feats = np.array([reduce(quantity_values(s, resolution, False)[feature])
                       if flight_mask(s).any() else math.nan for s in samples])
     labels = gap_clusters(feats, min_gap)
     clusters = []
@@ -277,4 +286,5 @@ def attractors(tables: pd.DataFrame | Sequence[pd.DataFrame], resolution: Resolu
             "feature_max": float(np.nanmax(f)) if np.isfinite(f).any() else math.nan,
             "spread": spread(sample_table(sel, resolution)),
         })
-    return {"feature": feature, "min_gap": min_gap, "n_samples": len(samples), "clusters": clusters}
+    return {"feature": feature, "statistic": statistic, "min_gap": min_gap, "n_samples": len(samples),
+            "clusters": clusters}

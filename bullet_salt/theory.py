@@ -194,12 +194,16 @@ def table2_row(scene: Scene, speed: float, air_density: float = AIR_DENSITY) -> 
 
 def table2_from_events(scene: Scene, df: pd.DataFrame, resolution: Any = None,
                        air_density: float = AIR_DENSITY) -> dict[str, dict[str, float]]:
-    """Table 2 at the median incident speed |v_py1| of an event table, resolved and all impacts."""
+    """Table 2 at the median incident speed |v_py1| of an event table, resolved and all impacts.
+
+    ``table2_row`` at the median of |vy_in| over resolved impacts (``"resolved"``) and over every
+    impact (``"all"``).
+    """
     from . import stats
     res = stats.Resolution() if resolution is None else resolution
     out = {}
     for key, resolved in (("resolved", True), ("all", False)):
-        v = stats.quantity_values(df, res, resolved)["incident_vy"]
+        v = np.abs(stats.quantity_values(df, res, resolved)["incident_vy"])
         out[key] = table2_row(scene, float(np.median(v)) if len(v) else math.nan, air_density)
     return out
 

@@ -169,3 +169,17 @@ def test_attractor_detection_two_clusters_and_locked():
 def test_gap_clusters():
     lab = stats.gap_clusters([1.0, 1.2, 10.0, 0.9, 11.0, 0.0, np.nan, 200.0], min_gap=0.5)
     assert lab.tolist() == [0, 0, 1, 0, 1, -1, -1, 2]
+
+
+def test_table2_from_events_uses_median_incident_speed():
+    from bullet_salt.params import Particle, Plate, Scene
+    sc = Scene(Plate(35e-6, 35e-6, 280.0), Particle(150e-6, 1000.0, 0.2, 0.1))
+    t2 = theory.table2_from_events(sc, hand_table())
+    assert t2["resolved"]["speed"] == pytest.approx(0.125)          # rows 1 and 4: 0.10, 0.15 m/s
+    assert t2["all"]["speed"] == pytest.approx(0.125)               # 0.20, 0.10, 0.01, 0.15
+    assert t2["resolved"] == theory.table2_row(sc, 0.125)
+
+
+def test_rising_particle_caught_by_plate_has_negative_incident_speed():
+    df = table([ev(0, 0.0, 0.0, height=1e-3), ev(0, 0.01, 1e-3, vy_in=0.02, vsy=0.05), ev(0, 0.02, 2e-3)])
+    assert stats.quantity_values(df)["incident_vy"].tolist() == [-0.02]
