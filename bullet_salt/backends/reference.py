@@ -137,7 +137,10 @@ def _first_root(kind, P, th0, y0, v0, sigma, c0, c1, c2, s_start, s_max):
     for _ in range(MAX_ITER):
         q, qd, _q2, mlo, mup = _eval(kind, s, P, th0, y0, v0, sigma, c0, c1, c2)
         if q <= 0.0:
-            if qd < 0.0 or q < 0.0:
+            # at the start a zero left with positive slope is rounding, not a root
+            if s == s_start and qd > 0.0:
+                q = 0.0
+            elif qd < 0.0 or q < 0.0:
                 return s, 0
         # envelope jump: above the plate stroke the particle cannot touch it
         if kind == GAP and not jumped:
@@ -282,11 +285,13 @@ def _advance_phase(cyc, th, ds_phase):
 
 
 @njit(cache=True)
-def run_particle(P, phase0, t0, x0, y0, vx0, vy0, n_rows, t_end, skip, out, counters):
+def run_particle(P, phase0, t0, x0, y0, vx0, vy0, n_rows, t_end, skip, out, counters, fin):
     """Simulate one particle; write up to ``n_rows`` events into ``out`` (rows × 13).
 
     out columns: kind, t, phase, x, y, vx_in, vy_in, vx_out, vy_out, vsx, vsy, contact, height.
-    Returns (rows written, end reason). ``counters``: [events, forced_roots, root_evals].
+    Returns (rows written, end reason). ``counters[1]`` counts root searches that hit the
+    iteration cap. ``fin`` receives the state at the last event (or at t_end / at rest):
+    [t, x, y, vx, vy, in_contact].
     """
     g, k, ax, ay, w, e, mu, ulock = P[G], P[K], P[AX], P[AY], P[W], P[E], P[MU], P[ULOCK]
     full = w * t0 + phase0
@@ -305,6 +310,8 @@ def run_particle(P, phase0, t0, x0, y0, vx0, vy0, n_rows, t_end, skip, out, coun
     na, nb = -ay * w * w, k * ay * w
     while True:
         t_now = (cyc * TWO_PI + th - phase0) / w
+        fin[0] = t_now; fin[1] = x; fin[2] = y; fin[3] = vx; fin[4] = vy
+        fin[5] = 1.0 if in_contact else 0.0
         s_max = math.inf if t_end < 0.0 else t_end - t_now
         if s_max <= 0.0:
             return nrow, END_TIME
@@ -329,6 +336,10 @@ def run_particle(P, phase0, t0, x0, y0, vx0, vy0, n_rows, t_end, skip, out, coun
                 cmax = y
             if status == 1 or status == 2:
                 if t_end >= 0.0:
+                    sx = s_max
+                    fin[0] = t_end
+                    fin[1], fin[3] = _axis(sx, x, vx, 0.0, k)
+                    fin[2], fin[4] = _axis(sx, y, vy, -g, k)
                     return nrow, END_TIME
                 return nrow, END_REST
             x, vx1 = _axis(s_hit, x, vx, 0.0, k)
@@ -381,8 +392,10 @@ def run_particle(P, phase0, t0, x0, y0, vx0, vy0, n_rows, t_end, skip, out, coun
         # ---- contact mode: y = y_s, v_y = v_sy; tangential stick / slide ----
         dth_rel = _next_down(g, na, nb, th)
         s_rel = dth_rel / w if dth_rel != math.inf else math.inf
-        if s_rel == 0.0:
-            s_rel = 0.0
+        if s_rel == math.inf and t_end < 0.0:
+            # the plate always pushes: no event can ever follow, the particle stays on it
+            fin[5] = 1.0
+            return nrow, END_REST
         if stick:
             c_p = (mu * g, -mu * ay * w * w + ax * w * w, mu * k * ay * w - k * ax * w)
             c_m = (mu * g, -mu * ay * w * w - ax * w * w, mu * k * ay * w + k * ax * w)
@@ -394,6 +407,7 @@ def run_particle(P, phase0, t0, x0, y0, vx0, vy0, n_rows, t_end, skip, out, coun
             if s_seg > s_max:
                 s_seg = s_max
             if s_seg == math.inf:
+                fin[5] = 1.0
                 return nrow, END_REST
             th_a = th
             cyc, th = _advance_phase(cyc, th, w * s_seg)
@@ -405,6 +419,8 @@ def run_particle(P, phase0, t0, x0, y0, vx0, vy0, n_rows, t_end, skip, out, coun
                 cmax = max(cmax, ay)
             cmax = max(cmax, ay * math.sin(th))
             if s_seg == s_max and s_max < min(s_slip, s_rel):
+                fin[0] = t_end; fin[1] = x; fin[2] = ay * math.sin(th); fin[3] = vx
+                fin[4] = ay * w * math.cos(th); fin[5] = 1.0
                 return nrow, END_TIME
             if s_rel <= s_slip:
                 released = True
@@ -419,6 +435,9 @@ def run_particle(P, phase0, t0, x0, y0, vx0, vy0, n_rows, t_end, skip, out, coun
             if status == 3:
                 counters[1] += 1
             if status != 0:
+                if lim == math.inf:  # slides forever, never sticks nor leaves
+                    fin[5] = 1.0
+                    return nrow, END_REST
                 s_w = lim
             th_a = th
             xn, vxn, _a = _forced(s_w, th, x, vx, c0, c1, c2, k, w)
@@ -428,6 +447,8 @@ def run_particle(P, phase0, t0, x0, y0, vx0, vy0, n_rows, t_end, skip, out, coun
                 cmax = max(cmax, ay)
             cmax = max(cmax, ay * math.sin(th))
             if status != 0 and s_w == s_max and s_max < s_rel:
+                fin[0] = t_end; fin[1] = x; fin[2] = ay * math.sin(th); fin[3] = vx
+                fin[4] = ay * w * math.cos(th); fin[5] = 1.0
                 return nrow, END_TIME
             if status == 0 and s_w < s_rel:
                 released = False
@@ -489,12 +510,15 @@ def run(scene: Scene, starts, n_bounces: int, t_end: float | None, skip: int,
     cols: list[np.ndarray] = []
     pids: list[np.ndarray] = []
     ends: list[str] = []
+    finals: list[dict] = []
     counters = np.zeros(3, dtype=np.int64)
+    fin = np.zeros(6)
     t_start = _time.perf_counter()
     for i, row in enumerate(starts.itertuples(index=False)):
         out = np.full((n_bounces, 13), np.nan)
         n, reason = run_particle(P, scene.plate.phase, float(row.t), float(row.x), float(row.y),
-                                 float(row.vx), float(row.vy), n_bounces, te, skip, out, counters)
+                                 float(row.vx), float(row.vy), n_bounces, te, skip, out, counters, fin)
+        finals.append(dict(zip(("t", "x", "y", "vx", "vy"), map(float, fin[:5])), in_contact=bool(fin[5])))
         cols.append(out[:n])
         pids.append(np.full(n, i, dtype=np.int64))
         ends.append(END_NAMES[reason])
@@ -511,6 +535,7 @@ def run(scene: Scene, starts, n_bounces: int, t_end: float | None, skip: int,
         "solver": {"name": "reference", "method": "event-driven closed form",
                    "xtol_s": XTOL, "lock_velocity": float(P[ULOCK]), "max_iter": MAX_ITER},
         "ended_by": ends,
+        "final_state": finals,
         "forced_roots": int(counters[1]),
         "wall_time_s": wall,
     }

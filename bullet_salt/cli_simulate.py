@@ -1,0 +1,140 @@
+"""``bullet-salt simulate``: run one backend on one particle of a scene, write the event table."""
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+from .cli import UsageError, atomic_write, default_scene
+
+
+def write_table(df, path: str | Path) -> None:
+    """Write an event table atomically: Parquet (attrs kept as JSON metadata) or CSV by suffix."""
+    path = Path(path)
+    suffix = path.suffix.lower()
+    if suffix not in (".parquet", ".csv"):
+        raise UsageError(f"--out must end in .parquet or .csv, got {path.name!r}")
+
+    def write(tmp: Path) -> None:
+        if suffix == ".csv":
+            df.to_csv(tmp, index=False)
+        else:
+            import pyarrow as pa
+            import pyarrow.parquet as pq
+            table = pa.Table.from_pandas(df, preserve_index=False)
+            meta = dict(table.schema.metadata or {})
+            meta[b"bullet_salt"] = json.dumps(df.attrs, default=str).encode()
+            pq.write_table(table.replace_schema_metadata(meta), tmp)
+
+    atomic_write(path, write)
+
+
+def read_table(path: str | Path):
+    """Read an event table written by :func:`write_table` (attrs restored for Parquet)."""
+    import pandas as pd
+    path = Path(path)
+    if path.suffix.lower() == ".csv":
+        df = pd.read_csv(path)
+    else:
+        import pyarrow.parquet as pq
+        table = pq.read_table(path)
+        df = table.to_pandas()
+        meta = table.schema.metadata or {}
+        if b"bullet_salt" in meta:
+            df.attrs = json.loads(meta[b"bullet_salt"])
+    if "kind" in df.columns:
+        df["kind"] = df["kind"].astype(object)
+    return df
+
+
+def _positive_int(text: str) -> int:
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
+    if v < 1:
+        raise argparse.ArgumentTypeError(f"must be >= 1, got {v}")
+    return v
+
+
+def _nonneg_int(text: str) -> int:
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
+    if v < 0:
+        raise argparse.ArgumentTypeError(f"must be >= 0, got {v}")
+    return v
+
+
+def _positive_float(text: str) -> float:
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
+    if not (v > 0 and v < float("inf")):
+        raise argparse.ArgumentTypeError(f"must be a finite number > 0, got {text}")
+    return v
+
+
+def summary_lines(df) -> list[str]:
+    """A few human-readable lines about an event table (all particles pooled)."""
+    import numpy as np
+    fl = df[~df["contact"] & np.isfinite(df["flight_time"])]
+    imp = df[df["kind"] == "impact"]
+    span = df.groupby("particle")["t"].agg(["min", "max"])
+    total_t = float((span["max"] - span["min"]).sum())
+    lines = [
+        f"backend {df.attrs.get('backend')}: {len(df)} events ({len(imp)} impacts, "
+        f"{int((df['kind'] == 'release').sum())} releases) for {df['particle'].nunique()} particle(s)",
+    ]
+    if len(fl):
+        lines += [
+            f"flights: median rise {np.median(fl['rise']) * 1e3:.4g} mm, max {fl['rise'].max() * 1e3:.4g} mm; "
+            f"backward fraction {fl['backward'].mean():.3f}",
+            f"median |v_py1| {np.median(-imp['vy_in']) * 1e3:.4g} mm/s; N_down/N_total "
+            f"{imp['plate_down'].mean():.3f}",
+        ]
+    if total_t > 0:
+        disp = df.groupby("particle")["x"].agg(["first", "last"])
+        lines.append(f"transport velocity {(disp['last'] - disp['first']).sum() / total_t * 1e3:.4g} mm/s "
+                     f"over {total_t:.4g} s simulated")
+    return lines
+
+
+def run_simulate(args: argparse.Namespace) -> int:
+    from .params import load_scene
+    from .simulate import simulate
+    out = Path(args.out)
+    if out.suffix.lower() not in (".parquet", ".csv"):
+        raise UsageError(f"--out must end in .parquet or .csv, got {out.name!r}")
+    if not (out.parent if str(out.parent) else Path(".")).is_dir():
+        raise UsageError(f"output folder {out.parent} does not exist")
+    scene = load_scene(args.scene, args.particle)
+    options = {}
+    if args.dt is not None:
+        if args.backend != "bullet":
+            raise UsageError("--dt applies to the bullet backend only")
+        options["dt"] = args.dt
+    df = simulate(scene, backend=args.backend, n_bounces=args.bounces, t_end=args.t_end,
+                  n_particles=args.particles, seed=args.seed, skip=args.skip, **options)
+    write_table(df, out)
+    for line in summary_lines(df):
+        print(line)
+    print(f"wrote {out}")
+    return 0
+
+
+def add_parser(sub) -> None:
+    p = sub.add_parser("simulate", help="simulate one particle kind and write its event table")
+    p.add_argument("--scene", default=str(default_scene()), help="scene TOML file (default: models/paper.toml)")
+    p.add_argument("--particle", default="A", help="particle name in the scene file (default A)")
+    p.add_argument("--backend", default="reference", choices=["reference", "bullet"])
+    p.add_argument("--bounces", type=_positive_int, default=2000, help="events per particle (default 2000)")
+    p.add_argument("--particles", type=_positive_int, default=1, help="independent particles (default 1)")
+    p.add_argument("--seed", type=_nonneg_int, default=0)
+    p.add_argument("--skip", type=_nonneg_int, default=None, help="transient events discarded (default 100)")
+    p.add_argument("--t-end", dest="t_end", type=_positive_float, default=None, help="stop at this time [s]")
+    p.add_argument("--dt", type=_positive_float, default=None, help="bullet time step [s]")
+    p.add_argument("--out", default="events.parquet", help="output .parquet or .csv (default events.parquet)")
+    p.set_defaults(func=run_simulate)
