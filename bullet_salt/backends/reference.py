@@ -1,4 +1,4 @@
-"""Exact event-driven reference backend for the paper's mass-point model.
+"""Exact event-driven reference backend for the paper's mass-point model (and a rotating sphere).
 
 No time stepping: flight, resting contact and sliding are advanced in closed form between
 events, and every event time is a root of a closed-form function found with a rigorous search.
@@ -26,6 +26,16 @@ speed while N <= 0, the gap provably stays positive until N returns to zero (h''
 
 Phase bookkeeping: time is an integer number of plate cycles plus a phase θ in [0, 2π); every
 segment works in local time from its start, so 1e5-impact runs do not drift.
+
+Rotating sphere (``rotation=True``, I = c m r², Q = m r²/I = 1/c; docs/rotation.md). The state
+gains ω r (ω > 0 clockwise with x right, y up). Flight: ω r decays at k_r = (4/3) Q k
+(torque -πηD³ω). Impact: :func:`impact_law_spin` (slip u = v_x - ω r - v_sx; the friction
+impulse moves u (1 + Q) times as fast as v_x; capped so u stops). Contact mode: rolling
+(contact point moves with the plate) needs friction F/m = (a_sx + (k - k_r) v_x + k_r v_sx)/(1 + Q)
+and lasts while |F| <= μN, a root search (kind ROLL) on the closed-form v_x(s) (rate λ);
+sliding integrates v_x and ω r in closed form and ends at the root of u (kind SLIPR). Both
+bound the searched function's second derivative from the linear ODE as SLIP does. Q = 0 runs
+the mass-point code unchanged (bit-identical tables, tests/test_rotation.py).
 """
 from __future__ import annotations
 
@@ -52,10 +62,16 @@ END_EVENTS, END_TIME, END_REST = 0, 1, 2
 END_NAMES = ("n_bounces", "t_end", "at_rest")
 
 # root-search kinds
-GAP, SLIP = 0, 1
+GAP, SLIP, SLIPR, ROLL = 0, 1, 2, 3
 
-# parameter vector layout
-G, K, AX, AY, W, E, MU, ULOCK = range(8)
+# parameter vector layout; Q = m r²/I (0: mass point), R radius, KR rotational drag rate,
+# LAM relaxation rate of v_x while rolling
+G, K, AX, AY, W, E, MU, ULOCK, Q, R, KR, LAM = range(12)
+#: sign of the spin columns (both backends)
+SPIN_CONVENTION = ("omega > 0 clockwise seen with x right and y up (about -z): forward rolling "
+                   "for v_x > 0; contact-point slip u = v_x - omega r - v_sx")
+#: kernel output columns (the last two are the spin surface speed ω r before/after the event)
+N_OUT = 15
 
 
 @njit(cache=True, inline="always")
@@ -112,6 +128,10 @@ def _eval(kind, s, P, th0, y0, v0, sigma, c0, c1, c2):
             hi = max(ap, 0.0)
         aw2 = ay * w * w
         return h, hd, ap + aw2 * math.sin(th), aw2 - lo, hi + aw2
+    if kind == SLIPR:
+        return _eval_slipr(s, P, th0, y0, v0, sigma, c0, c1, c2)
+    if kind == ROLL:
+        return _eval_roll(s, P, th0, v0, sigma, c1, c2)
     # SLIP
     x, v, a = _forced(s, th0, 0.0, v0, c0, c1, c2, k, w)
     sn, cs = math.sin(th), math.cos(th)
@@ -123,6 +143,103 @@ def _eval(kind, s, P, th0, y0, v0, sigma, c0, c1, c2):
     vmax = max(abs(v), a0 / k) if k > 0.0 else 0.0
     m = k * (k * vmax + a0) + w * r + ax * w * w * w
     return q, qd, q2, m, m
+
+
+@njit(cache=True, inline="always")
+def _forced_bound(v, k, w, c0, c1, c2):
+    """Bound on |v''| over [s, ∞) for dv/ds = -k v + c0 + c1 sin θ + c2 cos θ, given v = v(s)."""
+    r = math.hypot(c1, c2)
+    a0 = abs(c0) + r
+    vmax = max(abs(v), a0 / k) if k > 0.0 else 0.0
+    return k * (k * vmax + a0) + w * r
+
+
+@njit(cache=True)
+def _eval_slipr(s, P, th0, wr0, v0, sigma, c0, c1, c2):
+    """SLIPR: q = σ (v_x - ω r - v_sx) of a rotating sphere sliding on the plate.
+
+    v_x follows the slide ODE (rate k, forcing c); ω r follows rate k_r and forcing -Q c
+    (the friction torque). Returns (q, q', q'', m, m) as ``_eval``.
+    """
+    k, w, ax, kr, qq = P[K], P[W], P[AX], P[KR], P[Q]
+    th = th0 + w * s
+    _x, v, a = _forced(s, th0, 0.0, v0, c0, c1, c2, k, w)
+    d0, d1, d2 = -qq * c0, -qq * c1, -qq * c2
+    _xr, vr, ar = _forced(s, th0, 0.0, wr0, d0, d1, d2, kr, w)
+    sn, cs = math.sin(th), math.cos(th)
+    q = sigma * (v - vr - ax * w * cs)
+    qd = sigma * (a - ar + ax * w * w * sn)
+    q2 = sigma * ((-k * a + c1 * w * cs - c2 * w * sn) - (-kr * ar + d1 * w * cs - d2 * w * sn)
+                  + ax * w * w * w * cs)
+    m = _forced_bound(v, k, w, c0, c1, c2) + _forced_bound(vr, kr, w, d0, d1, d2) + ax * w * w * w
+    return q, qd, q2, m, m
+
+
+@njit(cache=True)
+def _eval_roll(s, P, th0, v0, sigma, c1, c2):
+    """ROLL: q = μ N/m - σ F/m, the friction margin of a sphere rolling on the plate.
+
+    F/m = (a_sx + (k - k_r) v_x + k_r v_sx)/(1 + Q) is the friction that keeps the contact
+    point on the plate; v_x follows dv/ds = -λ v + c1 sin θ + c2 cos θ. Returns as ``_eval``.
+    """
+    k, w, ax, ay, kr, qq, lam, mu = P[K], P[W], P[AX], P[AY], P[KR], P[Q], P[LAM], P[MU]
+    th = th0 + w * s
+    _x, v, a = _forced(s, th0, 0.0, v0, 0.0, c1, c2, lam, w)
+    sn, cs = math.sin(th), math.cos(th)
+    w2, w3 = w * w, w * w * w
+    n0 = P[G] - ay * w2 * sn + k * ay * w * cs
+    n1 = -ay * w3 * cs - k * ay * w2 * sn
+    n2 = ay * w3 * w * sn - k * ay * w3 * cs
+    dk = k - kr
+    f0 = (-ax * w2 * sn + kr * ax * w * cs + dk * v) / (1.0 + qq)
+    f1 = (-ax * w3 * cs - kr * ax * w2 * sn + dk * a) / (1.0 + qq)
+    f2 = (ax * w3 * w * sn - kr * ax * w3 * cs + dk * (-lam * a + c1 * w * cs - c2 * w * sn)) / (1.0 + qq)
+    m = mu * (ay * w3 * w + k * ay * w3) + (ax * w3 * w + kr * ax * w3
+                                           + abs(dk) * _forced_bound(v, lam, w, 0.0, c1, c2)) / (1.0 + qq)
+    return mu * n0 - sigma * f0, mu * n1 - sigma * f1, mu * n2 - sigma * f2, m, m
+
+
+@njit(cache=True)
+def impact_law_spin(vx1, vy1, wr1, vsx, vsy, e, mu, q):
+    """Rebound (vx2, vy2, wr2) of a rotating sphere; wr = ω r (ω > 0 clockwise), q = m r²/I.
+
+    Normal as Eq. (6). The slip of the contact point u = vx1 - wr1 - vsx changes by
+    (1 + q) Δvx for a tangential velocity change Δvx = Jx/m, and ω r by -q Δvx; |Δvx| is
+    μ (1 + e)(vsy - vy1) (Coulomb, μ Jy/m) capped at |u|/(1 + q) so the slip stops, never reverses.
+    """
+    vy2 = vsy - e * (vy1 - vsy)
+    dv = mu * (1.0 + e) * (vsy - vy1)
+    u = vx1 - wr1 - vsx
+    cap = abs(u) / (1.0 + q)
+    d = dv if dv < cap else cap
+    if u > 0.0:
+        d = -d
+    elif u == 0.0:
+        d = 0.0
+    return vx1 + d, vy2, wr1 - q * d
+
+
+@njit(cache=True)
+def _roll_force(P, sn, cs, vx):
+    """Friction per unit mass F/m that keeps a sphere rolling at phase (sn, cs) with speed vx."""
+    ax, w, k, kr = P[AX], P[W], P[K], P[KR]
+    return (-ax * w * w * sn + kr * ax * w * cs + (k - kr) * vx) / (1.0 + P[Q])
+
+
+@njit(cache=True)
+def _roll_or_slide(P, sn, cs, vx, nval):
+    """Contact mode of a rotating sphere whose contact point moves with the plate.
+
+    Returns (stick, σ): rolling if the friction it needs, |F| (:func:`_roll_force`), is at most
+    μN; else sliding with slip sign σ (F > μN: the contact point falls behind, σ = -1).
+    """
+    f = _roll_force(P, sn, cs, vx)
+    mn = P[MU] * nval
+    if mn - f < 0.0:
+        return False, -1.0
+    if mn + f < 0.0:
+        return False, 1.0
+    return True, 1.0
 
 
 @njit(cache=True)
@@ -285,15 +402,21 @@ def _advance_phase(cyc, th, ds_phase):
 
 
 @njit(cache=True)
-def run_particle(P, phase0, t0, x0, y0, vx0, vy0, n_rows, t_end, skip, out, counters, fin):
-    """Simulate one particle; write up to ``n_rows`` events into ``out`` (rows × 13).
+def run_particle(P, phase0, t0, x0, y0, vx0, vy0, wr0, n_rows, t_end, skip, out, counters, fin):
+    """Simulate one particle; write up to ``n_rows`` events into ``out`` (rows × ``N_OUT``).
 
-    out columns: kind, t, phase, x, y, vx_in, vy_in, vx_out, vy_out, vsx, vsy, contact, height.
+    out columns: kind, t, phase, x, y, vx_in, vy_in, vx_out, vy_out, vsx, vsy, contact, height,
+    wr_in, wr_out (wr = ω r, the spin's surface speed; 0 for the mass point, P[Q] = 0).
     Returns (rows written, end reason). ``counters[1]`` counts root searches that hit the
-    iteration cap. ``fin`` receives the state at the last event (or at t_end / at rest):
-    [t, x, y, vx, vy, in_contact].
+    iteration cap, ``counters[2]`` forced steps out of degenerate roll/slide transitions.
+    ``fin`` receives the state at the last event (or at t_end / at rest):
+    [t, x, y, vx, vy, in_contact, wr].
     """
     g, k, ax, ay, w, e, mu, ulock = P[G], P[K], P[AX], P[AY], P[W], P[E], P[MU], P[ULOCK]
+    qq, kr = P[Q], P[KR]
+    rot = qq > 0.0
+    wr = wr0
+    nzero = 0  # consecutive zero-length rotating contact segments
     full = w * t0 + phase0
     cyc = np.int64(math.floor(full / TWO_PI))
     th = full - cyc * TWO_PI
@@ -312,6 +435,7 @@ def run_particle(P, phase0, t0, x0, y0, vx0, vy0, n_rows, t_end, skip, out, coun
         t_now = (cyc * TWO_PI + th - phase0) / w
         fin[0] = t_now; fin[1] = x; fin[2] = y; fin[3] = vx; fin[4] = vy
         fin[5] = 1.0 if in_contact else 0.0
+        fin[6] = wr
         s_max = math.inf if t_end < 0.0 else t_end - t_now
         if s_max <= 0.0:
             return nrow, END_TIME
@@ -340,6 +464,7 @@ def run_particle(P, phase0, t0, x0, y0, vx0, vy0, n_rows, t_end, skip, out, coun
                     fin[0] = t_end
                     fin[1], fin[3] = _axis(sx, x, vx, 0.0, k)
                     fin[2], fin[4] = _axis(sx, y, vy, -g, k)
+                    fin[6] = wr * math.exp(-kr * sx)
                     return nrow, END_TIME
                 return nrow, END_REST
             x, vx1 = _axis(s_hit, x, vx, 0.0, k)
@@ -350,7 +475,13 @@ def run_particle(P, phase0, t0, x0, y0, vx0, vy0, n_rows, t_end, skip, out, coun
             y = ys
             if y > cmax:
                 cmax = y
-            vx2, vy2 = impact_law(vx1, vy1, vsx, vsy, e, mu)
+            if rot:
+                wr = wr * math.exp(-kr * s_hit)
+                wr1 = wr
+                vx2, vy2, wr = impact_law_spin(vx1, vy1, wr1, vsx, vsy, e, mu, qq)
+            else:
+                wr1 = wr
+                vx2, vy2 = impact_law(vx1, vy1, vsx, vsy, e, mu)
             urel = vy2 - vsy
             nval = g + na * sn + nb * cs
             contact = False
@@ -371,10 +502,19 @@ def run_particle(P, phase0, t0, x0, y0, vx0, vy0, n_rows, t_end, skip, out, coun
                 o[0] = 0.0; o[1] = tt; o[2] = th; o[3] = x; o[4] = y
                 o[5] = vx1; o[6] = vy1; o[7] = vx2; o[8] = vy2; o[9] = vsx; o[10] = vsy
                 o[11] = 1.0 if contact else 0.0
+                o[13] = wr1; o[14] = wr
                 nrow += 1
             nev += 1
             cmax = y
             vx, vy = vx2, vy2
+            if contact and rot:
+                in_contact = True
+                u = vx - wr - vsx
+                stick = u == 0.0
+                sigma = 1.0 if u > 0.0 else -1.0
+                if stick:
+                    stick, sigma = _roll_or_slide(P, sn, cs, vx, nval)
+                continue
             if contact:
                 in_contact = True
                 u = vx - vsx
@@ -396,7 +536,74 @@ def run_particle(P, phase0, t0, x0, y0, vx0, vy0, n_rows, t_end, skip, out, coun
             # the plate always pushes: no event can ever follow, the particle stays on it
             fin[5] = 1.0
             return nrow, END_REST
-        if stick:
+        if rot:
+            lim = min(s_rel, s_max)
+            th_a = th
+            if stick:
+                c1r, c2r = -ax * w * w / (1.0 + qq), kr * ax * w / (1.0 + qq)
+                sp, stp = _first_root(ROLL, P, th, 0.0, vx, 1.0, 0.0, c1r, c2r, 0.0, lim)
+                sm, stm = _first_root(ROLL, P, th, 0.0, vx, -1.0, 0.0, c1r, c2r, 0.0, lim)
+                if stp == 3 or stm == 3:
+                    counters[1] += 1
+                sp = sp if stp == 0 else math.inf
+                sm = sm if stm == 0 else math.inf
+                s_seg = min(sp, sm, lim)
+                if s_seg == math.inf:  # rolls forever, never slips nor leaves
+                    fin[5] = 1.0
+                    return nrow, END_REST
+                x, vx, _a = _forced(s_seg, th, x, vx, 0.0, c1r, c2r, P[LAM], w)
+                cyc, th = _advance_phase(cyc, th, w * s_seg)
+                wr = vx - ax * w * math.cos(th)
+                ended = lim <= min(sp, sm)  # no slip first: release (ties too) or t_end
+                if not ended:
+                    stick = False
+                    sigma = -1.0 if sp <= sm else 1.0
+            else:
+                c0, c1, c2 = _slide_coeffs(P, sigma)
+                s_seg, status = _first_root(SLIPR, P, th, wr, vx, sigma, c0, c1, c2, 0.0, lim)
+                if status == 3:
+                    counters[1] += 1
+                if status != 0:
+                    if lim == math.inf:  # slides forever, never rolls nor leaves
+                        fin[5] = 1.0
+                        return nrow, END_REST
+                    s_seg = lim
+                forced = False
+                if s_seg == 0.0 and status == 0:
+                    nzero += 1
+                    if nzero > 2 and lim > 10.0 * XTOL:
+                        # degenerate transition (friction margin and slip slope both ~0):
+                        # slide a few root tolerances on, then decide again from the slip sign
+                        counters[2] += 1
+                        s_seg = 10.0 * XTOL
+                        forced = True
+                else:
+                    nzero = 0
+                x, vxn, _a = _forced(s_seg, th, x, vx, c0, c1, c2, k, w)
+                _xr, wr, _ar = _forced(s_seg, th, 0.0, wr, -qq * c0, -qq * c1, -qq * c2, kr, w)
+                vx = vxn
+                cyc, th = _advance_phase(cyc, th, w * s_seg)
+                ended = not forced and not (status == 0 and s_seg < s_rel)
+                if forced:
+                    u = vx - wr - ax * w * math.cos(th)
+                    if u != 0.0:
+                        sigma = 1.0 if u > 0.0 else -1.0
+                    else:
+                        sn, cs = math.sin(th), math.cos(th)
+                        stick, sigma = _roll_or_slide(P, sn, cs, vx, g + na * sn + nb * cs)
+                elif not ended:
+                    sn, cs = math.sin(th), math.cos(th)
+                    wr = vx - ax * w * cs
+                    stick, sigma = _roll_or_slide(P, sn, cs, vx, g + na * sn + nb * cs)
+            if ((0.5 * math.pi - th_a) % TWO_PI) <= w * s_seg:
+                cmax = max(cmax, ay)
+            cmax = max(cmax, ay * math.sin(th))
+            if ended and s_seg == s_max and s_max < s_rel:
+                fin[0] = t_end; fin[1] = x; fin[2] = ay * math.sin(th); fin[3] = vx
+                fin[4] = ay * w * math.cos(th); fin[5] = 1.0; fin[6] = wr
+                return nrow, END_TIME
+            released = ended
+        elif stick:
             c_p = (mu * g, -mu * ay * w * w + ax * w * w, mu * k * ay * w - k * ax * w)
             c_m = (mu * g, -mu * ay * w * w - ax * w * w, mu * k * ay * w + k * ax * w)
             dp = _next_down(c_p[0], c_p[1], c_p[2], th)
@@ -479,6 +686,7 @@ def run_particle(P, phase0, t0, x0, y0, vx0, vy0, n_rows, t_end, skip, out, coun
                 o[0] = 1.0; o[1] = tt; o[2] = th; o[3] = x; o[4] = y
                 o[5] = vx; o[6] = vy; o[7] = vx; o[8] = vy; o[9] = vsx; o[10] = vsy
                 o[11] = 0.0
+                o[13] = wr; o[14] = wr
                 nrow += 1
             nev += 1
             cmax = y
@@ -487,43 +695,99 @@ def run_particle(P, phase0, t0, x0, y0, vx0, vy0, n_rows, t_end, skip, out, coun
             stick = True
 
 
-def params_vector(scene: Scene, lock_velocity: float | None = None) -> np.ndarray:
-    """The kernel's parameter vector [g, k, ax, ay, ω, e, μ, lock speed]."""
+def rotation_rates(scene: Scene, inertia_factor: float) -> tuple[float, float, float]:
+    """(Q, k_r, λ) of a sphere with I = c m r² (c = ``inertia_factor``; inf: mass point).
+
+    Q = m r²/I = 1/c; rotational Stokes drag I dω/dt = -πηD³ω gives k_r = πηD³/I = (4/3) Q k
+    [1/s] (τ_r = 1/k_r = (3c/4) τ, 0.3 τ for a solid sphere); while rolling on the plate v_x
+    relaxes at λ = (Q k + k_r)/(1 + Q) [1/s].
+    """
+    qq = 0.0 if math.isinf(inertia_factor) else 1.0 / inertia_factor
+    kr = 4.0 / 3.0 * qq * scene.kdrag
+    return qq, kr, (qq * scene.kdrag + kr) / (1.0 + qq)
+
+
+def params_vector(scene: Scene, lock_velocity: float | None = None,
+                  inertia_factor: float = math.inf) -> np.ndarray:
+    """The kernel's parameter vector [g, k, ax, ay, ω, e, μ, lock speed, Q, r, k_r, λ].
+
+    ``inertia_factor`` c (I = c m r²); the default inf is the paper's mass point (Q = 0).
+    """
     p, q = scene.plate, scene.particle
     if lock_velocity is None:
         lock_velocity = max(LOCK_FRACTION * p.speed_amplitude, 1e-9)
+    qq, kr, lam = rotation_rates(scene, inertia_factor)
     return np.array([scene.gravity, scene.kdrag, p.ax, p.ay, p.omega, q.restitution, q.friction,
-                     float(lock_velocity)], dtype=np.float64)
+                     float(lock_velocity), qq, 0.5 * q.diameter, kr, lam], dtype=np.float64)
+
+
+def check_rotation(rotation: bool, inertia_factor: float) -> float:
+    """Validate the rotation options; returns the inertia factor c to use (inf: mass point)."""
+    if not isinstance(rotation, (bool, np.bool_)):
+        raise ValueError(f"rotation must be true or false, got {rotation!r}")
+    if (isinstance(inertia_factor, bool) or not isinstance(inertia_factor, (int, float))
+            or math.isnan(inertia_factor) or inertia_factor <= 0):
+        raise ValueError(f"inertia_factor must be a number > 0 (I = c m r², inf: mass point), "
+                         f"got {inertia_factor!r}")
+    return float(inertia_factor) if rotation else math.inf
+
+
+def initial_spins(starts, n: int, initial_spin) -> np.ndarray:
+    """Initial spin ω [rad/s] per particle: ``starts['spin']`` if present, else ``initial_spin``
+    (scalar or one value per particle), else 0."""
+    if "spin" in getattr(starts, "columns", ()):
+        spin = starts["spin"].to_numpy(dtype=float)
+    elif initial_spin is None:
+        spin = np.zeros(n)
+    else:
+        spin = np.broadcast_to(np.asarray(initial_spin, dtype=float), (n,)).copy()
+    if not np.isfinite(spin).all():
+        raise ValueError("initial spin must be finite (rad/s)")
+    return spin
 
 
 def run(scene: Scene, starts, n_bounces: int, t_end: float | None, skip: int,
-        lock_velocity: float | None = None):
+        lock_velocity: float | None = None, rotation: bool = False, inertia_factor: float = 0.4,
+        initial_spin=None):
     """Run the exact reference for every start row; see :func:`bullet_salt.simulate.simulate`.
 
     ``lock_velocity`` [m/s]: rebound relative normal speed below which an impact ends the
     chatter sequence and the particle rests on the plate (default 1e-6 Aω, floor 1e-9 m/s).
+    ``rotation``: a rotating sphere with I = c m r², c = ``inertia_factor`` (0.4: solid
+    sphere) instead of the mass point; adds columns ``spin_in``, ``spin_out`` [rad/s]
+    (ω > 0 clockwise with x right and y up, i.e. forward rolling for v_x > 0; docs/rotation.md).
+    ``initial_spin`` [rad/s]: scalar or per particle (a ``spin`` column of the starts wins).
     """
     if lock_velocity is not None and (not math.isfinite(lock_velocity) or lock_velocity < 0):
         raise ValueError(f"lock_velocity must be a finite speed >= 0 m/s, got {lock_velocity!r}")
-    P = params_vector(scene, lock_velocity)
+    c = check_rotation(rotation, inertia_factor)
+    P = params_vector(scene, lock_velocity, c)
+    radius = 0.5 * scene.particle.diameter
+    spins = initial_spins(starts, len(starts), initial_spin)
+    if not rotation and np.any(spins != 0.0):
+        raise ValueError("an initial spin needs rotation=True (the mass point never rotates)")
     te = -1.0 if t_end is None else float(t_end)
     cols: list[np.ndarray] = []
     pids: list[np.ndarray] = []
     ends: list[str] = []
     finals: list[dict] = []
     counters = np.zeros(3, dtype=np.int64)
-    fin = np.zeros(6)
+    fin = np.zeros(7)
     t_start = _time.perf_counter()
     for i, row in enumerate(starts.itertuples(index=False)):
-        out = np.full((n_bounces, 13), np.nan)
+        out = np.full((n_bounces, N_OUT), np.nan)
         n, reason = run_particle(P, scene.plate.phase, float(row.t), float(row.x), float(row.y),
-                                 float(row.vx), float(row.vy), n_bounces, te, skip, out, counters, fin)
-        finals.append(dict(zip(("t", "x", "y", "vx", "vy"), map(float, fin[:5])), in_contact=bool(fin[5])))
+                                 float(row.vx), float(row.vy), float(spins[i]) * radius, n_bounces,
+                                 te, skip, out, counters, fin)
+        final = dict(zip(("t", "x", "y", "vx", "vy"), map(float, fin[:5])), in_contact=bool(fin[5]))
+        if rotation:
+            final["spin"] = float(fin[6]) / radius
+        finals.append(final)
         cols.append(out[:n])
         pids.append(np.full(n, i, dtype=np.int64))
         ends.append(END_NAMES[reason])
     wall = _time.perf_counter() - t_start
-    arr = np.concatenate(cols) if cols else np.empty((0, 13))
+    arr = np.concatenate(cols) if cols else np.empty((0, N_OUT))
     data = {
         "particle": np.concatenate(pids) if pids else np.empty(0, dtype=np.int64),
         "kind_code": arr[:, 0].astype(np.int64),
@@ -537,6 +801,13 @@ def run(scene: Scene, starts, n_bounces: int, t_end: float | None, skip: int,
         "ended_by": ends,
         "final_state": finals,
         "forced_roots": int(counters[1]),
+        "forced_transition_steps": int(counters[2]),
+        "rotation": {"enabled": bool(rotation), "inertia_factor": c if rotation else None,
+                     "spin_convention": SPIN_CONVENTION},
         "wall_time_s": wall,
     }
-    return build_table(data, attrs)
+    df = build_table(data, attrs)
+    if rotation:
+        df["spin_in"] = arr[:, 13] / radius
+        df["spin_out"] = arr[:, 14] / radius
+    return df
