@@ -1,0 +1,732 @@
+"""``bullet-salt sweep SWEEP.toml``: parameter maps of the paper statistics (docs/sweep.md).
+
+A sweep file names a base scene, one or more grids of scene parameters (product or zip of
+lists/ranges), the backends, seeds and the events per task. Every (scene, backend, options,
+seed, n_bounces, n_particles, skip, t_end) is one *task*, identified by a hash of that content;
+its event table goes to ``OUT/tasks/<id>.parquet`` (written atomically, with the task and its
+summary row in the Parquet metadata), a failure to ``OUT/tasks/<id>.error.json``. Rerunning
+the sweep runs only the tasks without a table. Tasks run in this process (``workers=0``), on a
+local process pool (spawn context, one PyBullet DIRECT client per task, numba warmed once per
+worker) or on an existing Dask cluster (``scheduler``). Plain dicts travel to the workers; the
+tables come back as Parquet bytes, so only the main process writes files.
+
+Exit codes: 0 every task has a table; 1 some task failed (the others ran); 2 bad input;
+130 interrupted.
+"""
+from __future__ import annotations
+
+import argparse
+import hashlib
+import inspect
+import json
+import math
+import os
+import tempfile
+import time
+import tomllib
+import traceback
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Callable, Iterable, Iterator
+
+import numpy as np
+import pandas as pd
+
+from .cli import UsageError, atomic_write, prepare_out_dir
+from .params import Scene, load_scene
+from .stats import _flatten, bounce_statistics
+
+#: Version of the task payload; part of every task id.
+TASK_FORMAT = 1
+#: Scene parameters a grid may vary (dotted as in :meth:`Scene.replace`).
+SCENE_PARAMETERS = ("plate.ax", "plate.ay", "plate.frequency", "plate.phase", "particle.diameter",
+                    "particle.density", "particle.restitution", "particle.friction",
+                    "fluid.viscosity", "gravity", "drag")
+#: Derived parameters: applied after the scene parameters of a point, in this order.
+#: plate.gamma sets ay = Γ g / ω²; plate.ax_over_ay sets ax = r ay.
+DERIVED_PARAMETERS = ("plate.gamma", "plate.ax_over_ay")
+PARAMETERS = SCENE_PARAMETERS + DERIVED_PARAMETERS
+#: Backend arguments that are not user options.
+_NOT_OPTIONS = {"scene", "starts", "n_bounces", "t_end", "skip", "settings"}
+_TOP_KEYS = {"base", "particle", "backends", "seeds", "n_seeds", "n_bounces", "n_particles", "skip",
+             "t_end", "options", "set", "vary", "mode", "grids", "description", "note", "notes",
+             "name", "provenance"}
+_GRID_KEYS = {"vary", "mode", "set", "description", "note"}
+#: Summary columns plotted for each 2-D map: column -> (label, scale to plot units).
+MAP_QUANTITIES = {"transport_velocity": ("transport velocity [mm/s]", 1e3),
+                  "resolved.backward_fraction": ("N_back / N_total (resolved)", 1.0),
+                  "resolved.height.median": ("median height [mm] (resolved)", 1e3)}
+
+
+@dataclass(frozen=True)
+class Sweep:
+    """A checked sweep file: base scene, grids of points, and the per-task run settings."""
+    path: Path
+    base: Scene
+    grids: dict[str, list[dict[str, Any]]]
+    axes: dict[str, list[str]]
+    backends: tuple[str, ...]
+    seeds: tuple[int, ...]
+    n_bounces: int
+    n_particles: int
+    skip: int | None = None
+    t_end: float | None = None
+    options: dict[str, dict[str, Any]] = field(default_factory=dict)
+    description: str = ""
+
+
+# --- reading and expanding a sweep file ---------------------------------------------------------
+
+def _err(path: Path, key: str, msg: str) -> ValueError:
+    return ValueError(f"{path}: key '{key}' {msg}")
+
+
+def _number(path: Path, key: str, v: Any) -> float:
+    if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+        raise _err(path, key, f"must be a finite number, got {v!r}")
+    return float(v)
+
+
+def _int(path: Path, key: str, v: Any, lo: int) -> int:
+    if isinstance(v, bool) or not isinstance(v, int) or v < lo:
+        raise _err(path, key, f"must be an integer >= {lo}, got {v!r}")
+    return v
+
+
+def parse_values(path: Path, key: str, spec: Any) -> list[Any]:
+    """A list of values, or a range table ``{start, stop, num, log=false}`` (stop included)."""
+    if key == "drag":
+        vals = spec if isinstance(spec, list) else [spec]
+        if not vals or not all(isinstance(v, bool) for v in vals):
+            raise _err(path, key, f"must be true/false or a non-empty list of them, got {spec!r}")
+        return list(vals)
+    if isinstance(spec, list):
+        if not spec:
+            raise _err(path, key, "is an empty list")
+        return [_number(path, f"{key}[{i}]", v) for i, v in enumerate(spec)]
+    if isinstance(spec, dict):
+        extra = set(spec) - {"start", "stop", "num", "log"}
+        if extra or not {"start", "stop", "num"} <= set(spec):
+            raise _err(path, key, f"range needs start, stop, num (and optional log), got {sorted(spec)}")
+        start, stop = _number(path, f"{key}.start", spec["start"]), _number(path, f"{key}.stop", spec["stop"])
+        num = _int(path, f"{key}.num", spec["num"], 1)
+        log = spec.get("log", False)
+        if not isinstance(log, bool):
+            raise _err(path, f"{key}.log", f"must be true or false, got {log!r}")
+        if log and (start <= 0 or stop <= 0):
+            raise _err(path, key, "log range needs start > 0 and stop > 0")
+        vals = np.geomspace(start, stop, num) if log else np.linspace(start, stop, num)
+        return [float(v) for v in vals]
+    return [_number(path, key, spec)]
+
+
+def expand(path: Path, where: str, vary: dict[str, Any], mode: str) -> list[dict[str, Any]]:
+    """Points of one grid: the Cartesian product (``mode="product"``) or the element-wise zip."""
+    if not isinstance(vary, dict) or not vary:
+        raise _err(path, f"{where}vary", "must be a non-empty table of parameter = values")
+    values = {}
+    for key, spec in vary.items():
+        if key not in PARAMETERS:
+            raise _err(path, f"{where}vary.{key}", f"is not a sweep parameter (allowed: {', '.join(PARAMETERS)})")
+        values[key] = parse_values(path, f"{where}vary.{key}", spec)
+    keys = list(values)
+    if mode == "zip":
+        lengths = {k: len(v) for k, v in values.items()}
+        if len(set(lengths.values())) > 1:
+            raise _err(path, f"{where}vary", f"zip needs lists of equal length, got {lengths}")
+        return [dict(zip(keys, combo)) for combo in zip(*values.values())]
+    if mode == "product":
+        grids = np.meshgrid(*[np.arange(len(values[k])) for k in keys], indexing="ij")
+        idx = np.stack([g.ravel() for g in grids], axis=1)
+        return [{k: values[k][i] for k, i in zip(keys, row)} for row in idx]
+    raise _err(path, f"{where}mode", f"must be \"product\" or \"zip\", got {mode!r}")
+
+
+def _check_derived(path: Path, where: str, keys: Iterable[str]) -> None:
+    keys = set(keys)
+    for derived, direct in (("plate.gamma", "plate.ay"), ("plate.ax_over_ay", "plate.ax")):
+        if derived in keys and direct in keys:
+            raise _err(path, where, f"sets both {derived} and {direct}; {derived} determines {direct}")
+
+
+def apply_point(base: Scene, point: dict[str, Any]) -> Scene:
+    """The base scene with a point's parameters; derived ones (Γ, ax/ay) applied last."""
+    direct = {k: v for k, v in point.items() if k not in DERIVED_PARAMETERS}
+    scene = base.replace(**direct) if direct else base
+    if "plate.gamma" in point:
+        gamma = float(point["plate.gamma"])
+        if not (gamma >= 0 and math.isfinite(gamma)):
+            raise ValueError(f"plate.gamma must be a finite number >= 0, got {gamma!r}")
+        scene = scene.replace(**{"plate.ay": gamma * scene.gravity / scene.plate.omega ** 2})
+    if "plate.ax_over_ay" in point:
+        r = float(point["plate.ax_over_ay"])
+        if not (r >= 0 and math.isfinite(r)):
+            raise ValueError(f"plate.ax_over_ay must be a finite number >= 0, got {r!r}")
+        scene = scene.replace(**{"plate.ax": r * scene.plate.ay})
+    return scene
+
+
+def derived_values(scene: Scene) -> dict[str, float]:
+    """Γ = ay ω²/g and ax/ay (NaN for a plate without normal motion) of a scene."""
+    p = scene.plate
+    return {"plate.gamma": p.gamma(scene.gravity), "plate.ax_over_ay": p.ax / p.ay if p.ay > 0 else math.nan}
+
+
+def _backend_options(path: Path, backends: tuple[str, ...], options: Any) -> dict[str, dict[str, Any]]:
+    import importlib
+    from .simulate import BACKENDS
+    if not isinstance(options, dict):
+        raise _err(path, "options", "must be a table of [options.BACKEND] tables")
+    out = {}
+    for name, opts in options.items():
+        if name not in BACKENDS:
+            raise _err(path, f"options.{name}", f"names no backend (known: {', '.join(BACKENDS)})")
+        if not isinstance(opts, dict):
+            raise _err(path, f"options.{name}", "must be a table")
+        sig = inspect.signature(importlib.import_module(BACKENDS[name]).run)
+        allowed = [p for p in sig.parameters if p not in _NOT_OPTIONS]
+        for key, v in opts.items():
+            if key not in allowed:
+                raise _err(path, f"options.{name}.{key}", f"is not a {name} option (allowed: {', '.join(allowed)})")
+            if isinstance(v, (dict, list)):
+                raise _err(path, f"options.{name}.{key}", f"must be a single value, got {v!r}")
+        out[name] = dict(opts)
+    return {b: out.get(b, {}) for b in backends}
+
+
+def read_sweep(path: str | Path) -> Sweep:
+    """Read and check a sweep TOML file; every problem is a ValueError naming the file and key."""
+    from .simulate import BACKENDS
+    path = Path(path)
+    try:
+        data = tomllib.loads(path.read_text(encoding="utf-8"))
+    except OSError as exc:
+        raise ValueError(f"{path}: cannot read sweep file ({exc.strerror or exc})") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise ValueError(f"{path}: not valid TOML ({exc})") from None
+    for key in data:
+        if key not in _TOP_KEYS:
+            raise _err(path, key, f"is unknown (allowed: {', '.join(sorted(_TOP_KEYS))})")
+    if not isinstance(data.get("base"), str):
+        raise _err(path, "base", "must name the base scene file (relative to the sweep file)")
+    particle = data.get("particle", "A")
+    if not isinstance(particle, str):
+        raise _err(path, "particle", f"must be a particle name, got {particle!r}")
+    base = load_scene(path.parent / data["base"], particle)
+    backends = data.get("backends", ["reference"])
+    if isinstance(backends, str):
+        backends = [backends]
+    if not isinstance(backends, list) or not backends or any(b not in BACKENDS for b in backends):
+        raise _err(path, "backends", f"must be a non-empty list of {sorted(BACKENDS)}, got {backends!r}")
+    if len(set(backends)) != len(backends):
+        raise _err(path, "backends", f"lists a backend twice: {backends!r}")
+    if "seeds" in data and "n_seeds" in data:
+        raise _err(path, "seeds", "and 'n_seeds' are both given; use one")
+    if "n_seeds" in data:
+        seeds = list(range(_int(path, "n_seeds", data["n_seeds"], 1)))
+    else:
+        seeds = data.get("seeds", [0])
+        if not isinstance(seeds, list) or not seeds:
+            raise _err(path, "seeds", f"must be a non-empty list of integers >= 0, got {seeds!r}")
+        seeds = [_int(path, f"seeds[{i}]", s, 0) for i, s in enumerate(seeds)]
+        if len(set(seeds)) != len(seeds):
+            raise _err(path, "seeds", f"lists a seed twice: {seeds!r}")
+    n_bounces = _int(path, "n_bounces", data.get("n_bounces", 200), 1)
+    n_particles = _int(path, "n_particles", data.get("n_particles", 1), 1)
+    skip = None if "skip" not in data else _int(path, "skip", data["skip"], 0)
+    t_end = None
+    if "t_end" in data:
+        t_end = _number(path, "t_end", data["t_end"])
+        if t_end <= 0:
+            raise _err(path, "t_end", f"must be > 0 s, got {t_end!r}")
+    options = _backend_options(path, tuple(backends), data.get("options", {}))
+    top_set = data.get("set", {})
+    if "grids" in data and ("vary" in data or "mode" in data):
+        raise _err(path, "grids", "and a top-level [vary]/mode are both given; use one")
+    if "grids" in data:
+        if not isinstance(data["grids"], dict) or not data["grids"]:
+            raise _err(path, "grids", "must hold at least one [grids.NAME] table")
+        tables = data["grids"]
+        prefix = "grids."
+    else:
+        tables = {"main": {k: data[k] for k in ("vary", "mode") if k in data}}
+        prefix = ""
+    grids, axes = {}, {}
+    for name, g in tables.items():
+        where = f"{prefix}{name}." if prefix else ""
+        if not isinstance(g, dict):
+            raise _err(path, f"{prefix}{name}", "must be a table")
+        for key in g:
+            if key not in _GRID_KEYS:
+                raise _err(path, f"{where}{key}", f"is unknown (allowed: {', '.join(sorted(_GRID_KEYS))})")
+        fixed = {**_fixed(path, "set", top_set), **_fixed(path, f"{where}set", g.get("set", {}))}
+        mode = g.get("mode", "product")
+        points = expand(path, where, g.get("vary"), mode)
+        axes[name] = list(g["vary"])
+        _check_derived(path, f"{where}vary", list(fixed) + axes[name])
+        full = []
+        for point in points:
+            p = {**fixed, **point}
+            try:
+                apply_point(base, p)
+            except ValueError as exc:
+                raise ValueError(f"{path}: grid '{name}' point {point}: {exc}") from None
+            full.append(p)
+        grids[name] = full
+    return Sweep(path=path, base=base, grids=grids, axes=axes, backends=tuple(backends),
+                 seeds=tuple(seeds), n_bounces=n_bounces, n_particles=n_particles, skip=skip,
+                 t_end=t_end, options=options, description=str(data.get("description", "")))
+
+
+def _fixed(path: Path, where: str, table: Any) -> dict[str, Any]:
+    if not isinstance(table, dict):
+        raise _err(path, where, "must be a table of parameter = value")
+    out = {}
+    for key, v in table.items():
+        if key not in PARAMETERS:
+            raise _err(path, f"{where}.{key}", f"is not a sweep parameter (allowed: {', '.join(PARAMETERS)})")
+        vals = parse_values(path, f"{where}.{key}", v)
+        if len(vals) != 1:
+            raise _err(path, f"{where}.{key}", "must be a single value (vary it under [vary])")
+        out[key] = vals[0]
+    return out
+
+
+# --- tasks ---------------------------------------------------------------------------------------
+
+def task_id(payload: dict[str, Any]) -> str:
+    """Stable content hash (16 hex digits) of a task payload (canonical JSON, sorted keys)."""
+    text = json.dumps({"format": TASK_FORMAT, **payload}, sort_keys=True, separators=(",", ":"))
+    return hashlib.sha256(text.encode()).hexdigest()[:16]
+
+
+def make_tasks(sweep: Sweep) -> list[dict[str, Any]]:
+    """One task per distinct (scene, backend, options, seed, ...); grids sharing a point share it.
+
+    Each task is a plain dict: ``id``, ``payload`` (what is simulated and hashed) and
+    ``points`` ({grid: the point's nominal parameter values}).
+    """
+    tasks: dict[str, dict[str, Any]] = {}
+    for grid, points in sweep.grids.items():
+        for point in points:
+            scene = apply_point(sweep.base, point).to_dict()
+            for backend in sweep.backends:
+                for seed in sweep.seeds:
+                    payload = {"scene": scene, "backend": backend, "options": sweep.options[backend],
+                               "seed": seed, "n_bounces": sweep.n_bounces, "n_particles": sweep.n_particles,
+                               "skip": sweep.skip, "t_end": sweep.t_end}
+                    tid = task_id(payload)
+                    task = tasks.setdefault(tid, {"id": tid, "payload": payload, "points": {}})
+                    task["points"][grid] = point
+    return list(tasks.values())
+
+
+# --- the worker: plain data in, plain data out ----------------------------------------------------
+
+def transport_velocity(df: pd.DataFrame) -> float:
+    """Σ (x_last − x_first) / Σ (t_last − t_first) over the particles of a table [m/s]."""
+    g = df.groupby("particle")
+    span = float((g["t"].max() - g["t"].min()).sum())
+    disp = float((g["x"].last() - g["x"].first()).sum())
+    return disp / span if span > 0 else math.nan
+
+
+def summary_row(df: pd.DataFrame) -> dict[str, Any]:
+    """Transport velocity, simulated time and the resolved paper statistics of one table."""
+    st = bounce_statistics(df)["resolved"]
+    flat = _flatten(st)
+    g = df.groupby("particle")["t"]
+    return {"transport_velocity": transport_velocity(df),
+            "simulated_time": float((g.max() - g.min()).sum()), "n_events": int(len(df)),
+            **{f"resolved.{k}": v for k, v in flat.items()}}
+
+
+def table_bytes(df: pd.DataFrame) -> bytes:
+    """The Parquet file :func:`cli_simulate.write_table` would write, as bytes."""
+    from .cli_simulate import write_table
+    with tempfile.TemporaryDirectory(prefix="bullet-salt-") as tmp:
+        path = Path(tmp) / "t.parquet"
+        write_table(df, path)
+        return path.read_bytes()
+
+
+def warm_worker() -> float:
+    """Load/compile the numba kernels in this process; returns the seconds it took."""
+    from .params import Particle, Plate
+    from .simulate import simulate
+    t = time.perf_counter()
+    simulate(Scene(Plate(35e-6, 35e-6, 280.0), Particle(500e-6, 2500.0, 0.9, 0.1)), n_bounces=2, skip=0)
+    return time.perf_counter() - t
+
+
+def run_task(task: dict[str, Any]) -> dict[str, Any]:
+    """Run one task; return its id, ``ok``, the table as Parquet bytes and its summary row,
+    or the error. Never raises for a task's own failure. Times: ``sim_s`` (the ``simulate``
+    call), ``backend_s`` (the backend's own ``wall_time_s``), ``task_s`` (this whole call)."""
+    from .simulate import simulate
+    t0 = time.perf_counter()
+    p = task["payload"]
+    out: dict[str, Any] = {"id": task["id"], "pid": os.getpid()}
+    try:
+        scene = Scene.from_dict(p["scene"])
+        t1 = time.perf_counter()
+        df = simulate(scene, backend=p["backend"], n_bounces=p["n_bounces"], t_end=p["t_end"],
+                      n_particles=p["n_particles"], seed=p["seed"], skip=p["skip"], **p["options"])
+        out["sim_s"] = time.perf_counter() - t1
+        out["backend_s"] = float(df.attrs.get("wall_time_s", math.nan))
+        row = summary_row(df)
+        df.attrs["sweep_task"] = task
+        df.attrs["sweep_summary"] = row
+        out.update(ok=True, table=table_bytes(df), summary=row)
+    except Exception as exc:  # a task's failure is data, not a crash of the sweep
+        out.update(ok=False, error=f"{type(exc).__name__}: {exc}", traceback=traceback.format_exc())
+    out["task_s"] = time.perf_counter() - t0
+    return out
+
+
+# --- executors: each yields run_task results as they complete ------------------------------------
+
+def run_serial(tasks: list[dict[str, Any]], warm: bool) -> Iterator[dict[str, Any]]:
+    """In this process, one after the other."""
+    if warm:
+        warm_worker()
+    for task in tasks:
+        yield run_task(task)
+
+
+def _failure(task: dict[str, Any], exc: BaseException) -> dict[str, Any]:
+    return {"id": task["id"], "ok": False, "error": f"{type(exc).__name__}: {exc} (worker lost)",
+            "traceback": "".join(traceback.format_exception(exc)), "task_s": math.nan}
+
+
+def run_pool(tasks: list[dict[str, Any]], workers: int, warm: bool) -> Iterator[dict[str, Any]]:
+    """On a local ``ProcessPoolExecutor`` (spawn context) of ``workers`` processes."""
+    import multiprocessing
+    from concurrent.futures import ProcessPoolExecutor, as_completed
+    ctx = multiprocessing.get_context("spawn")
+    pool = ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=warm_worker if warm else None)
+    try:
+        futures = {pool.submit(run_task, t): t for t in tasks}
+        for fut in as_completed(futures):
+            try:
+                yield fut.result()
+            except Exception as exc:  # a dead worker (BrokenProcessPool): the task failed
+                yield _failure(futures[fut], exc)
+    finally:  # on an interrupt: drop queued tasks, do not wait for running ones
+        pool.shutdown(wait=False, cancel_futures=True)
+
+
+def run_dask(tasks: list[dict[str, Any]], address: str, warm: bool) -> Iterator[dict[str, Any]]:
+    """On the Dask distributed cluster at ``address`` (its workers need bullet-salt installed)."""
+    try:
+        from distributed import Client, as_completed
+    except ModuleNotFoundError:
+        raise UsageError("--scheduler needs dask distributed: pip install 'bullet-salt[dask]'") from None
+    try:
+        client = Client(address, timeout=30)
+    except (OSError, TimeoutError) as exc:
+        raise UsageError(f"cannot connect to the Dask scheduler at {address}: {exc}") from None
+    try:
+        if warm:
+            client.run(warm_worker)
+        futures = client.map(run_task, tasks, key=[f"bullet-salt-task-{t['id']}" for t in tasks], pure=False)
+        by_key = {f.key: t for f, t in zip(futures, tasks)}
+        try:
+            for fut in as_completed(futures):
+                try:
+                    yield fut.result()
+                except Exception as exc:
+                    yield _failure(by_key[fut.key], exc)
+        finally:
+            client.cancel(futures)
+    finally:
+        client.close()
+
+
+# --- output folder --------------------------------------------------------------------------------
+
+def task_file(out: Path, tid: str) -> Path:
+    return out / "tasks" / f"{tid}.parquet"
+
+
+def error_file(out: Path, tid: str) -> Path:
+    return out / "tasks" / f"{tid}.error.json"
+
+
+def is_done(out: Path, tid: str) -> bool:
+    """A task is done when its table exists and its Parquet footer reads."""
+    path = task_file(out, tid)
+    if not path.is_file():
+        return False
+    import pyarrow.parquet as pq
+    try:
+        pq.read_schema(path)
+    except Exception:
+        return False
+    return True
+
+
+def record(out: Path, result: dict[str, Any]) -> None:
+    """Write a result atomically: the table, or the error (a later success removes the error)."""
+    tid = result["id"]
+    if result["ok"]:
+        atomic_write(task_file(out, tid), lambda tmp: tmp.write_bytes(result["table"]))
+        error_file(out, tid).unlink(missing_ok=True)
+    else:
+        info = {k: result.get(k) for k in ("id", "error", "traceback", "task_s")}
+        atomic_write(error_file(out, tid), lambda tmp: tmp.write_text(json.dumps(info, indent=1)))
+
+
+def _lock(out: Path):
+    """Hold an exclusive lock on OUT/.lock for this process's life (released on any exit)."""
+    import fcntl
+    fh = open(out / ".lock", "a")
+    try:
+        fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except OSError:
+        fh.close()
+        raise UsageError(f"another sweep is running in {out}") from None
+    return fh
+
+
+def _remove_temporaries(out: Path) -> int:
+    """Delete temporary files a killed run left (``.NAME.XXXX.tmp*``); only under the lock."""
+    n = 0
+    for folder in (out, out / "tasks"):
+        for p in folder.glob(".*.tmp*"):
+            p.unlink(missing_ok=True)
+            n += 1
+    return n
+
+
+def task_meta(path: Path) -> dict[str, Any]:
+    """The attrs stored in a task table's Parquet metadata (read without the data)."""
+    import pyarrow.parquet as pq
+    return json.loads(pq.read_schema(path).metadata[b"bullet_salt"])
+
+
+def write_manifest(out: Path, sweep: Sweep, tasks: list[dict[str, Any]], status: dict[str, dict],
+                   run: dict[str, Any]) -> None:
+    """OUT/manifest.json: the sweep, every task (id, backend, seed, points, status, error), the last run."""
+    rows = []
+    for t in tasks:
+        p = t["payload"]
+        s = status.get(t["id"], {"status": "pending"})
+        rows.append({"id": t["id"], "backend": p["backend"], "seed": p["seed"], "points": t["points"],
+                     "file": f"tasks/{t['id']}.parquet", **s})
+    counts = {k: sum(r["status"] == k for r in rows) for k in ("done", "failed", "pending")}
+    doc = {"format": TASK_FORMAT, "sweep_file": str(sweep.path),
+           "sweep_sha256": hashlib.sha256(sweep.path.read_bytes()).hexdigest(),
+           "description": sweep.description, "n_tasks": len(rows), **{f"n_{k}": v for k, v in counts.items()},
+           "last_run": run, "tasks": rows}
+    atomic_write(out / "manifest.json", lambda tmp: tmp.write_text(json.dumps(doc, indent=1, default=str)))
+
+
+def summary_table(out: Path, tasks: list[dict[str, Any]]) -> pd.DataFrame:
+    """One row per finished task: id, backend, seed, grids, scene parameters (+ derived), summary."""
+    rows = []
+    for t in tasks:
+        path = task_file(out, t["id"])
+        if not path.is_file():
+            continue
+        meta = task_meta(path)
+        p = t["payload"]
+        scene = Scene.from_dict(p["scene"])
+        rows.append({"id": t["id"], "backend": p["backend"], "seed": p["seed"],
+                     "grids": ";".join(sorted(t["points"])), "n_particles": p["n_particles"],
+                     "n_bounces": p["n_bounces"], **_flatten(p["scene"]), **derived_values(scene),
+                     **meta["sweep_summary"], "backend_wall_time_s": meta.get("wall_time_s")})
+    return pd.DataFrame(rows)
+
+
+def map_table(summary: pd.DataFrame, tasks: list[dict[str, Any]], grid: str, axes: list[str]) -> pd.DataFrame:
+    """A grid's points (nominal axis values) × backend: mean and std over seeds of the map quantities."""
+    ids = {t["id"]: t["points"][grid] for t in tasks if grid in t["points"]}
+    sub = summary[summary["id"].isin(list(ids))].copy()
+    if sub.empty:
+        return pd.DataFrame()
+    for a in axes:
+        sub[f"axis:{a}"] = [ids[i][a] for i in sub["id"]]
+    keys = ["backend"] + [f"axis:{a}" for a in axes]
+    agg = sub.groupby(keys, sort=True)[list(MAP_QUANTITIES)].agg(["mean", "std", "count"])
+    agg.columns = [f"{q}.{s}" for q, s in agg.columns]
+    agg = agg.reset_index().rename(columns={f"axis:{a}": a for a in axes})
+    agg.insert(0, "grid", grid)
+    return agg
+
+
+def plot_map(maps: pd.DataFrame, grid: str, axes: list[str], path: Path) -> None:
+    """Heat maps (2 axes) or curves (1 axis) of the seed-mean map quantities, one row per backend."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    backends = list(dict.fromkeys(maps["backend"]))
+    nq = len(MAP_QUANTITIES)
+    fig, axs = plt.subplots(len(backends), nq, figsize=(4.6 * nq, 3.8 * len(backends)), squeeze=False)
+    for i, b in enumerate(backends):
+        m = maps[maps["backend"] == b]
+        for j, (q, (label, scale)) in enumerate(MAP_QUANTITIES.items()):
+            ax = axs[i][j]
+            if len(axes) == 1:
+                ax.errorbar(m[axes[0]], m[f"{q}.mean"] * scale, yerr=m[f"{q}.std"].fillna(0) * scale, marker="o")
+                ax.set_xlabel(axes[0])
+                ax.set_ylabel(label)
+            else:
+                piv = m.pivot_table(index=axes[1], columns=axes[0], values=f"{q}.mean") * scale
+                im = ax.imshow(piv.to_numpy(), origin="lower", aspect="auto", cmap="viridis")
+                ax.set_xticks(range(piv.shape[1]), [f"{v:.3g}" for v in piv.columns], rotation=45)
+                ax.set_yticks(range(piv.shape[0]), [f"{v:.3g}" for v in piv.index])
+                ax.set_xlabel(axes[0])
+                ax.set_ylabel(axes[1])
+                fig.colorbar(im, ax=ax, label=label)
+            ax.set_title(f"{grid} · {b}", fontsize=9)
+    fig.tight_layout()
+    atomic_write(path, lambda tmp: fig.savefig(tmp, dpi=110, format="png"))
+    plt.close(fig)
+
+
+def write_results(out: Path, sweep: Sweep, tasks: list[dict[str, Any]]) -> pd.DataFrame:
+    """summary.csv/.parquet, maps.csv and plots/<grid>.png (grids of 1 or 2 axes) from the task files."""
+    summary = summary_table(out, tasks)
+    atomic_write(out / "summary.csv", lambda tmp: summary.to_csv(tmp, index=False))
+    atomic_write(out / "summary.parquet", lambda tmp: summary.to_parquet(tmp, index=False))
+    if summary.empty:
+        return summary
+    maps = []
+    (out / "plots").mkdir(exist_ok=True)
+    for grid, axes in sweep.axes.items():
+        m = map_table(summary, tasks, grid, axes)
+        if m.empty:
+            continue
+        maps.append(m)
+        if len(axes) in (1, 2):
+            plot_map(m, grid, axes, out / "plots" / f"{grid}.png")
+    if maps:
+        allm = pd.concat(maps, ignore_index=True)
+        atomic_write(out / "maps.csv", lambda tmp: allm.to_csv(tmp, index=False))
+    return summary
+
+
+# --- the sweep -------------------------------------------------------------------------------------
+
+def run_sweep(sweep_path: str | Path, out: str | Path, workers: int | None = None,
+              scheduler: str | None = None, progress: bool = True,
+              on_result: Callable[[dict[str, Any]], None] | None = None) -> dict[str, Any]:
+    """Run every task of a sweep file that has no table in ``out`` yet; write the results.
+
+    ``workers``: 0 = in this process, N >= 1 = local process pool (default: CPU count);
+    ``scheduler``: Dask scheduler address (then ``workers`` is ignored). Returns counts
+    (``n_tasks, n_skipped, n_ran, n_ok, n_failed``), ``wall_s`` of the run and the per-task
+    timings ``results`` (id, ok, sim_s, backend_s, task_s, pid, error).
+    """
+    sweep = read_sweep(sweep_path)
+    tasks = make_tasks(sweep)
+    out = prepare_out_dir(out)
+    (out / "tasks").mkdir(exist_ok=True)
+    lock = _lock(out)
+    try:
+        _remove_temporaries(out)
+        status = {t["id"]: {"status": "done"} for t in tasks if is_done(out, t["id"])}
+        todo = [t for t in tasks if t["id"] not in status]
+        for t in todo:
+            if error_file(out, t["id"]).is_file():
+                status[t["id"]] = {"status": "failed",
+                                   "error": json.loads(error_file(out, t["id"]).read_text())["error"]}
+        workers = (os.cpu_count() or 1) if workers is None else workers
+        if workers < 0:
+            raise UsageError(f"--workers must be >= 0, got {workers}")
+        warm = any(t["payload"]["backend"] == "reference" for t in todo)
+        how = f"dask:{scheduler}" if scheduler else ("serial" if workers == 0 else f"pool:{workers}")
+        run = {"started": time.strftime("%Y-%m-%dT%H:%M:%S"), "executor": how, "n_to_run": len(todo)}
+        write_manifest(out, sweep, tasks, status, run)
+        if scheduler:
+            results = run_dask(todo, scheduler, warm)
+        elif workers == 0:
+            results = run_serial(todo, warm)
+        else:
+            results = run_pool(todo, min(workers, max(len(todo), 1)), warm)
+        bar = _progress(len(todo), progress)
+        timings, n_failed, last = [], 0, time.monotonic()
+        t0 = time.perf_counter()
+        try:
+            for res in (results if todo else ()):
+                record(out, res)
+                status[res["id"]] = ({"status": "done"} if res["ok"] else {"status": "failed", "error": res["error"]})
+                n_failed += not res["ok"]
+                timings.append({k: res.get(k) for k in ("id", "ok", "sim_s", "backend_s", "task_s", "pid", "error")})
+                if on_result:
+                    on_result(res)
+                bar.update(1)
+                bar.set_postfix(failed=n_failed, refresh=False)
+                if time.monotonic() - last > 2.0:
+                    write_manifest(out, sweep, tasks, status, run)
+                    last = time.monotonic()
+        finally:
+            if todo:
+                results.close()
+            bar.close()
+            run["wall_s"] = time.perf_counter() - t0
+            run["n_ran"], run["n_failed"] = len(timings), n_failed
+            write_manifest(out, sweep, tasks, status, run)
+        write_results(out, sweep, tasks)
+    finally:
+        lock.close()
+    return {"n_tasks": len(tasks), "n_skipped": len(tasks) - len(todo), "n_ran": len(timings),
+            "n_ok": len(timings) - n_failed, "n_failed": n_failed, "wall_s": run["wall_s"],
+            "executor": how, "results": timings, "out": str(out)}
+
+
+def _progress(total: int, enabled: bool):
+    from tqdm import tqdm
+    return tqdm(total=total, desc="tasks", unit="task", disable=not enabled or total == 0, dynamic_ncols=True)
+
+
+# --- command line -----------------------------------------------------------------------------------
+
+def run_cli(args: argparse.Namespace) -> int:
+    if args.dry_run:
+        sweep = read_sweep(args.sweep)
+        tasks = make_tasks(sweep)
+        out = Path(args.out)
+        done = sum(is_done(out, t["id"]) for t in tasks) if out.is_dir() else 0
+        print(f"{len(tasks)} tasks ({', '.join(f'{g}: {len(p)} points' for g, p in sweep.grids.items())}; "
+              f"backends {', '.join(sweep.backends)}; {len(sweep.seeds)} seed(s)); {done} already done in {out}")
+        return 0
+    res = run_sweep(args.sweep, args.out, workers=args.workers, scheduler=args.scheduler,
+                    progress=not args.quiet)
+    print(f"{res['n_tasks']} tasks: {res['n_skipped']} already done, {res['n_ok']} ran, "
+          f"{res['n_failed']} failed ({res['executor']}, {res['wall_s']:.3g} s); results in {res['out']}")
+    for r in res["results"]:
+        if not r["ok"]:
+            print(f"  failed {r['id']}: {r['error']}")
+    return 1 if res["n_failed"] else 0
+
+
+def _workers(text: str) -> int:
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
+    if v < 0:
+        raise argparse.ArgumentTypeError(f"must be >= 0, got {v}")
+    return v
+
+
+def add_parser(sub) -> None:
+    p = sub.add_parser("sweep", help="run a parameter sweep (resumable) and map the paper statistics",
+                       description="Run the tasks of SWEEP.toml that have no result yet in --out; "
+                                   "exit 1 if a task failed (see docs/sweep.md).")
+    p.add_argument("sweep", help="sweep TOML file")
+    p.add_argument("--out", default=None, help="output folder (default: <sweep file stem>_sweep in the cwd)")
+    p.add_argument("--workers", type=_workers, default=None,
+                   help="local worker processes (default: CPU count; 0 = run in this process)")
+    p.add_argument("--scheduler", default=None, help="Dask scheduler address (tcp://host:port)")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.add_argument("--dry-run", action="store_true", help="count the tasks and those already done; run nothing")
+    p.set_defaults(func=_with_default_out)
+
+
+def _with_default_out(args: argparse.Namespace) -> int:
+    if args.out is None:
+        args.out = f"{Path(args.sweep).stem}_sweep"
+    return run_cli(args)

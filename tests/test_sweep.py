@@ -1,0 +1,249 @@
+"""Sweep: file validation, grid expansion, fixed-Γ derivation, task identity, executors agree,
+resume after SIGKILL, failing tasks recorded (docs/sweep.md)."""
+import json
+import math
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from bullet_salt import cli
+from bullet_salt.cli_simulate import read_table
+from bullet_salt.sweep import (apply_point, derived_values, error_file, make_tasks, read_sweep,
+                               run_sweep, task_file, task_id)
+
+ROOT = Path(__file__).resolve().parent.parent
+PAPER = ROOT / "models" / "paper.toml"
+SMOKE = ROOT / "models" / "sweep_smoke.toml"
+#: Columns that are timings, not results.
+TIMING = ["backend_wall_time_s"]
+
+
+def sweep_file(tmp_path: Path, body: str, name: str = "s.toml") -> Path:
+    """A sweep file in tmp_path whose base is the bundled paper scene."""
+    path = tmp_path / name
+    path.write_text(f'base = "{PAPER.as_posix()}"\nparticle = "A"\n' + body)
+    return path
+
+
+def results(summary: pd.DataFrame) -> pd.DataFrame:
+    return summary.drop(columns=TIMING).sort_values("id").reset_index(drop=True)
+
+
+# --- expansion -----------------------------------------------------------------------------------
+
+def test_product_and_zip_expansion(tmp_path):
+    s = read_sweep(sweep_file(tmp_path, """
+[grids.p]
+mode = "product"
+[grids.p.vary]
+"particle.restitution" = [0.2, 0.5, 0.9]
+"particle.diameter" = {start = 1e-4, stop = 1e-3, num = 3, log = true}
+[grids.z]
+mode = "zip"
+[grids.z.vary]
+"plate.frequency" = {start = 100.0, stop = 300.0, num = 3}
+"particle.friction" = [0.1, 0.2, 0.3]
+"""))
+    p = s.grids["p"]
+    assert len(p) == 9
+    assert {(q["particle.restitution"], q["particle.diameter"]) for q in p} == {
+        (e, d) for e in (0.2, 0.5, 0.9) for d in (1e-4, math.sqrt(1e-7), 1e-3)}
+    assert [(q["plate.frequency"], q["particle.friction"]) for q in s.grids["z"]] == [
+        (100.0, 0.1), (200.0, 0.2), (300.0, 0.3)]
+    # 9 + 3 points x 1 backend x 1 seed, all different scenes
+    assert len(make_tasks(s)) == 12
+
+
+def test_fixed_gamma_and_amplitude_ratio(tmp_path):
+    s = read_sweep(sweep_file(tmp_path, """
+set = {"plate.gamma" = 11.0}
+[vary]
+"plate.frequency" = [100.0, 280.0, 400.0]
+"plate.ax_over_ay" = [0.0, 2.0]
+"""))
+    g = 9.81
+    for point in s.grids["main"]:
+        scene = apply_point(s.base, point)
+        w = 2 * math.pi * point["plate.frequency"]
+        assert scene.plate.ay == pytest.approx(11.0 * g / w ** 2, rel=1e-14)
+        assert derived_values(scene)["plate.gamma"] == pytest.approx(11.0, rel=1e-13)
+        assert scene.plate.ax == pytest.approx(point["plate.ax_over_ay"] * scene.plate.ay, rel=1e-14)
+        assert scene.particle == s.base.particle  # untouched
+
+
+@pytest.mark.parametrize("body, message", [
+    ('[vary]\n"particle.colour" = [1.0]\n', "vary.particle.colour' is not a sweep parameter"),
+    ('[vary]\n"particle.restitution" = []\n', "vary.particle.restitution' is an empty list"),
+    ('[vary]\n"particle.restitution" = [1.5]\n', "Particle.restitution = 1.5 is outside"),
+    ('mode = "cross"\n[vary]\n"particle.restitution" = [0.5]\n', "key 'mode' must be \"product\" or \"zip\""),
+    ('mode = "zip"\n[vary]\n"particle.restitution" = [0.5, 0.6]\n"particle.friction" = [0.1]\n',
+     "zip needs lists of equal length"),
+    ('[vary]\n"particle.diameter" = {start = 0.0, stop = 1e-3, num = 3, log = true}\n', "log range needs start > 0"),
+    ('[vary]\n"particle.diameter" = {start = 1e-4, stop = 1e-3}\n', "range needs start, stop, num"),
+    ('set = {"plate.gamma" = 11.0}\n[vary]\n"plate.ay" = [1e-5]\n', "sets both plate.gamma and plate.ay"),
+    ('backends = ["ode"]\n[vary]\n"particle.restitution" = [0.5]\n', "key 'backends' must be a non-empty list"),
+    ('seeds = [0, 0]\n[vary]\n"particle.restitution" = [0.5]\n', "key 'seeds' lists a seed twice"),
+    ('n_bounces = 0\n[vary]\n"particle.restitution" = [0.5]\n', "key 'n_bounces' must be an integer >= 1"),
+    ('colour = 1\n[vary]\n"particle.restitution" = [0.5]\n', "key 'colour' is unknown"),
+    ('[options.bullet]\nstep = 1e-5\n[vary]\n"particle.restitution" = [0.5]\n',
+     "key 'options.bullet.step' is not a bullet option"),
+    ('n_bounces = 5\n', "key 'vary' must be a non-empty table"),
+])
+def test_validation_errors_name_file_and_key(tmp_path, body, message):
+    path = sweep_file(tmp_path, body)
+    with pytest.raises(ValueError) as exc:
+        read_sweep(path)
+    assert str(path) in str(exc.value) and message in str(exc.value)
+    # the command line turns it into one line and exit code 2
+    assert cli.main(["sweep", str(path), "--out", str(tmp_path / "out"), "--quiet"]) == 2
+
+
+def test_task_ids_are_content_hashes(tmp_path):
+    body = 'n_bounces = {n}\n[grids.a.vary]\n"particle.restitution" = [0.5, 0.9]\n' \
+           '[grids.b.vary]\n"particle.restitution" = [0.9]\n"particle.friction" = [0.1]\n'
+    t1 = make_tasks(read_sweep(sweep_file(tmp_path, body.format(n=50))))
+    t2 = make_tasks(read_sweep(sweep_file(tmp_path, body.format(n=50), "copy.toml")))
+    t3 = make_tasks(read_sweep(sweep_file(tmp_path, body.format(n=51), "other.toml")))
+    assert [t["id"] for t in t1] == [t["id"] for t in t2]
+    # grid b's point equals grid a's e = 0.9 point (friction 0.1 is the base value): one task
+    assert len(t1) == 2 and sorted(map(len, (t["points"] for t in t1))) == [1, 2]
+    assert not {t["id"] for t in t1} & {t["id"] for t in t3}
+    assert task_id(t1[0]["payload"]) == t1[0]["id"]
+
+
+# --- running ---------------------------------------------------------------------------------------
+
+@pytest.fixture(scope="module")
+def serial_smoke(tmp_path_factory):
+    out = tmp_path_factory.mktemp("serial")
+    res = run_sweep(SMOKE, out, workers=0, progress=False)
+    return out, res, pd.read_parquet(out / "summary.parquet")
+
+
+def test_serial_run_writes_tables_summary_manifest_plots(serial_smoke):
+    out, res, summary = serial_smoke
+    sweep = read_sweep(SMOKE)
+    tasks = make_tasks(sweep)
+    assert res["n_ran"] == res["n_ok"] == len(tasks) == 12 and res["n_failed"] == 0
+    assert len(summary) == 12 and summary["id"].is_unique
+    manifest = json.loads((out / "manifest.json").read_text())
+    assert manifest["n_done"] == 12 and manifest["n_pending"] == manifest["n_failed"] == 0
+    t = tasks[0]
+    df = read_table(task_file(out, t["id"]))
+    assert df.attrs["sweep_task"]["id"] == t["id"] and df.attrs["seed"] == t["payload"]["seed"]
+    assert len(df) == sweep.n_bounces * sweep.n_particles
+    # transport velocity in the summary is recomputed from the stored table
+    g = df.groupby("particle")
+    v = (g["x"].last() - g["x"].first()).sum() / (g["t"].max() - g["t"].min()).sum()
+    row = summary.set_index("id").loc[t["id"]]
+    assert row["transport_velocity"] == pytest.approx(v, rel=1e-12)
+    assert row["plate.gamma"] == pytest.approx(11.0, rel=0.01)
+    maps = pd.read_csv(out / "maps.csv")
+    fg = maps[maps["grid"] == "f_fixed_gamma"]
+    assert sorted(fg["plate.frequency"]) == [200.0, 280.0] and (fg["transport_velocity.count"] == 2).all()
+    for grid in sweep.grids:
+        assert (out / "plots" / f"{grid}.png").stat().st_size > 10_000
+
+
+def test_pool_equals_serial(serial_smoke, tmp_path):
+    _, _, serial = serial_smoke
+    res = run_sweep(SMOKE, tmp_path, workers=2, progress=False)
+    assert res["n_ok"] == 12 and len({r["pid"] for r in res["results"]}) == 2
+    pd.testing.assert_frame_equal(results(pd.read_parquet(tmp_path / "summary.parquet")), results(serial))
+    # rerun: nothing to do
+    again = run_sweep(SMOKE, tmp_path, workers=2, progress=False)
+    assert again["n_ran"] == 0 and again["n_skipped"] == 12
+
+
+def test_dask_local_cluster_equals_serial(serial_smoke, tmp_path):
+    distributed = pytest.importorskip("distributed")
+    _, _, serial = serial_smoke
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                                  dashboard_address=None) as cluster:
+        res = run_sweep(SMOKE, tmp_path, scheduler=cluster.scheduler_address, progress=False)
+    assert res["n_ok"] == 12 and res["executor"].startswith("dask:")
+    pd.testing.assert_frame_equal(results(pd.read_parquet(tmp_path / "summary.parquet")), results(serial))
+
+
+RESUME = """backends = ["reference"]
+seeds = [0, 1, 2, 3]
+n_bounces = 40000
+n_particles = 1
+skip = 0
+[vary]
+"particle.restitution" = [0.6, 0.7, 0.8, 0.9]
+"""
+
+
+def test_resume_after_sigkill(tmp_path):
+    """Kill a pool run (whole process group) after some tasks; rerun does only the rest, same result."""
+    path = sweep_file(tmp_path, RESUME)
+    n = len(make_tasks(read_sweep(path)))
+    out = tmp_path / "out"
+    proc = subprocess.Popen([sys.executable, "-m", "bullet_salt", "sweep", str(path), "--out", str(out),
+                             "--workers", "1", "--quiet"], start_new_session=True,
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    deadline = time.monotonic() + 60
+    try:
+        while time.monotonic() < deadline and proc.poll() is None:
+            if len(list((out / "tasks").glob("*.parquet"))) >= 3:
+                break
+            time.sleep(0.01)
+    finally:
+        os.killpg(proc.pid, signal.SIGKILL)
+        proc.wait()
+    files = sorted((out / "tasks").iterdir())
+    done = [f for f in files if not f.name.startswith(".")]
+    assert 3 <= len(done) < n, "the kill must land mid-run"
+    for f in files:  # finished tables read; anything else carries a temporary name
+        if f.name.startswith("."):
+            assert ".tmp" in f.name
+        else:
+            assert f.suffix == ".parquet" and len(read_table(f)) == 40000
+    json.loads((out / "manifest.json").read_text())  # never half-written
+    mtimes = {f.name: f.stat().st_mtime_ns for f in done}
+    res = run_sweep(path, out, workers=0, progress=False)
+    assert res["n_skipped"] == len(done) and res["n_ran"] == n - len(done) and res["n_failed"] == 0
+    assert {f.name: f.stat().st_mtime_ns for f in done} == mtimes  # not rewritten
+    assert not [f for f in (out / "tasks").iterdir() if f.name.startswith(".")]
+    fresh = run_sweep(path, tmp_path / "fresh", workers=0, progress=False)
+    assert fresh["n_ran"] == n
+    pd.testing.assert_frame_equal(results(pd.read_parquet(out / "summary.parquet")),
+                                  results(pd.read_parquet(tmp_path / "fresh" / "summary.parquet")))
+
+
+FAILING = """backends = ["reference", "bullet"]
+seeds = [0]
+n_bounces = 3
+skip = 0
+[options.bullet]
+dt = 5e-5
+[vary]
+"plate.frequency" = [280.0, 2000.0]
+"""
+
+
+def test_failing_task_is_recorded_and_others_finish(tmp_path):
+    """dt = 50 µs exceeds 1/20 of the 2 kHz period: that Bullet task fails, the other three run."""
+    path = sweep_file(tmp_path, FAILING)
+    out = tmp_path / "out"
+    assert cli.main(["sweep", str(path), "--out", str(out), "--workers", "0", "--quiet"]) == 1
+    manifest = json.loads((out / "manifest.json").read_text())
+    failed = [t for t in manifest["tasks"] if t["status"] == "failed"]
+    assert manifest["n_done"] == 3 and len(failed) == 1
+    bad = failed[0]
+    assert bad["backend"] == "bullet" and bad["points"]["main"]["plate.frequency"] == 2000.0
+    assert "too large" in bad["error"]
+    assert "too large" in json.loads(error_file(out, bad["id"]).read_text())["error"]
+    assert not task_file(out, bad["id"]).exists()
+    assert len(pd.read_csv(out / "summary.csv")) == 3
+    # a rerun retries only the failed task
+    res = run_sweep(path, out, workers=0, progress=False)
+    assert res["n_skipped"] == 3 and res["n_ran"] == 1 and res["n_failed"] == 1
