@@ -60,6 +60,10 @@ DEFAULT_DT = 1e-5
 
 DRAG_COUPLINGS = ("exact", "force")
 
+#: "fixed": every step on the grid t_n = n dt; "event": exact flights and one Bullet step at
+#: each exact contact instant, fixed steps only during contact intervals (see ``_run_event``)
+STEPPINGS = ("fixed", "event")
+
 END_NAMES = ("n_bounces", "t_end")
 
 
@@ -376,13 +380,15 @@ def _apex(vy: float, g: float, k: float) -> float:
 
 def run(scene: Scene, starts: pd.DataFrame, n_bounces: int, t_end: float | None, skip: int,
         dt: float = DEFAULT_DT, settings: BulletSettings | None = None,
-        drag_coupling: str = "exact", max_steps: int | None = None) -> pd.DataFrame:
+        drag_coupling: str = "exact", max_steps: int | None = None,
+        stepping: str = "fixed") -> pd.DataFrame:
     """Run the batch in one Bullet world; see :func:`bullet_salt.simulate.simulate`.
 
     dt: physical time step [s]; settings: :class:`BulletSettings` (default: ``BulletSettings()``);
     drag_coupling: "exact" (damping + scaled gravity, stable for any dt/τ) or "force"
     (explicit ``applyExternalForce``); max_steps: safety cap on the number of steps (default:
-    100 simulated seconds or t_end).
+    100 simulated seconds or t_end); stepping: "fixed" (every step on the grid n dt) or
+    "event" (exact flights, one Bullet step at each exact contact instant; ``_run_event``).
     """
     if isinstance(dt, bool) or not isinstance(dt, (int, float)) or not math.isfinite(dt) or dt <= 0:
         raise ValueError(f"dt must be a time step > 0 s, got {dt!r}")
@@ -392,6 +398,10 @@ def run(scene: Scene, starts: pd.DataFrame, n_bounces: int, t_end: float | None,
                          f"({0.05 * scene.plate.period:.3g} s)")
     if drag_coupling not in DRAG_COUPLINGS:
         raise ValueError(f"drag_coupling must be one of {DRAG_COUPLINGS}, got {drag_coupling!r}")
+    if stepping not in STEPPINGS:
+        raise ValueError(f"stepping must be one of {STEPPINGS}, got {stepping!r}")
+    if stepping == "event" and drag_coupling != "exact":
+        raise ValueError("stepping='event' flies the exact drag law: drag_coupling must be 'exact'")
     settings = BulletSettings() if settings is None else settings
     if not isinstance(settings, BulletSettings):
         raise ValueError("settings must be a BulletSettings")
@@ -399,21 +409,25 @@ def run(scene: Scene, starts: pd.DataFrame, n_bounces: int, t_end: float | None,
     n = len(starts)
     p, q = scene.plate, scene.particle
     t_wall = _time.perf_counter()
-    world = BulletWorld(scene, n, dt, settings, units, drag_coupling)
+    world = BulletWorld(scene, n if stepping == "fixed" else 1, dt, settings, units, drag_coupling)
+    loop = _run_world if stepping == "fixed" else _run_event
     try:
-        out = _run_world(world, scene, starts, n_bounces, t_end, skip, dt, max_steps)
+        out = loop(world, scene, starts, n_bounces, t_end, skip, dt, max_steps)
     finally:
         world.close()
     data, ends, counters = out
     attrs = {
         "solver": {"name": "bullet", "pybullet_api": int(pb.getAPIVersion()), "dt": dt,
-                   "drag_coupling": drag_coupling, "settings": settings.to_dict(),
+                   "drag_coupling": drag_coupling, "stepping": stepping,
+                   "settings": settings.to_dict(),
                    "units": asdict(units)},
         "ended_by": ends,
         "unbracketed_impacts": counters["unbracketed"],
         "steps": counters["steps"],
         "contact_queries": counters["contact_queries"],
         "loop_time_s": counters["loop_s"],
+        **({"missed_contacts": counters["missed_contacts"],
+            "presolve_error": counters["presolve_error"]} if stepping == "event" else {}),
         "wall_time_s": _time.perf_counter() - t_wall,
     }
     return build_table(data, attrs)
@@ -747,3 +761,191 @@ def _to_si(rows, world, scene, T, L, V):
         if kname not in ("particle", "kind_code", "contact"):
             data[kname] = data[kname].astype(np.float64)
     return data
+
+
+# ---------------------------------------------------------------------------------------------
+# event stepping: exact flights, one Bullet step exactly at each contact instant
+
+#: penetration [L] given to a sphere placed at a predicted contact, so that Bullet's box-sphere
+#: test reports the contact (distance <= 0); split impulse removes it without adding velocity
+EVENT_PENETRATION = 1e-9
+
+
+def _next_contact(P: np.ndarray, t: float, y: float, vy: float, omega: float, phase: float,
+                  s_max: float) -> float:
+    """Time [s] from t until the exact flight (y, vy) [m, m/s] next touches the plate, or inf
+    if not before ``s_max``: the reference backend's rigorous first-root search (SI)."""
+    from .reference import GAP, _first_root
+    th0 = (omega * t + phase) % (2.0 * math.pi)
+    s, status = _first_root(GAP, P, th0, y, vy, 0.0, 0.0, 0.0, 0.0, 0.0, s_max)
+    return float(s) if status == 0 else math.inf
+
+
+def _run_event(world: BulletWorld, scene: Scene, starts: pd.DataFrame, n_bounces: int,
+               t_end: float | None, skip: int, dt_si: float, max_steps: int | None):
+    """The event-stepping loop (``stepping="event"``); returns what :func:`_run_world` returns.
+
+    Flights are exact (closed form, the same law Bullet integrates with the exact drag
+    coupling); the contact instant t_c is the exact first root of the gap. At t_c one Bullet
+    step resolves the impact: the sphere is placed touching the plate (penetration
+    ``EVENT_PENETRATION``), with a stored velocity that Bullet's gravity and damping turn into
+    the exact incoming velocity, and the plate is given its exact state at t_c. Bullet's
+    solver (restitution, friction) produces the rebound, read back as vx_out, vy_out. If the
+    next exact flight would be shorter than dt, the impact row gets ``contact=True`` and the
+    sphere stays in Bullet, stepped at dt (plate driven as in fixed stepping) until a step
+    without impulse, at which the plate pulls away (exact normal force < 0) and whose
+    following exact flight (from the plate surface at the plate velocity) lasts at least dt:
+    the release, placed at that step's start. The spheres of a
+    batch run one after another in one single-sphere world (each on its own clock).
+    """
+    from .reference import params_vector
+    u = world.units
+    p = scene.plate
+    L, T, V = u.length, u.time, u.velocity
+    P = params_vector(scene)
+    omega, ph = p.omega, p.phase
+    g_si, k_si = scene.gravity, scene.kdrag
+    dt = world.dt                      # [T] (1 with the default units)
+    g, k = world.g, world.k
+    ax, ay = p.ax / L, p.ay / L
+    w = omega * T
+    st = world.settings
+    lag = st.plate_velocity_lag
+    dz = world.g_bullet * dt - g * dt
+    gbdt = world.g_bullet * dt
+    hz = world.plate_half_thickness
+    cid, plate, sph = world.cid, world.plate, world.spheres[0]
+    cpt = st.contact_processing_threshold
+    quat, zero3 = (0.0, 0.0, 0.0, 1.0), (0.0, 0.0, 0.0)
+    reset_pose, reset_vel = pb.resetBasePositionAndOrientation, pb.resetBaseVelocity
+    step_sim, get_contacts = pb.stepSimulation, pb.getContactPoints
+    get_pos, get_vel = pb.getBasePositionAndOrientation, pb.getBaseVelocity
+    collide = pb.performCollisionDetection
+    park = (0.0, world.y_lane[0], 1e6)
+    cap = max_steps if max_steps is not None else int(math.ceil(100.0 / dt_si))
+    t_cap = 100.0                      # simulated seconds per sphere without t_end
+    counters = {"unbracketed": 0, "steps": 0, "contact_queries": 0, "loop_s": 0.0,
+                "missed_contacts": 0, "presolve_error": 0.0}
+    rows_all: list[list[list[float]]] = []
+    ends: list[str] = []
+
+    def contact_impulse():
+        for cp in get_contacts(plate, -1, -2, -2, cid):
+            if cp[9] > 0.0 and cp[8] <= cpt:
+                return cp
+        return None
+
+    # Bullet refreshes a body's world inverse inertia only while stepping: until the first step
+    # the sphere keeps the solid-sphere inertia of its creation (measured: a first-step impact
+    # then removes 2/7 of the slip, like a rolling ball). One parked step makes it a mass point.
+    reset_pose(sph, park, quat, cid)
+    step_sim(cid)
+    collide(cid)
+    t_loop = _time.perf_counter()
+    for row0 in starts.itertuples(index=False):
+        rows: list[list[float]] = []
+        nev = 0
+        t0 = float(row0.t)
+        t_stop = t0 + t_cap if t_end is None else float(t_end)
+        # flight state (SI) at time t
+        t, x, y, vx, vy = t0, float(row0.x), float(row0.y), float(row0.vx), float(row0.vy)
+        end = None
+        while end is None:
+            s = _next_contact(P, t, y, vy, omega, ph, t_stop - t)
+            if not math.isfinite(s):
+                end = END_NAMES[1]
+                break
+            if counters["steps"] >= cap:
+                end = END_NAMES[1]
+                break
+            # --- impact step at the exact contact instant
+            tc = t + s
+            xc, _, vx1, vy1 = flight_state(s, x, y, vx, vy, g_si, k_si)
+            thc = omega * tc + ph
+            sn, cs = math.sin(thc), math.cos(thc)
+            yc = ay * sn
+            vsx, vsy = ax * w * cs, ay * w * cs
+            reset_pose(plate, (ax * sn, 0.0, yc - hz), quat, cid)
+            reset_vel(plate, (vsx, 0.0, vsy + gbdt), zero3, cid)     # solver sees v_s(t_c)
+            vx1i, vy1i = vx1 / V, vy1 / V
+            vxs, vzs = flight_velocity(-dt, vx1i, vy1i, g, k)          # Bullet's step turns it into v_in
+            world.set_sphere(0, 0.0, yc - EVENT_PENETRATION, vxs, vzs)
+            step_sim(cid)
+            counters["steps"] += 1
+            counters["contact_queries"] += 1
+            cp = contact_impulse()
+            vel = get_vel(sph, cid)[0]
+            vx2, vy2 = vel[0], vel[2]
+            if cp is None:
+                counters["missed_contacts"] += 1
+            else:
+                m = world.mass
+                nrm, d1, d2 = cp[7], cp[11], cp[13]
+                jn = cp[9] * dt / m
+                jx = -jn * nrm[0] - (cp[10] * d1[0] + cp[12] * d2[0]) * dt / m
+                jz = -jn * nrm[2] - (cp[10] * d1[2] + cp[12] * d2[2]) * dt / m
+                err = max(abs(vx2 - jx - vx1i), abs(vy2 - jz - vy1i)) / (max(ax, ay) * w or 1.0)
+                counters["presolve_error"] = max(counters["presolve_error"], err)
+            row = [0.0, tc / T, thc, xc / L, yc, vx1i, vy1i, vx2, vy2, vsx, vsy, 0.0, math.nan]
+            if nev >= skip:
+                rows.append(row)
+            nev += 1
+            if len(rows) >= n_bounces + 1:
+                rows.pop()
+                end = END_NAMES[0]
+                break
+            t, x, y, vx, vy = tc, xc, yc * L, vx2 * V, vy2 * V
+            s = _next_contact(P, t, y, vy, omega, ph, dt_si)
+            if not math.isfinite(s):
+                # flight of at least one step: park the sphere so that Bullet drops the pair
+                reset_pose(sph, park, quat, cid)
+                collide(cid)
+                continue
+            # --- contact interval: fixed steps at dt from t_c, plate driven as in fixed stepping
+            row[11] = 1.0
+            x_base = xc / L
+            tn = tc
+            while True:
+                tn += dt_si
+                if tn >= t_stop or counters["steps"] >= cap:
+                    end = END_NAMES[1]
+                    break
+                tni = tn / T
+                th = omega * tn + ph
+                sn, cs = math.sin(th), math.cos(th)
+                cs_l = math.cos(th - w * lag * dt)
+                reset_pose(plate, (ax * sn, 0.0, ay * sn - hz), quat, cid)
+                reset_vel(plate, (ax * w * cs_l, 0.0, ay * w * cs_l + dz), zero3, cid)
+                step_sim(cid)
+                counters["steps"] += 1
+                counters["contact_queries"] += 1
+                # a release needs the plate to pull away (gap curvature > 0 for a particle
+                # moving with it, i.e. normal force < 0 in the exact model) and no impulse
+                if -g - k * ay * w * cs + ay * w * w * sn <= 0.0 or contact_impulse() is not None:
+                    continue
+                pos = get_pos(sph, cid)[0]
+                vel = get_vel(sph, cid)[0]
+                vx0 = flight_velocity(-0.5 * dt, vel[0], vel[2], g, k)[0]
+                x0 = pos[0] - dt * vel[0]
+                # the flight that follows: from the plate surface with the plate's normal
+                # velocity, evaluated as _next_contact does (gap and its slope exactly 0)
+                th_r = (omega * tn + ph) % (2.0 * math.pi)
+                t_r, x_r, vx_r = tn, (x_base + x0) * L, vx0 * V
+                y_r, vy_r = p.ay * math.sin(th_r), p.ay * omega * math.cos(th_r)
+                if not math.isfinite(_next_contact(P, t_r, y_r, vy_r, omega, ph, dt_si)):
+                    row = [1.0, tni, th, x_base + x0, ay * sn, vx0, ay * w * cs, vx0, ay * w * cs,
+                           ax * w * cs, ay * w * cs, 0.0, math.nan]
+                    if nev >= skip:
+                        rows.append(row)
+                    nev += 1
+                    if len(rows) >= n_bounces + 1:
+                        rows.pop()
+                        end = END_NAMES[0]
+                    t, x, y, vx, vy = t_r, x_r, y_r, vx_r, vy_r
+                    reset_pose(sph, park, quat, cid)
+                    collide(cid)
+                    break
+        rows_all.append(rows)
+        ends.append(end)
+    counters["loop_s"] = _time.perf_counter() - t_loop
+    return _to_si(rows_all, world, scene, T, L, V), ends, counters
