@@ -195,3 +195,56 @@ def test_rotation_options_are_checked(paper_scenes):
     assert {"spin_in", "spin_out"} <= set(df.columns)
     check_table(df)
     assert "spin_in" not in simulate(sc, n_bounces=5).columns
+
+
+# ---------------------------------------------------------------- the assumption study
+
+def test_rotation_changes_only_tangential_motion(paper_scenes):
+    """The normal dynamics (impact law, flight, release) never reads v_x or ω. Particle A never
+    rests, so both models share every impact time and normal velocity exactly; in contact mode
+    the rotating sphere splits the contact into roll/slide segments, so the release phase
+    differs by round-off (which the chaotic bouncing then amplifies)."""
+    aw = paper_scenes["A"].plate.speed_amplitude
+    mp = simulate(paper_scenes["A"], n_bounces=400, n_particles=2, seed=5)
+    rot = simulate(paper_scenes["A"], n_bounces=400, n_particles=2, seed=5, rotation=True)
+    for c in ("t", "vy_in", "vy_out", "height"):
+        assert np.array_equal(mp[c].to_numpy(), rot[c].to_numpy(), equal_nan=True), c
+    assert (mp.kind == rot.kind).all() and (mp.contact == rot.contact).all()
+    assert np.abs(mp.vx_out - rot.vx_out).max() > 0.05 * aw
+    mp = simulate(paper_scenes["C"], n_bounces=300, seed=5, skip=0)
+    rot = simulate(paper_scenes["C"], n_bounces=300, seed=5, skip=0, rotation=True)
+    rel = int(np.flatnonzero((mp.kind == "release").to_numpy())[0])
+    assert (rot.kind.iloc[rel] == "release") and abs(rot.t.iloc[rel] - mp.t.iloc[rel]) < 1e-12
+    for c in ("t", "vy_in", "vy_out"):
+        assert np.array_equal(mp[c].to_numpy()[:rel], rot[c].to_numpy()[:rel]), c
+
+
+def test_transport_velocity_is_net_drift_per_particle():
+    import pandas as pd
+    from bullet_salt.rotation import ratio_with_error, transport_velocities
+    df = pd.DataFrame({"particle": [0, 0, 0, 1, 1], "t": [0.0, 1.0, 2.0, 1.0, 3.0],
+                       "x": [0.0, 5.0, 1.0, 2.0, -2.0]})
+    np.testing.assert_allclose(transport_velocities(df), [0.5, -2.0])
+    r = ratio_with_error({"mean": 2.0, "sem": 0.2}, {"mean": 4.0, "sem": 0.4})
+    assert r["ratio"] == 0.5 and r["sem"] == pytest.approx(0.5 * math.hypot(0.1, 0.1))
+
+
+def test_study_cli_writes_outputs_and_solid_sphere_slows_transport(tmp_path, monkeypatch):
+    """Quick study (smaller than --quick to keep the suite fast): every file is written, and
+    for paper particles A-C the rotating sphere is slower (measured ratios 0.59-0.72, more
+    than 10 standard errors below 1 in the --quick run)."""
+    from bullet_salt import rotation
+    from bullet_salt.cli import main
+    monkeypatch.setitem(rotation.SIZES, "quick", {"n_particles": 4, "n_events": 400, "map_particles": 3,
+                                                  "map_events": 300, "e": (0.3, 0.9), "mu": (0.1, 0.8)})
+    assert main(["rotation", "--out", str(tmp_path), "--quick"]) == 0
+    for f in ("rotation.json", "rotation.md", "rotation_comparison.png", "rotation_map.png"):
+        assert (tmp_path / f).stat().st_size > 200
+    import json
+    res = json.loads((tmp_path / "rotation.json").read_text())
+    for p in "ABC":
+        tr = res["particles"][p]["transport_ratio"]
+        assert tr["ratio"] + 3 * tr["sem"] < 0.9, (p, tr)
+    assert len(res["conclusions"]) == 4
+    assert np.asarray(res["map"]["ratio"]).shape == (2, 2)
+    assert main(["rotation", "--out", str(tmp_path), "--quick", "--scene", str(tmp_path / "none.toml")]) == 2

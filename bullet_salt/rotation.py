@@ -1,0 +1,351 @@
+"""Rotation vs the paper's mass-point assumption (``bullet-salt rotation``; a ``validate`` section).
+
+For particles A, B, C the same scene runs twice in the exact reference: as the paper's mass
+point and as a rotating solid sphere (I = c m r², c = 0.4; docs/rotation.md). Each statistic
+comes with its sampling noise (spread over 200-event blocks, :func:`stats.sampling_spread`;
+transport velocity: standard error over independent particles). A map of the transport
+velocity ratio rotating / mass point over restitution e × friction μ shows where the
+assumption breaks, and the paper's conclusions are re-tested with and without rotation.
+"""
+from __future__ import annotations
+
+import argparse
+import html
+import json
+import math
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+from .params import Scene, load_scene
+from .simulate import simulate
+from .stats import Resolution, bounce_statistics, sampling_spread
+
+SOLID_SPHERE = 0.4
+#: statistics compared (sampling-spread column names) and their labels / SI units
+STATS = {
+    "resolved.backward_fraction": ("backward-bounce ratio N_back/N_total", "-"),
+    "resolved.down_fraction": ("collisions with the plate moving down N_down/N_total", "-"),
+    "resolved.rise.median": ("median bounce rise", "m"),
+    "resolved.distance.median": ("median bounce distance", "m"),
+    "resolved.rebound_vx.median": ("median rebound v_px2", "m/s"),
+    "resolved.incident_vy.median": ("median incident speed -v_py1", "m/s"),
+}
+#: run sizes: particles (independent seeds) x recorded events, and the e x μ map grid
+SIZES = {
+    "full": {"n_particles": 24, "n_events": 2000, "map_particles": 8, "map_events": 1000,
+             "e": (0.1, 0.3, 0.5, 0.7, 0.9), "mu": (0.05, 0.1, 0.2, 0.4, 0.8)},
+    "quick": {"n_particles": 6, "n_events": 600, "map_particles": 4, "map_events": 400,
+              "e": (0.2, 0.5, 0.9), "mu": (0.05, 0.2, 0.8)},
+}
+BLOCK = 200
+
+
+def model_options(rotating: bool, inertia_factor: float = SOLID_SPHERE) -> dict[str, Any]:
+    """Backend options of the mass point (``{}``) or the rotating sphere."""
+    return {"rotation": True, "inertia_factor": inertia_factor} if rotating else {}
+
+
+def transport_velocities(df: pd.DataFrame) -> np.ndarray:
+    """Net x drift per particle [m/s]: (x_last - x_first)/(t_last - t_first) over its events."""
+    g = df.groupby("particle", sort=True)
+    dx = g["x"].last() - g["x"].first()
+    dt = g["t"].last() - g["t"].first()
+    v = (dx / dt).to_numpy(dtype=float)
+    return v[np.isfinite(v)]
+
+
+def mean_sem(values: np.ndarray) -> dict[str, float]:
+    """Mean, standard error of the mean and count of independent values."""
+    v = np.asarray(values, dtype=float)
+    n = len(v)
+    sem = float(v.std(ddof=1) / math.sqrt(n)) if n > 1 else math.nan
+    return {"mean": float(v.mean()) if n else math.nan, "sem": sem, "n": n}
+
+
+def ratio_with_error(a: dict[str, float], b: dict[str, float]) -> dict[str, float]:
+    """a/b of two independent means with first-order propagated standard error."""
+    r = a["mean"] / b["mean"] if b["mean"] else math.nan
+    err = abs(r) * math.hypot(a["sem"] / a["mean"], b["sem"] / b["mean"]) if a["mean"] and b["mean"] else math.nan
+    return {"ratio": r, "sem": err}
+
+
+def case_summary(df: pd.DataFrame, resolution: Resolution = Resolution()) -> dict[str, Any]:
+    """Transport velocity, the :data:`STATS` with their block spread, and the spin scale."""
+    spread = sampling_spread(df, resolution, n_events=BLOCK, block=True)
+    stats = {k: spread["stats"].get(k, {"mean": math.nan, "std": math.nan, "n": 0}) for k in STATS}
+    for s in stats.values():
+        s["sem"] = s["std"] / math.sqrt(s["n"]) if s.get("n", 0) > 1 else math.nan
+    out = {"transport_velocity": mean_sem(transport_velocities(df)), "stats": stats,
+           "n_samples": spread["n_samples"], "n_events": int(len(df)),
+           "contact_fraction": float(df["contact"].mean())}
+    if "spin_out" in df:
+        out["median_abs_spin_rad_s"] = float(np.median(np.abs(df["spin_out"])))
+    return out
+
+
+def run_model(scene: Scene, rotating: bool, n_particles: int, n_events: int, seed: int = 0
+              ) -> pd.DataFrame:
+    """Reference run of the mass point or the rotating solid sphere (seeded random drops)."""
+    return simulate(scene, backend="reference", n_bounces=n_events, n_particles=n_particles,
+                    seed=seed, **model_options(rotating))
+
+
+def compare_particles(scenes: dict[str, Scene], n_particles: int, n_events: int,
+                      resolution: Resolution = Resolution()) -> dict[str, Any]:
+    """Mass point vs rotating sphere for every scene: summaries and rotating/mass-point ratios."""
+    out = {}
+    for name, sc in scenes.items():
+        mp = case_summary(run_model(sc, False, n_particles, n_events), resolution)
+        rot = case_summary(run_model(sc, True, n_particles, n_events), resolution)
+        out[name] = {"mass_point": mp, "rotating": rot,
+                     "transport_ratio": ratio_with_error(rot["transport_velocity"], mp["transport_velocity"])}
+    return out
+
+
+def ratio_map(scene: Scene, e_values, mu_values, n_particles: int, n_events: int) -> dict[str, Any]:
+    """Transport-velocity ratio rotating / mass point over e × μ (reference, other fields kept)."""
+    ratio = np.full((len(e_values), len(mu_values)), np.nan)
+    err = np.full_like(ratio, np.nan)
+    v_mp = np.full_like(ratio, np.nan)
+    for i, e in enumerate(e_values):
+        for j, mu in enumerate(mu_values):
+            sc = scene.replace(**{"particle.restitution": e, "particle.friction": mu})
+            a = mean_sem(transport_velocities(run_model(sc, True, n_particles, n_events)))
+            b = mean_sem(transport_velocities(run_model(sc, False, n_particles, n_events)))
+            r = ratio_with_error(a, b)
+            ratio[i, j], err[i, j], v_mp[i, j] = r["ratio"], r["sem"], b["mean"]
+    return {"e": list(map(float, e_values)), "mu": list(map(float, mu_values)),
+            "ratio": ratio.tolist(), "ratio_sem": err.tolist(), "mass_point_velocity": v_mp.tolist(),
+            "n_particles": n_particles, "n_events": n_events}
+
+
+def _differs(a: dict[str, float], b: dict[str, float], key_err: str = "sem") -> tuple[float, float]:
+    """Difference a - b and its combined standard error."""
+    return a["mean"] - b["mean"], math.hypot(a[key_err], b[key_err])
+
+
+def paper_conclusions(res: dict[str, Any], z: float = 2.0) -> list[dict[str, Any]]:
+    """The paper's conclusions (Sect. 4) re-tested for each model; a claim holds when the
+    measured difference exceeds ``z`` combined standard errors."""
+    claims = []
+
+    def stat(p, model, key):
+        return res[p][model]["stats"][key]
+
+    for model in ("mass_point", "rotating"):
+        a_back = stat("A", model, "resolved.backward_fraction")
+        c_back = stat("C", model, "resolved.backward_fraction")
+        d, s = _differs(a_back, c_back)
+        claims.append({"claim": "A (high e) moves forward and backward; C (low e) only forward "
+                                "(backward ratio A > C, C below 0.02)",
+                       "model": model, "holds": bool(d > z * s and c_back["mean"] < 0.02),
+                       "evidence": f"backward ratio A {a_back['mean']:.3f}±{a_back['sem']:.3f}, "
+                                   f"C {c_back['mean']:.3f}±{c_back['sem']:.3f}"})
+        a_rise, c_rise = stat("A", model, "resolved.rise.median"), stat("C", model, "resolved.rise.median")
+        d, s = _differs(a_rise, c_rise)
+        claims.append({"claim": "A bounces higher than C (median rise)", "model": model,
+                       "holds": bool(d > z * s),
+                       "evidence": f"A {a_rise['mean'] * 1e6:.1f}±{a_rise['sem'] * 1e6:.1f} µm, "
+                                   f"C {c_rise['mean'] * 1e6:.1f}±{c_rise['sem'] * 1e6:.1f} µm"})
+        a_dn, c_dn = stat("A", model, "resolved.down_fraction"), stat("C", model, "resolved.down_fraction")
+        d, s = _differs(a_dn, c_dn)
+        claims.append({"claim": "C collides less often with the plate moving down than A",
+                       "model": model, "holds": bool(d > z * s),
+                       "evidence": f"N_down/N_total A {a_dn['mean']:.3f}±{a_dn['sem']:.3f}, "
+                                   f"C {c_dn['mean']:.3f}±{c_dn['sem']:.3f}"})
+        va, vc = res["A"][model]["transport_velocity"], res["C"][model]["transport_velocity"]
+        d, s = _differs(vc, va)
+        claims.append({"claim": "the low-restitution particle C is transported faster than A",
+                       "model": model, "holds": bool(d > z * s),
+                       "evidence": f"v_C {vc['mean'] * 1e3:.2f}±{vc['sem'] * 1e3:.2f} mm/s, "
+                                   f"v_A {va['mean'] * 1e3:.2f}±{va['sem'] * 1e3:.2f} mm/s"})
+    return claims
+
+
+def conclusion_table(claims: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    """One row per claim: holds for the mass point, for the rotating sphere, survives."""
+    rows: dict[str, dict[str, Any]] = {}
+    for c in claims:
+        r = rows.setdefault(c["claim"], {"claim": c["claim"]})
+        r[c["model"]] = c["holds"]
+        r[f"{c['model']}_evidence"] = c["evidence"]
+    for r in rows.values():
+        r["survives_rotation"] = bool(r.get("mass_point") and r.get("rotating"))
+    return list(rows.values())
+
+
+# ------------------------------------------------------------------------------ study + output
+
+def study(scene_path: str | Path, quick: bool = False) -> dict[str, Any]:
+    """Run the whole study (particles A, B, C of ``scene_path``, map on particle A)."""
+    size = SIZES["quick" if quick else "full"]
+    scenes = {p: load_scene(scene_path, p) for p in "ABC"}
+    res = compare_particles(scenes, size["n_particles"], size["n_events"])
+    claims = paper_conclusions(res)
+    cmap = ratio_map(scenes["A"], size["e"], size["mu"], size["map_particles"], size["map_events"])
+    return {"scene": str(scene_path), "quick": quick, "inertia_factor": SOLID_SPHERE,
+            "sizes": {k: (list(v) if isinstance(v, tuple) else v) for k, v in size.items()},
+            "block_events": BLOCK, "particles": res, "conclusions": conclusion_table(claims),
+            "map": cmap, "map_particle": "A", "backends": ["reference"],
+            "bullet": "not run: the PyBullet backend has no rotation option yet (docs/rotation.md)"}
+
+
+def figure_comparison(res: dict[str, Any], path: Path) -> None:
+    """Bars: rotating / mass-point ratio of each statistic per particle, ±1 standard error."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    keys = ["transport_velocity"] + list(STATS)
+    labels = ["transport velocity"] + [STATS[k][0].split(" N_")[0] for k in STATS]
+    fig, ax = plt.subplots(figsize=(9, 4))
+    width = 0.8 / len(res)
+    for j, (name, r) in enumerate(res.items()):
+        vals, errs = [], []
+        for k in keys:
+            a = r["rotating"]["transport_velocity"] if k == "transport_velocity" else r["rotating"]["stats"][k]
+            b = r["mass_point"]["transport_velocity"] if k == "transport_velocity" else r["mass_point"]["stats"][k]
+            q = ratio_with_error(a, b)
+            vals.append(q["ratio"])
+            errs.append(q["sem"])
+        x = np.arange(len(keys)) + (j - (len(res) - 1) / 2) * width
+        ax.bar(x, vals, width, yerr=errs, capsize=2, label=f"particle {name}")
+    ax.axhline(1.0, color="k", lw=0.8)
+    ax.set_xticks(np.arange(len(keys)), labels, rotation=25, ha="right", fontsize=8)
+    ax.set_ylabel("rotating sphere / mass point")
+    ax.set_title("Rotation vs mass point (exact reference, ±1 s.e.)")
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def figure_map(cmap: dict[str, Any], path: Path) -> None:
+    """Heat map of the transport-velocity ratio rotating / mass point over e × μ."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    r = np.asarray(cmap["ratio"], dtype=float)
+    fig, ax = plt.subplots(figsize=(5.5, 4.2))
+    im = ax.imshow(r, origin="lower", cmap="coolwarm_r", vmin=0.0, vmax=2.0, aspect="auto")
+    for i in range(r.shape[0]):
+        for j in range(r.shape[1]):
+            ax.text(j, i, f"{r[i, j]:.2f}\n±{cmap['ratio_sem'][i][j]:.2f}", ha="center", va="center", fontsize=7)
+    ax.set_xticks(range(len(cmap["mu"])), [f"{m:g}" for m in cmap["mu"]])
+    ax.set_yticks(range(len(cmap["e"])), [f"{e:g}" for e in cmap["e"]])
+    ax.set_xlabel("friction μ")
+    ax.set_ylabel("restitution e")
+    ax.set_title("transport velocity: rotating / mass point")
+    fig.colorbar(im, ax=ax)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def _fmt(s: dict[str, float], unit: str) -> str:
+    scale, u = (1e6, "µm") if unit == "m" else (1e3, "mm/s") if unit == "m/s" else (1.0, "")
+    return f"{s['mean'] * scale:.4g} ± {s['sem'] * scale:.2g} {u}".strip()
+
+
+def summary_rows(res: dict[str, Any]) -> list[list[str]]:
+    """Table rows: particle, quantity, mass point, rotating (mean ± standard error)."""
+    rows = []
+    for name, r in res.items():
+        rows.append([name, "transport velocity", _fmt(r["mass_point"]["transport_velocity"], "m/s"),
+                     _fmt(r["rotating"]["transport_velocity"], "m/s")])
+        for k, (label, unit) in STATS.items():
+            rows.append([name, label, _fmt(r["mass_point"]["stats"][k], unit), _fmt(r["rotating"]["stats"][k], unit)])
+    return rows
+
+
+def markdown(result: dict[str, Any]) -> str:
+    """rotation.md: the comparison table, the conclusions and the map."""
+    lines = ["# Rotation vs the mass-point assumption", "",
+             f"Exact reference, scene `{result['scene']}`, rotating solid sphere c = {result['inertia_factor']}; "
+             f"{result['sizes']['n_particles']} particles × {result['sizes']['n_events']} events per case; "
+             f"noise = standard error (transport: over particles; others: over {result['block_events']}-event blocks). "
+             f"PyBullet: {result['bullet']}.", "",
+             "| particle | quantity | mass point | rotating sphere |", "|---|---|---|---|"]
+    lines += [f"| {' | '.join(r)} |" for r in summary_rows(result["particles"])]
+    lines += ["", "## The paper's conclusions with rotation", "",
+              "| claim | mass point | rotating | survives | evidence (mass point; rotating) |", "|---|---|---|---|---|"]
+    for c in result["conclusions"]:
+        lines.append(f"| {c['claim']} | {c['mass_point']} | {c['rotating']} | {c['survives_rotation']} | "
+                     f"{c['mass_point_evidence']}; {c['rotating_evidence']} |")
+    m = result["map"]
+    lines += ["", f"## Transport-velocity ratio rotating / mass point (particle {result['map_particle']}, "
+                  f"{m['n_particles']} particles × {m['n_events']} events per cell)", "",
+              "| e \\ μ | " + " | ".join(f"{x:g}" for x in m["mu"]) + " |",
+              "|---" * (len(m["mu"]) + 1) + "|"]
+    for i, e in enumerate(m["e"]):
+        lines.append(f"| {e:g} | " + " | ".join(f"{m['ratio'][i][j]:.2f} ± {m['ratio_sem'][i][j]:.2f}"
+                                               for j in range(len(m["mu"]))) + " |")
+    lines += ["", "Figures: rotation_comparison.png, rotation_map.png.", ""]
+    return "\n".join(lines)
+
+
+def write_outputs(result: dict[str, Any], out_dir: Path) -> dict[str, Path]:
+    """rotation.json, rotation.md and the two figures in ``out_dir`` (atomic writes)."""
+    from .cli import atomic_write
+    paths = {"json": out_dir / "rotation.json", "md": out_dir / "rotation.md",
+             "comparison": out_dir / "rotation_comparison.png", "map": out_dir / "rotation_map.png"}
+    atomic_write(paths["json"], lambda p: p.write_text(json.dumps(result, indent=1, allow_nan=True)))
+    atomic_write(paths["md"], lambda p: p.write_text(markdown(result)))
+    atomic_write(paths["comparison"], lambda p: figure_comparison(result["particles"], p))
+    atomic_write(paths["map"], lambda p: figure_map(result["map"], p))
+    return paths
+
+
+def summary(result: dict[str, Any]) -> dict[str, Any]:
+    """Headline numbers: transport ratio per particle, claims surviving, map range."""
+    r = np.asarray(result["map"]["ratio"], dtype=float)
+    return {"transport_ratio": {p: v["transport_ratio"] for p, v in result["particles"].items()},
+            "conclusions_survive": {c["claim"]: c["survives_rotation"] for c in result["conclusions"]},
+            "map_ratio_min": float(np.nanmin(r)), "map_ratio_max": float(np.nanmax(r))}
+
+
+def report_section(scene_path, quick: bool, out_dir) -> tuple[str, str, dict[str, Any]]:
+    """For ``bullet-salt validate``: run the study, write its files into ``out_dir`` and return
+    (title, html fragment, summary dict)."""
+    out_dir = Path(out_dir)
+    result = study(scene_path, quick)
+    paths = write_outputs(result, out_dir)
+    esc = html.escape
+    rows = "".join(f"<tr>{''.join(f'<td>{esc(c)}</td>' for c in r)}</tr>" for r in summary_rows(result["particles"]))
+    concl = "".join(f"<tr><td>{esc(c['claim'])}</td><td>{c['mass_point']}</td><td>{c['rotating']}</td>"
+                    f"<td><b>{c['survives_rotation']}</b></td><td>{esc(c['mass_point_evidence'])}; "
+                    f"{esc(c['rotating_evidence'])}</td></tr>" for c in result["conclusions"])
+    frag = (f"<p>Exact reference, rotating solid sphere (I = 0.4 m r²) vs mass point; "
+            f"{esc(result['bullet'])}.</p>"
+            f"<table><tr><th>particle</th><th>quantity</th><th>mass point</th><th>rotating</th></tr>{rows}</table>"
+            f"<h4>The paper's conclusions with rotation</h4><table><tr><th>claim</th><th>mass point</th>"
+            f"<th>rotating</th><th>survives</th><th>evidence</th></tr>{concl}</table>"
+            f"<img src='{paths['comparison'].name}' alt='rotation comparison'>"
+            f"<img src='{paths['map'].name}' alt='rotation map'>")
+    return "Rotation vs the mass-point assumption", frag, summary(result)
+
+
+def _main(args: argparse.Namespace) -> int:
+    from .cli import default_scene, prepare_out_dir
+    out = prepare_out_dir(args.out)
+    scene = Path(args.scene) if args.scene else default_scene()
+    if not scene.is_file():
+        raise FileNotFoundError(f"scene file {scene} not found")
+    result = study(scene, args.quick)
+    paths = write_outputs(result, out)
+    s = summary(result)
+    for p, r in s["transport_ratio"].items():
+        print(f"particle {p}: transport velocity rotating/mass point = {r['ratio']:.3f} ± {r['sem']:.3f}")
+    print(f"map ratio range {s['map_ratio_min']:.2f} .. {s['map_ratio_max']:.2f}; wrote {paths['md']}")
+    return 0
+
+
+def add_parser(subparsers) -> None:
+    """Register ``bullet-salt rotation --out DIR [--scene FILE] [--quick]``."""
+    p = subparsers.add_parser("rotation", help="rotating sphere vs mass point: statistics, map, conclusions")
+    p.add_argument("--out", required=True, help="output folder")
+    p.add_argument("--scene", default=None, help="scene TOML with particles A, B, C (default: paper)")
+    p.add_argument("--quick", action="store_true", help="small run (about a tenth of the events)")
+    p.set_defaults(func=_main)
