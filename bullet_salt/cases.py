@@ -1,0 +1,658 @@
+"""Hard-case suite: named scenes, each with the physics checks it must pass, for both backends.
+
+The cases live in ``models/hard_cases.toml`` (one ``[cases.NAME]`` table each: the scene, the
+start, the run length, per-backend options and tolerances, the checks; layout in
+docs/hard_cases.md). :func:`load_cases` reads and validates the file, :func:`run_case` runs one
+case on one backend and :func:`evaluate` applies its checks. Every check returns a measured
+number and the limit it was held to, so a report can print what each backend achieved.
+
+Checks are plain functions ``check(run, tol) -> (measured, limit, detail)`` in :data:`CHECKS`;
+a check fails when ``measured > limit`` or when it raises :class:`CheckFailed` (a structural
+violation such as "no release row at all"). Tolerances are in the unit each check states.
+SI units throughout; velocities in tolerances are in units of the plate speed amplitude Aω.
+"""
+from __future__ import annotations
+
+import math
+import time
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Callable
+
+import numpy as np
+import pandas as pd
+from scipy.optimize import brentq
+
+from .events import check_table
+from .params import Fluid, Particle, Plate, Scene
+from .physics import drag_integrals, flight, impact_law
+from .simulate import simulate
+
+CASES_FILE = Path(__file__).resolve().parent.parent / "models" / "hard_cases.toml"
+BACKEND_NAMES = ("reference", "bullet")
+TWO_PI = 2.0 * math.pi
+
+_CASE_KEYS = {"description", "physics", "plate", "particle", "fluid", "scene", "start", "checks",
+              "n_bounces", "t_end", "skip", "reference", "bullet"}
+_PLAN_KEYS = {"enabled", "reason", "n_bounces", "t_end", "skip", "tol", "dt", "max_wall_s",
+              "known_failures"}
+_START_KEYS = {"seed", "t", "x", "y", "vx", "vy", "grazing_depth", "lead"}
+
+
+class CheckFailed(AssertionError):
+    """A check's structural condition does not hold (e.g. an expected event never happens)."""
+
+
+@dataclass(frozen=True)
+class BackendPlan:
+    """How one backend runs a case: run length, backend options, tolerances per check."""
+    backend: str
+    enabled: bool = True
+    reason: str = ""
+    n_bounces: int = 200
+    t_end: float | None = None
+    skip: int | None = None
+    options: dict[str, Any] = field(default_factory=dict)
+    tol: dict[str, float] = field(default_factory=dict)
+    max_wall_s: float = 120.0
+    known_failures: dict[str, str] = field(default_factory=dict)  # check -> reason (a bug or limit)
+
+
+@dataclass(frozen=True)
+class HardCase:
+    """One named scene with its start, checks and per-backend plans."""
+    name: str
+    description: str
+    physics: str
+    scene: Scene
+    start: dict[str, float]
+    checks: tuple[str, ...]
+    plans: dict[str, BackendPlan]
+
+
+@dataclass
+class CaseRun:
+    """The result of running one case on one backend."""
+    case: HardCase
+    backend: str
+    df: pd.DataFrame
+    wall_s: float
+
+    @property
+    def scene(self) -> Scene:
+        return self.case.scene
+
+    @property
+    def plan(self) -> BackendPlan:
+        return self.case.plans[self.backend]
+
+
+@dataclass(frozen=True)
+class CheckResult:
+    """Outcome of one check: measured value, the limit it was held to, pass/fail, a note."""
+    case: str
+    backend: str
+    check: str
+    ok: bool
+    measured: float
+    limit: float
+    unit: str
+    detail: str
+
+
+# ---------------------------------------------------------------------------- loading
+
+def _number(where: str, value: Any, integer: bool = False) -> float | int:
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise ValueError(f"{where} must be a number, got {value!r}")
+    if not math.isfinite(value):
+        raise ValueError(f"{where} must be finite, got {value!r}")
+    if integer and (not isinstance(value, int) or value < 0):
+        raise ValueError(f"{where} must be an integer >= 0, got {value!r}")
+    return value
+
+
+def _table(where: str, value: Any) -> dict[str, Any]:
+    if not isinstance(value, dict):
+        raise ValueError(f"{where} must be a table")
+    return value
+
+
+def _plan(where: str, name: str, base: dict[str, Any], raw: Any) -> BackendPlan:
+    if isinstance(raw, bool):
+        raw = {"enabled": raw}
+    raw = _table(where, {} if raw is None else raw)
+    unknown = set(raw) - _PLAN_KEYS
+    if unknown:
+        raise ValueError(f"{where}: unknown keys {sorted(unknown)} (allowed: {sorted(_PLAN_KEYS)})")
+    enabled = raw.get("enabled", True)
+    if not isinstance(enabled, bool):
+        raise ValueError(f"{where}.enabled must be true or false")
+    reason = raw.get("reason", "")
+    if not enabled and not reason:
+        raise ValueError(f"{where}: a disabled backend needs a 'reason'")
+    merged = {**base, **{k: raw[k] for k in ("n_bounces", "t_end", "skip") if k in raw}}
+    n_bounces = int(_number(f"{where}.n_bounces", merged.get("n_bounces", 200), integer=True))
+    t_end = merged.get("t_end")
+    t_end = None if t_end is None else float(_number(f"{where}.t_end", t_end))
+    skip = merged.get("skip")
+    skip = None if skip is None else int(_number(f"{where}.skip", skip, integer=True))
+    tol = {str(k): float(_number(f"{where}.tol.{k}", v)) for k, v in _table(f"{where}.tol", raw.get("tol", {})).items()}
+    options = {"dt": float(_number(f"{where}.dt", raw["dt"]))} if "dt" in raw else {}
+    max_wall = float(_number(f"{where}.max_wall_s", raw.get("max_wall_s", 120.0)))
+    known = _table(f"{where}.known_failures", raw.get("known_failures", {}))
+    if not all(isinstance(v, str) and v for v in known.values()):
+        raise ValueError(f"{where}.known_failures: each entry needs a reason string")
+    return BackendPlan(name, enabled, str(reason), n_bounces, t_end, skip, options, tol, max_wall,
+                       dict(known))
+
+
+def _case(path: Path, name: str, raw: Any) -> HardCase:
+    where = f"{path.name}: cases.{name}"
+    raw = _table(where, raw)
+    unknown = set(raw) - _CASE_KEYS
+    if unknown:
+        raise ValueError(f"{where}: unknown keys {sorted(unknown)}")
+    for key in ("plate", "particle", "checks", "start"):
+        if key not in raw:
+            raise ValueError(f"{where}: missing key '{key}'")
+    try:
+        scene = Scene(Plate(**_table(f"{where}.plate", raw["plate"])),
+                      Particle(**_table(f"{where}.particle", raw["particle"])),
+                      Fluid(**_table(f"{where}.fluid", raw.get("fluid", {}))),
+                      **_table(f"{where}.scene", raw.get("scene", {})))
+    except TypeError as exc:  # unknown or missing dataclass field
+        raise ValueError(f"{where}: {exc}") from None
+    except ValueError as exc:
+        raise ValueError(f"{where}: {exc}") from None
+    start = _table(f"{where}.start", raw["start"])
+    if set(start) - _START_KEYS:
+        raise ValueError(f"{where}.start: unknown keys {sorted(set(start) - _START_KEYS)}")
+    for k, v in start.items():
+        _number(f"{where}.start.{k}", v, integer=(k == "seed"))
+    checks = raw["checks"]
+    if not isinstance(checks, list) or not checks or not all(isinstance(c, str) for c in checks):
+        raise ValueError(f"{where}.checks must be a non-empty list of check names")
+    for c in checks:
+        if c not in CHECKS:
+            raise ValueError(f"{where}: unknown check {c!r} (known: {', '.join(sorted(CHECKS))})")
+    base = {k: raw[k] for k in ("n_bounces", "t_end", "skip") if k in raw}
+    plans = {b: _plan(f"{where}.{b}", b, base, raw.get(b)) for b in BACKEND_NAMES}
+    for b, plan in plans.items():
+        if not plan.enabled:
+            continue
+        for c in checks:
+            if CHECKS[c].unit and c not in plan.tol:
+                raise ValueError(f"{where}.{b}: check {c!r} needs a tolerance tol.{c} [{CHECKS[c].unit}]")
+        extra = (set(plan.tol) | set(plan.known_failures)) - set(checks)
+        if extra:
+            raise ValueError(f"{where}.{b}: tol/known_failures name checks not listed: {sorted(extra)}")
+    return HardCase(name, str(raw.get("description", "")), str(raw.get("physics", "")), scene,
+                    dict(start), tuple(checks), plans)
+
+
+def load_cases(path: str | Path = CASES_FILE) -> dict[str, HardCase]:
+    """Read the hard-case file; every problem raises ValueError naming the case and key."""
+    path = Path(path)
+    try:
+        data = tomllib.loads(path.read_text(encoding="utf-8"))
+    except OSError as exc:
+        raise ValueError(f"{path}: cannot read ({exc.strerror or exc})") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise ValueError(f"{path}: not valid TOML ({exc})") from None
+    cases = _table(f"{path.name}: cases", data.get("cases"))
+    return {name: _case(path, name, raw) for name, raw in cases.items()}
+
+
+# ---------------------------------------------------------------------------- running
+
+def grazing_start(scene: Scene, depth: float, lead: float) -> dict[str, list[float]]:
+    """Drag-free start whose apex is ``depth`` [m] below the plate crest exactly when the plate
+    peaks (θ = π/2); the particle is placed ``lead`` [s] earlier on that parabola."""
+    p, g = scene.plate, scene.gravity
+    t_peak = ((math.pi / 2 - p.phase) % TWO_PI) / p.omega + p.period
+    y_apex = p.ay - depth
+    return {"t": [t_peak - lead], "x": [0.0], "y": [y_apex - 0.5 * g * lead ** 2], "vx": [0.0],
+            "vy": [g * lead]}
+
+
+def initial_state(case: HardCase) -> tuple[dict[str, list[float]] | None, int]:
+    """(initial_state for :func:`simulate` or None for a seeded random drop, seed)."""
+    s = case.start
+    if "grazing_depth" in s:
+        return grazing_start(case.scene, s["grazing_depth"], s.get("lead", 1e-3)), 0
+    if "seed" in s:
+        return None, int(s["seed"])
+    return {k: [float(s.get(k, 0.0))] for k in ("t", "x", "y", "vx", "vy")}, 0
+
+
+def run_case(case: HardCase, backend: str) -> CaseRun:
+    """Run ``case`` on ``backend`` with its plan; raises ValueError if the backend is disabled."""
+    plan = case.plans[backend]
+    if not plan.enabled:
+        raise ValueError(f"case {case.name}: backend {backend} disabled ({plan.reason})")
+    state, seed = initial_state(case)
+    t0 = time.perf_counter()
+    df = simulate(case.scene, backend=backend, n_bounces=plan.n_bounces, t_end=plan.t_end,
+                  seed=seed, skip=plan.skip, initial_state=state, **plan.options)
+    return CaseRun(case, backend, df, time.perf_counter() - t0)
+
+
+def evaluate(run: CaseRun) -> list[CheckResult]:
+    """Apply every check of the run's case; never raises for a failing check."""
+    out = []
+    for name in run.case.checks:
+        chk = CHECKS[name]
+        tol = run.plan.tol.get(name)
+        try:
+            measured, limit, detail = chk.fn(run, tol)
+            ok = bool(measured <= limit)
+        except CheckFailed as exc:
+            measured, limit, detail, ok = math.nan, math.nan if tol is None else tol, str(exc), False
+        out.append(CheckResult(run.case.name, run.backend, name, ok, float(measured), float(limit),
+                               chk.unit, detail))
+    return out
+
+
+# ---------------------------------------------------------------------------- helpers
+
+def _aw(scene: Scene) -> float:
+    aw = scene.plate.speed_amplitude
+    return aw if aw > 0 else 1.0
+
+
+def _imp(df: pd.DataFrame, free_only: bool = False) -> pd.DataFrame:
+    m = df["kind"] == "impact"
+    if free_only:
+        m &= ~df["contact"]
+    return df[m]
+
+
+def _require(rows: pd.DataFrame, what: str) -> None:
+    if len(rows) == 0:
+        raise CheckFailed(f"no {what} in the table")
+
+
+def _max(values: Any) -> float:
+    a = np.asarray(values, dtype=float)
+    return float(np.max(a)) if a.size else 0.0
+
+
+def _wrap(d: np.ndarray) -> np.ndarray:
+    """Phase differences wrapped to [-π, π]."""
+    return np.angle(np.exp(1j * np.asarray(d, dtype=float)))
+
+
+def normal_force_zero_phase(scene: Scene) -> float:
+    """Phase θ in [0, 2π) where N/m = g - ay ω² sin θ + k ay ω cos θ falls through zero."""
+    p, k, g = scene.plate, scene.kdrag, scene.gravity
+    a, b = -p.ay * p.omega ** 2, k * p.ay * p.omega
+    r = math.hypot(a, b)
+    if r <= g:
+        raise CheckFailed(f"N never reaches zero (Γ = {p.gamma(g):.3g} with drag)")
+    return (math.pi + math.asin(g / r) - math.atan2(b, a)) % TWO_PI
+
+
+def coulomb_stop_time(scene: Scene, v0: float) -> float:
+    """Time [s] a mass point sliding at v0 [m/s] on a still plate takes to stop (friction + drag)."""
+    mu, g, k = scene.particle.friction, scene.gravity, scene.kdrag
+    if mu == 0.0:
+        return math.inf
+    if k == 0.0:
+        return abs(v0) / (mu * g)
+    return math.log1p(k * abs(v0) / (mu * g)) / k
+
+
+def coulomb_slide(scene: Scene, v0: float, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Exact (x, vx) at times t [s] of a mass point sliding on a still plate from x = 0 with
+    velocity v0 under kinetic friction μ m g and Stokes drag: dv/dt = -k v - μ g sign v, until
+    it stops (then it stays)."""
+    mu, g, k = scene.particle.friction, scene.gravity, scene.kdrag
+    sgn = math.copysign(1.0, v0)
+    u0 = abs(v0)
+    t_stop = coulomb_stop_time(scene, v0)
+    x = np.empty(len(t))
+    v = np.empty(len(t))
+    for i, ti in enumerate(np.asarray(t, dtype=float)):
+        s = min(ti, t_stop)
+        e1, e2 = drag_integrals(s, k)
+        x[i] = sgn * (u0 * e1 - mu * g * e2)
+        v[i] = 0.0 if ti >= t_stop else sgn * (u0 * math.exp(-k * s) - mu * g * e1)
+    return x, v
+
+
+def slide_trace(run: CaseRun, times: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(x, vx) of the run's backend at ``times`` for the case's start on a still plate."""
+    state, _ = initial_state(run.case)
+    if run.backend == "reference":
+        xs, vs = [], []
+        for t in times:
+            df = simulate(run.scene, n_bounces=10, t_end=float(t), initial_state=state)
+            fin = df.attrs["final_state"][0]
+            xs.append(fin["x"])
+            vs.append(fin["vx"])
+        return np.array(xs), np.array(vs)
+    dt = run.plan.options.get("dt", 1e-5)
+    return bullet_slide(run.scene, state["vx"][0], np.asarray(times), dt)
+
+
+# ---------------------------------------------------------------------------- Bullet probes
+#
+# The backend's event table says nothing about a sphere between events (sliding, penetration,
+# its true energy), so these probes step a BulletWorld on a still plate themselves, driving the
+# plate exactly as the backend does: pose reset every step and a velocity such that the solver
+# sees v_s - g dt (backends/bullet.py, "plate_velocity_lag").
+
+def _still_world_steps(scene: Scene, y0: float, vx0: float, n_steps: int, dt: float):
+    """Step one sphere on a still plate from (x = 0, y0) [m], velocity (vx0, 0) [m/s].
+
+    Yields per step (t_n [s], x [m], y_bottom [m], vx [m/s], vy [m/s], in_contact) with
+    velocities carried to t_n by the exact flight law (the backend's staggered reading)."""
+    import pybullet as pb
+    from .backends.bullet import BulletSettings, BulletWorld, choose_units, flight_velocity
+    if scene.plate.ax != 0.0 or scene.plate.ay != 0.0:
+        raise ValueError("the Bullet probes need a still plate (ax = ay = 0)")
+    st = BulletSettings()
+    u = choose_units(scene, dt, st)
+    L, V = u.length, u.velocity
+    with BulletWorld(scene, 1, dt, st, u) as w:
+        g, k, h = w.g, w.k, 0.5 * w.dt
+        dz = w.g_bullet * w.dt - g * w.dt
+        vxh, vyh = flight_velocity(-h, vx0 / V, 0.0, g, k)
+        w.set_sphere(0, 0.0, y0 / L, vxh, vyh)
+        pose = (0.0, 0.0, -w.plate_half_thickness)
+        for n in range(1, n_steps + 1):
+            pb.resetBasePositionAndOrientation(w.plate, pose, (0, 0, 0, 1), physicsClientId=w.cid)
+            pb.resetBaseVelocity(w.plate, (0.0, 0.0, dz), (0, 0, 0), physicsClientId=w.cid)
+            pb.stepSimulation(physicsClientId=w.cid)
+            x, yb, vx, vy = w.sphere_state(0)
+            vx, vy = flight_velocity(h, vx, vy, g, k)
+            touching = any(c[9] > 0.0 and c[8] <= 0.0 for c in
+                           pb.getContactPoints(w.plate, w.spheres[0], physicsClientId=w.cid))
+            yield n * dt, x * L, yb * L, vx * V, vy * V, touching
+
+
+def bullet_slide(scene: Scene, v0: float, times: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
+    """Bullet (x, vx) at ``times`` [s] of a sphere started on a still plate with vx = v0 [m/s]."""
+    steps = np.maximum(np.rint(np.asarray(times) / dt).astype(int), 1)
+    want = {int(s): i for i, s in enumerate(steps)}
+    x = np.empty(len(steps))
+    v = np.empty(len(steps))
+    for n, (_, xs, _, vx, _, _) in enumerate(_still_world_steps(scene, 0.0, v0, int(steps.max()), dt), 1):
+        if n in want:
+            x[want[n]], v[want[n]] = xs, vx
+    return x, v
+
+
+def bullet_still_bounces(scene: Scene, h0: float, n_bounces: int, dt: float) -> dict[str, Any]:
+    """Drop a sphere from rest at height h0 [m] on a still plate and measure Bullet's own state.
+
+    Returns ``energy``: specific energy g y + v²/2 [J/kg] of each flight after a bounce (exact
+    invariant of Bullet's drag-free flight, read one step after the contact ends), and
+    ``max_penetration``: the deepest sphere bottom below the plate top at a step [m]."""
+    g = scene.gravity
+    t_bounce = 2.0 * math.sqrt(2.0 * h0 / g)
+    n_steps = int((n_bounces + 1.5) * t_bounce / dt)
+    energy, pen, was = [], 0.0, False
+    for _, _, y, vx, vy, touching in _still_world_steps(scene, h0, 0.0, n_steps, dt):
+        pen = max(pen, -y)
+        if was and not touching:
+            energy.append(g * y + 0.5 * (vx * vx + vy * vy))
+            if len(energy) == n_bounces:
+                break
+        was = touching
+    return {"energy": np.array(energy), "max_penetration": pen}
+
+
+# ---------------------------------------------------------------------------- checks
+
+@dataclass(frozen=True)
+class Check:
+    fn: Callable[[CaseRun, float | None], tuple[float, float, str]]
+    unit: str   # unit of the tolerance; "" if the check takes none
+    doc: str
+
+
+def _finite(run: CaseRun, tol: float | None):
+    df = run.df
+    try:
+        check_table(df)
+    except ValueError as exc:
+        raise CheckFailed(str(exc)) from None
+    _require(df, "event")
+    num = df[["t", "x", "y", "vx_in", "vy_in", "vx_out", "vy_out", "vsx", "vsy"]].to_numpy()
+    if not np.isfinite(num).all():
+        raise CheckFailed("non-finite values in the event columns")
+    inner = df[df["bounce"] < df.groupby("particle")["bounce"].transform("max")]
+    if not np.isfinite(inner[["flight_time", "height", "rise", "distance"]].to_numpy()).all():
+        raise CheckFailed("non-finite flight columns before a particle's last event")
+    ends = df.attrs.get("ended_by", [])
+    if not ends or any(e not in ("n_bounces", "t_end", "at_rest") for e in ends):
+        raise CheckFailed(f"unexpected ended_by {ends!r}")
+    if run.wall_s > run.plan.max_wall_s:
+        raise CheckFailed(f"took {run.wall_s:.1f} s > max_wall_s = {run.plan.max_wall_s} s")
+    return 0.0, 0.0, f"{len(df)} events in {run.wall_s:.2f} s wall, ended by {ends[0]}"
+
+
+def _impact_law_normal(run: CaseRun, tol: float | None):
+    e = run.scene.particle.restitution
+    rows = _imp(run.df, free_only=True)
+    _require(rows, "free impact")
+    err = (rows.vy_out - rows.vsy + e * (rows.vy_in - rows.vsy)).abs() / _aw(run.scene)
+    return _max(err), tol, f"max |vy_out - vsy + e (vy_in - vsy)| / Aω over {len(rows)} impacts"
+
+
+def _impact_law_tangential(run: CaseRun, tol: float | None):
+    q = run.scene.particle
+    rows = _imp(run.df)
+    _require(rows, "impact")
+    want = np.array([impact_law(a, b, c, d, q.restitution, q.friction)[0]
+                     for a, b, c, d in zip(rows.vx_in, rows.vy_in, rows.vsx, rows.vsy)])
+    err = np.abs(rows.vx_out.to_numpy() - want) / _aw(run.scene)
+    return _max(err), tol, f"max |vx_out - Eqs. 11-12| / Aω over {len(rows)} impacts"
+
+
+def _mu_zero_keeps_vx(run: CaseRun, tol: float | None):
+    if run.scene.particle.friction != 0.0:
+        raise CheckFailed("mu_zero_keeps_vx needs μ = 0")
+    rows = _imp(run.df)
+    _require(rows, "impact")
+    err = (rows.vx_out - rows.vx_in).abs() / _aw(run.scene)
+    return _max(err), tol, f"max |vx_out - vx_in| / Aω over {len(rows)} impacts"
+
+
+def _slip_stopped(run: CaseRun, tol: float | None):
+    q = run.scene.particle
+    rows = _imp(run.df, free_only=True)
+    _require(rows, "free impact")
+    cap = q.friction * (1 + q.restitution) * (rows.vsy - rows.vy_in)
+    stop = cap >= (rows.vx_in - rows.vsx).abs()
+    _require(rows[stop], "impact whose slip friction can stop")
+    err = (rows.vx_out - rows.vsx)[stop].abs() / _aw(run.scene)
+    return _max(err), tol, (f"max |vx_out - vsx| / Aω over the {int(stop.sum())} of {len(rows)} impacts "
+                            f"where μ(1+e)|Δvy| >= |slip|")
+
+
+def _vx_constant_in_flight(run: CaseRun, tol: float | None):
+    if run.scene.drag:
+        raise CheckFailed("vx_constant_in_flight needs drag = false")
+    df = run.df
+    nxt = df.shift(-1)
+    m = (~df["contact"]) & (nxt["particle"] == df["particle"]) & (nxt["kind"] == "impact")
+    _require(df[m], "free flight ending in an impact")
+    err = (nxt["vx_in"][m] - df["vx_out"][m]).abs() / _aw(run.scene)
+    return _max(err), tol, f"max |vx_in(next) - vx_out| / Aω over {int(m.sum())} flights"
+
+
+def _locks(run: CaseRun, tol: float | None):
+    if run.scene.particle.restitution != 0.0:
+        raise CheckFailed("locks needs e = 0")
+    rows = _imp(run.df)
+    _require(rows, "impact")
+    err = (rows.vy_out - rows.vsy).abs() / _aw(run.scene)
+    return _max(err), tol, f"max |vy_out - vsy| / Aω over {len(rows)} impacts"
+
+
+def _release_at_zero_normal_force(run: CaseRun, tol: float | None):
+    rel = run.df[run.df["kind"] == "release"]
+    _require(rel, "release")
+    th = normal_force_zero_phase(run.scene)
+    err = np.abs(_wrap(rel.phase.to_numpy() - th))
+    return _max(err), tol, f"max |phase - θ_N=0| [rad] over {len(rel)} releases (θ_N=0 = {th:.6f})"
+
+
+def _thrown_each_cycle(run: CaseRun, tol: float | None):
+    df = run.df
+    c = df[df["contact"] & df["flight_time"].notna()]
+    _require(c, "contact interval")
+    nxt_kind = df.shift(-1)["kind"][c.index]
+    if not (nxt_kind == "release").all():
+        raise CheckFailed("a contact interval does not end in a release")
+    longest = float(c.flight_time.max()) / run.scene.plate.period
+    return longest, 1.0, f"longest of {len(c)} contact intervals, in plate periods (must be < 1)"
+
+
+def _never_leaves(run: CaseRun, tol: float | None):
+    df = run.df
+    first = np.flatnonzero(df["contact"].to_numpy())
+    if len(first) == 0:
+        raise CheckFailed("the particle never settled on the plate")
+    after = df.iloc[first[0]:]
+    n_rel = int((after["kind"] == "release").sum())
+    if not df["contact"].iloc[-1]:
+        raise CheckFailed("the last event is not a contact: the particle is not on the plate")
+    return float(n_rel), 0.0, f"release rows after settling at event {first[0]} (Γ = {run.scene.plate.gamma(run.scene.gravity):.3g})"
+
+
+def _terminal_velocity_at_impact(run: CaseRun, tol: float | None):
+    sc = run.scene
+    df = run.df
+    vt = sc.gravity * sc.tau
+    nxt = df.shift(-1)
+    m = (~df["contact"]) & (df["flight_time"] > 40 * sc.tau) & (nxt["kind"] == "impact")
+    _require(df[m], "flight longer than 40 τ")
+    err = (nxt["vy_in"][m] + vt).abs() / vt
+    return _max(err), tol, f"max |vy_in + gτ| / gτ over {int(m.sum())} flights > 40 τ (τ = {sc.tau:.3g} s)"
+
+
+def _grazing_hit(run: CaseRun, tol: float | None):
+    sc = run.scene
+    if sc.drag:
+        raise CheckFailed("grazing_hit needs drag = false")
+    st, _ = initial_state(run.case)
+    p, g = sc.plate, sc.gravity
+    t0, y0, vy0 = st["t"][0], st["y"][0], st["vy"][0]
+
+    def gap(t: float) -> float:
+        return y0 + vy0 * (t - t0) - 0.5 * g * (t - t0) ** 2 - p.ay * math.sin(p.omega * t + p.phase)
+
+    t_apex = t0 + vy0 / g
+    # the gap is positive a quarter period before the crest and negative at the crest
+    t_hit = brentq(gap, t_apex - 0.25 * p.period, t_apex, xtol=1e-17, rtol=1e-15)
+    first = run.df.iloc[0]
+    if first.kind != "impact":
+        raise CheckFailed("the first event is not an impact")
+    return abs(first.t - t_hit), tol, f"|t_first - t_exact| [s], t_exact = {t_hit:.9f} s (brentq on the gap)"
+
+
+def _impacts_approach(run: CaseRun, tol: float | None):
+    rows = _imp(run.df)
+    _require(rows, "impact")
+    gap_rate = (rows.vy_in - rows.vsy) / _aw(run.scene)
+    worst = int(np.argmax(gap_rate.to_numpy()))
+    return _max(gap_rate), tol, (f"max (vy_in - vsy) / Aω over {len(rows)} impacts (must be <= 0: an "
+                                 f"impact approaches the plate); worst at t = {rows.t.iloc[worst]:.6g} s")
+
+
+def _impacts_on_plate(run: CaseRun, tol: float | None):
+    p = run.scene.plate
+    rows = _imp(run.df)
+    _require(rows, "impact")
+    err = (rows.y - p.ay * np.sin(rows.phase)).abs() / max(p.ay, 1e-300)
+    return _max(err), tol, f"max |y - ay sin(phase)| / ay over {len(rows)} impacts"
+
+
+def _phase_consistent(run: CaseRun, tol: float | None):
+    p = run.scene.plate
+    d = np.abs(_wrap(p.omega * run.df.t.to_numpy() + p.phase - run.df.phase.to_numpy()))
+    return _max(d), tol, f"max |ωt + φ - phase| [rad] over {len(run.df)} events (t up to {run.df.t.max():.4g} s)"
+
+
+def _flights_land_on_plate(run: CaseRun, tol: float | None):
+    sc = run.scene
+    df = run.df
+    nxt = df.shift(-1)
+    m = ((~df["contact"]) & (nxt["particle"] == df["particle"])).to_numpy()
+    _require(df[m], "free flight")
+    a, b = df[m], nxt[m]
+    y_end = np.array([flight(s, 0.0, y, 0.0, v, sc.gravity, sc.kdrag)[1]
+                      for s, y, v in zip(a.flight_time, a.y, a.vy_out)])
+    err = np.abs(y_end - b.y.to_numpy())
+    return _max(err), tol, f"max |y(re-flown) - y_next| [m] over {int(m.sum())} flights"
+
+
+def _coulomb_sliding(run: CaseRun, tol: float | None):
+    sc = run.scene
+    if sc.plate.ax != 0.0 or sc.plate.ay != 0.0:
+        raise CheckFailed("coulomb_sliding needs a still plate (ax = ay = 0)")
+    st, _ = initial_state(run.case)
+    v0 = st["vx"][0]
+    q = sc.particle
+    t_stop = coulomb_stop_time(sc, v0)
+    if not math.isfinite(t_stop):
+        raise CheckFailed("coulomb_sliding needs μ > 0")
+    times = np.linspace(0.0, 1.3 * t_stop, 14)[1:]
+    x_b, v_b = slide_trace(run, times)
+    x_c, v_c = coulomb_slide(sc, v0, times)
+    err = float(np.max(np.abs(v_b - v_c)))
+    xerr = float(np.max(np.abs(x_b - x_c)))
+    return err, tol, (f"max |vx - Coulomb| [m/s] at {len(times)} times to 1.3 t_stop "
+                      f"(t_stop = {t_stop:.4g} s, μ g = {q.friction * sc.gravity:.4g} m/s²); "
+                      f"max |x - Coulomb| = {xerr:.3g} m, stop distance {x_c[-1]:.6g} m")
+
+
+def _energy_conserved(run: CaseRun, tol: float | None):
+    sc = run.scene
+    if sc.plate.ax or sc.plate.ay or sc.particle.restitution != 1.0 or sc.drag:
+        raise CheckFailed("energy_conserved needs a still plate, e = 1 and no drag")
+    st, _ = initial_state(run.case)
+    g, h0 = sc.gravity, st["y"][0]
+    e0 = g * h0 + 0.5 * (st["vx"][0] ** 2 + st["vy"][0] ** 2)
+    if run.backend == "reference":
+        imp = _imp(run.df)
+        e = (0.5 * (imp.vx_out ** 2 + imp.vy_out ** 2) + g * imp.y).to_numpy()
+        gain = np.diff(np.r_[e0, e]) / e0
+        return _max(gain), tol, (f"largest energy gain per bounce / E0 over {len(e)} bounces "
+                                 f"(table); drift after the last {e[-1] / e0 - 1:.3g}")
+    dt = run.plan.options.get("dt", 1e-5)
+    pr = bullet_still_bounces(sc, h0, run.plan.n_bounces, dt)
+    gain = np.diff(np.r_[e0, pr["energy"]]) / e0
+    return _max(gain), tol, (f"largest energy gain per bounce / E0 of Bullet's state over "
+                             f"{len(pr['energy'])} bounces; mean change per bounce {np.mean(gain):.3g}, "
+                             f"total {pr['energy'][-1] / e0 - 1:.3g}; max penetration "
+                             f"{pr['max_penetration']:.3g} m = {pr['max_penetration'] / sc.particle.diameter:.3g} D")
+
+
+CHECKS: dict[str, Check] = {
+    "finite": Check(_finite, "", "table passes check_table, finite values, bounded wall time"),
+    "impact_law_normal": Check(_impact_law_normal, "Aω", "vy_out - vsy = -e (vy_in - vsy) at free impacts"),
+    "impact_law_tangential": Check(_impact_law_tangential, "Aω", "vx_out follows Eqs. 11-12 at every impact"),
+    "mu_zero_keeps_vx": Check(_mu_zero_keeps_vx, "Aω", "μ = 0: vx_out = vx_in at every impact"),
+    "slip_stopped": Check(_slip_stopped, "Aω", "vx_out = vsx wherever friction can stop the slip"),
+    "vx_constant_in_flight": Check(_vx_constant_in_flight, "Aω", "no drag: vx unchanged in flight"),
+    "locks": Check(_locks, "Aω", "e = 0: every impact leaves with the plate's normal velocity"),
+    "release_at_zero_normal_force": Check(_release_at_zero_normal_force, "rad",
+                                          "releases at the phase where N = 0 falls through zero"),
+    "thrown_each_cycle": Check(_thrown_each_cycle, "", "each contact ends in a release within a period"),
+    "never_leaves": Check(_never_leaves, "", "Γ < 1: once on the plate, never released"),
+    "terminal_velocity_at_impact": Check(_terminal_velocity_at_impact, "gτ",
+                                         "stiff drag: flights > 40 τ land at the terminal speed gτ"),
+    "grazing_hit": Check(_grazing_hit, "s", "a grazing first contact is found at the exact root"),
+    "impacts_approach": Check(_impacts_approach, "Aω", "every impact approaches the plate: vy_in <= vsy"),
+    "impacts_on_plate": Check(_impacts_on_plate, "ay", "impact y = plate y at the impact phase"),
+    "phase_consistent": Check(_phase_consistent, "rad", "phase column = ωt + φ mod 2π (no drift)"),
+    "flights_land_on_plate": Check(_flights_land_on_plate, "m", "re-flown flights end at the next event"),
+    "coulomb_sliding": Check(_coulomb_sliding, "m/s", "still plate: slip decays at μg (+ drag) and sticks"),
+    "energy_conserved": Check(_energy_conserved, "E0", "still plate, e = 1: no energy gain per bounce"),
+}
