@@ -21,7 +21,6 @@ import inspect
 import json
 import math
 import os
-import tempfile
 import time
 import tomllib
 import traceback
@@ -34,7 +33,7 @@ import pandas as pd
 
 from .cli import UsageError, atomic_write, prepare_out_dir
 from .params import Scene, load_scene
-from .stats import _flatten, bounce_statistics
+from .stats import Resolution, _flatten, quantity_values, ratios, summarize
 
 #: Version of the task payload; part of every task id.
 TASK_FORMAT = 1
@@ -323,31 +322,52 @@ def make_tasks(sweep: Sweep) -> list[dict[str, Any]]:
 
 # --- the worker: plain data in, plain data out ----------------------------------------------------
 
+def _particle_spans(df: pd.DataFrame) -> tuple[float, float]:
+    """Σ over particles of (t_last − t_first) and of (x_last − x_first); rows sorted by (particle, t)."""
+    pid = df["particle"].to_numpy()
+    t, x = df["t"].to_numpy(dtype=float), df["x"].to_numpy(dtype=float)
+    if not len(pid):
+        return 0.0, 0.0
+    change = pid[1:] != pid[:-1]
+    first, last = np.r_[True, change], np.r_[change, True]
+    return float((t[last] - t[first]).sum()), float((x[last] - x[first]).sum())
+
+
 def transport_velocity(df: pd.DataFrame) -> float:
     """Σ (x_last − x_first) / Σ (t_last − t_first) over the particles of a table [m/s]."""
-    g = df.groupby("particle")
-    span = float((g["t"].max() - g["t"].min()).sum())
-    disp = float((g["x"].last() - g["x"].first()).sum())
+    span, disp = _particle_spans(df)
     return disp / span if span > 0 else math.nan
 
 
-def summary_row(df: pd.DataFrame) -> dict[str, Any]:
-    """Transport velocity, simulated time and the resolved paper statistics of one table."""
-    st = bounce_statistics(df)["resolved"]
-    flat = _flatten(st)
-    g = df.groupby("particle")["t"]
-    return {"transport_velocity": transport_velocity(df),
-            "simulated_time": float((g.max() - g.min()).sum()), "n_events": int(len(df)),
-            **{f"resolved.{k}": v for k, v in flat.items()}}
+def _bare(df: pd.DataFrame) -> pd.DataFrame:
+    """A shallow copy without attrs: pandas deep-copies attrs on every column access."""
+    bare = df.copy(deep=False)
+    bare.attrs = {}
+    return bare
+
+
+def summary_row(df: pd.DataFrame, resolution: Resolution = Resolution()) -> dict[str, Any]:
+    """Transport velocity, simulated time and the resolved paper statistics (the ``"resolved"``
+    part of :func:`stats.bounce_statistics`) of one table."""
+    df = _bare(df)
+    vals = quantity_values(df, resolution, resolved=True)
+    st = {**{q: summarize(v) for q, v in vals.items()}, **ratios(df, resolution, resolved=True)}
+    span, disp = _particle_spans(df)
+    return {"transport_velocity": disp / span if span > 0 else math.nan,
+            "simulated_time": span, "n_events": int(len(df)),
+            **{f"resolved.{k}": v for k, v in _flatten(st).items()}}
 
 
 def table_bytes(df: pd.DataFrame) -> bytes:
-    """The Parquet file :func:`cli_simulate.write_table` would write, as bytes."""
-    from .cli_simulate import write_table
-    with tempfile.TemporaryDirectory(prefix="bullet-salt-") as tmp:
-        path = Path(tmp) / "t.parquet"
-        write_table(df, path)
-        return path.read_bytes()
+    """The table as Parquet bytes in :func:`cli_simulate.write_table`'s layout (attrs as JSON
+    under the ``bullet_salt`` metadata key, so :func:`cli_simulate.read_table` restores them)."""
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+    table = pa.Table.from_pandas(_bare(df), preserve_index=False)
+    meta = {**(table.schema.metadata or {}), b"bullet_salt": json.dumps(df.attrs, default=str).encode()}
+    sink = pa.BufferOutputStream()
+    pq.write_table(table.replace_schema_metadata(meta), sink)
+    return sink.getvalue().to_pybytes()
 
 
 def warm_worker() -> float:

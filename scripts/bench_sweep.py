@@ -1,0 +1,164 @@
+"""Measure the sweep executors (docs/sweep.md): identical results serial / pool / Dask, the 1- vs
+2-worker throughput ratio on equal tasks, and the time a sweep of tiny tasks spends outside
+simulation. Prints one JSON document (also written to --json).
+
+    python scripts/bench_sweep.py [--repeats 3] [--json bench_sweep.json] [--skip-dask]
+
+The machine may be shared: ``os.getloadavg()`` is recorded before and after each part.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import statistics
+import sys
+import tempfile
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from bullet_salt.sweep import run_sweep
+
+ROOT = Path(__file__).resolve().parent.parent
+PAPER = ROOT / "models" / "paper.toml"
+TIMING = ["backend_wall_time_s"]
+
+
+def write_sweep(folder: Path, name: str, body: str) -> Path:
+    path = folder / f"{name}.toml"
+    path.write_text(f'base = "{PAPER.as_posix()}"\nparticle = "A"\n{body}')
+    return path
+
+
+def load() -> list[float]:
+    return [round(v, 2) for v in os.getloadavg()]
+
+
+def results(out: Path) -> pd.DataFrame:
+    df = pd.read_parquet(out / "summary.parquet").drop(columns=TIMING)
+    return df.sort_values("id").reset_index(drop=True)
+
+
+def identical(work: Path, skip_dask: bool) -> dict:
+    """Serial, pool(2) and Dask LocalCluster(2) on a mixed reference + Bullet sweep."""
+    path = write_sweep(work, "ident", """backends = ["reference", "bullet"]
+seeds = [0, 1]
+n_bounces = 20
+n_particles = 4
+skip = 10
+[vary]
+"particle.restitution" = [0.5, 0.9]
+"particle.friction" = [0.05, 0.2]
+""")
+    runs = {"serial": run_sweep(path, work / "ident_serial", workers=0, progress=False),
+            "pool2": run_sweep(path, work / "ident_pool", workers=2, progress=False)}
+    if not skip_dask:
+        from distributed import LocalCluster
+        with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as c:
+            runs["dask2"] = run_sweep(path, work / "ident_dask", scheduler=c.scheduler_address, progress=False)
+    outs = {"serial": "ident_serial", "pool2": "ident_pool", "dask2": "ident_dask"}
+    base = results(work / outs["serial"])
+    report = {"n_tasks": runs["serial"]["n_tasks"], "n_failed": {k: r["n_failed"] for k, r in runs.items()}}
+    for k in runs:
+        if k == "serial":
+            continue
+        other = results(work / outs[k])
+        same = other.shape == base.shape and other.equals(base)
+        num = base.select_dtypes("number").columns
+        diff = float(np.nanmax(np.abs(other[num].to_numpy(float) - base[num].to_numpy(float)))) \
+            if other.shape == base.shape else float("nan")
+        report[f"{k}_equals_serial"] = bool(same)
+        report[f"{k}_max_abs_diff"] = diff
+    return report
+
+
+def scaling(work: Path, repeats: int, n_tasks: int, n_bounces: int) -> dict:
+    """Throughput (tasks/s) of 1 and 2 pool workers on ``n_tasks`` equal Bullet tasks, alternated."""
+    path = write_sweep(work, "scale", f"""backends = ["bullet"]
+n_seeds = {n_tasks}
+n_bounces = {n_bounces}
+n_particles = 4
+skip = 20
+[vary]
+"particle.restitution" = [0.9]
+""")
+    walls: dict[int, list[float]] = {1: [], 2: []}
+    sims: dict[int, list[float]] = {1: [], 2: []}
+    before = load()
+    for r in range(repeats):
+        for w in (1, 2):
+            res = run_sweep(path, work / f"scale_w{w}_r{r}", workers=w, progress=False)
+            assert res["n_ok"] == n_tasks, res
+            walls[w].append(res["wall_s"])
+            sims[w].append(sum(x["sim_s"] for x in res["results"]))
+    after = load()
+    med = {w: statistics.median(v) for w, v in walls.items()}
+    return {"n_tasks": n_tasks, "task": f"bullet, 4 spheres, {n_bounces}+20 events each",
+            "repeats": repeats, "wall_s": walls, "sim_s_sum": sims,
+            "median_task_sim_s": statistics.median(sims[1]) / n_tasks,
+            "throughput_tasks_per_s": {w: n_tasks / m for w, m in med.items()},
+            "ratio_2_over_1": med[1] / med[2],
+            "ratio_per_repeat": [a / b for a, b in zip(walls[1], walls[2])],
+            "loadavg_before": before, "loadavg_after": after}
+
+
+def overhead(work: Path, repeats: int, backend: str, n_tasks: int, n_bounces: int, workers: int = 2) -> dict:
+    """Fraction of (wall × workers) not spent inside ``simulate`` / the backend, tiny tasks."""
+    extra = '[options.bullet]\ndt = 1e-5\n' if backend == "bullet" else ""
+    path = write_sweep(work, f"tiny_{backend}", f"""backends = ["{backend}"]
+n_seeds = {n_tasks}
+n_bounces = {n_bounces}
+n_particles = 1
+skip = 0
+{extra}[vary]
+"particle.restitution" = [0.9]
+""")
+    rows = []
+    before = load()
+    for r in range(repeats):
+        res = run_sweep(path, work / f"tiny_{backend}_r{r}", workers=workers, progress=False)
+        assert res["n_ok"] == n_tasks, res
+        cap = res["wall_s"] * workers
+        sim = sum(x["sim_s"] for x in res["results"])
+        back = sum(x["backend_s"] for x in res["results"])
+        task = sum(x["task_s"] for x in res["results"])
+        rows.append({"wall_s": res["wall_s"], "outside_simulate": 1 - sim / cap,
+                     "outside_backend": 1 - back / cap, "outside_run_task": 1 - task / cap,
+                     "median_sim_s": statistics.median(x["sim_s"] for x in res["results"])})
+    after = load()
+    return {"backend": backend, "n_tasks": n_tasks, "n_bounces": n_bounces, "workers": workers,
+            "repeats": rows, **{f"median_{k}": statistics.median(r[k] for r in rows) for k in rows[0]},
+            "loadavg_before": before, "loadavg_after": after}
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--scale-tasks", type=int, default=16)
+    ap.add_argument("--scale-bounces", type=int, default=60)
+    ap.add_argument("--json", default=None)
+    ap.add_argument("--skip-dask", action="store_true")
+    ap.add_argument("--parts", default="identical,scaling,overhead")
+    args = ap.parse_args(argv)
+    parts = args.parts.split(",")
+    report: dict = {"cpu_count": os.cpu_count(), "python": sys.version.split()[0]}
+    with tempfile.TemporaryDirectory(prefix="bench-sweep-") as tmp:
+        work = Path(tmp)
+        if "identical" in parts:
+            report["identical"] = identical(work, args.skip_dask)
+        if "scaling" in parts:
+            report["scaling"] = scaling(work, args.repeats, args.scale_tasks, args.scale_bounces)
+        if "overhead" in parts:
+            report["overhead_bullet"] = overhead(work, args.repeats, "bullet", 64, 5)
+            report["overhead_reference"] = overhead(work, args.repeats, "reference", 64, 2000)
+    text = json.dumps(report, indent=1, default=str)
+    print(text)
+    if args.json:
+        Path(args.json).write_text(text)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
