@@ -24,6 +24,8 @@ DEFAULT_SKIP = 100
 DROP_HEIGHT_RANGE = (0.1e-3, 1.0e-3)
 
 START_COLUMNS = ("t", "x", "y", "vx", "vy")
+#: kept when present: ``spin`` [rad/s, clockwise positive] for the rotating sphere
+OPTIONAL_START_COLUMNS = ("spin",)
 
 
 def random_starts(scene: Scene, n_particles: int, seed: int) -> pd.DataFrame:
@@ -44,7 +46,7 @@ def random_starts(scene: Scene, n_particles: int, seed: int) -> pd.DataFrame:
 
 
 def check_starts(scene: Scene, initial_state: Any, n_particles: int | None) -> pd.DataFrame:
-    """Normalise a user's initial state (mapping or DataFrame with t, x, y, vx, vy) and check it.
+    """Normalise a user's initial state (mapping or DataFrame with t, x, y, vx, vy, optional spin).
 
     Each particle must start on or above the plate surface at its start time.
     """
@@ -57,7 +59,8 @@ def check_starts(scene: Scene, initial_state: Any, n_particles: int | None) -> p
     missing = [c for c in START_COLUMNS if c not in df.columns]
     if missing:
         raise ValueError(f"initial_state lacks {missing} (needs t, x, y, vx, vy per particle)")
-    df = df[list(START_COLUMNS)].astype(float).reset_index(drop=True)
+    extra = [c for c in OPTIONAL_START_COLUMNS if c in df.columns]
+    df = df[list(START_COLUMNS) + extra].astype(float).reset_index(drop=True)
     if n_particles is not None and n_particles != 1 and len(df) != n_particles:
         raise ValueError(f"initial_state has {len(df)} rows but n_particles = {n_particles}")
     if not np.isfinite(df.to_numpy()).all():
