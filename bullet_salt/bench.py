@@ -1,0 +1,462 @@
+"""Speed against error of the PyBullet backend (``bullet-salt bench``).
+
+For each particle and each setting (stepping mode, time step, solver iterations, plate
+velocity lag, drag coupling) one run measures, in the same process:
+
+- cost: wall time per simulated sphere-second [s/s], for 1 sphere and for a batch, each the
+  median of repeats (whole ``simulate`` call, world construction included);
+- single-impact error: median and max of |Δv|/(Aω), |Δv| = hypot(Δvx, Δvy), over the
+  :mod:`bullet_salt.fidelity` grid;
+- statistics distance: two-sample KS distance of each resolved-bounce distribution (height,
+  distance, rebound_vx, incident_vy, mean_vx) from a large independent reference sample. The
+  batch repeats are the sample; they start from reference states on the attractor (after
+  ``settle`` seconds), so no transient has to be simulated. The reference run with the same
+  starts and duration gives the reference-vs-reference KS at the same sample size (its row).
+
+The exact reference is measured the same way (its cost is the floor of the plot). Pure helpers:
+:func:`pareto_front`, :func:`choose_default`.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import statistics
+import sys
+import time
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Any, Callable, Sequence
+
+import numpy as np
+import pandas as pd
+
+from .params import Scene, load_scene
+
+#: resolved-bounce quantities compared by KS distance
+KS_QUANTITIES = ("height", "distance", "rebound_vx", "incident_vy", "mean_vx")
+#: default rule: single-impact max |Δv| <= MAX_ERROR Aω and max KS <= KS_FACTOR x the
+#: reference-vs-reference max KS at the same sample size, for every particle; cheapest wins
+MAX_ERROR = 0.01
+KS_FACTOR = 2.0
+#: the issue's MuJoCo figure (quoted, not measured here): s per sphere-second, max |Δv|/(Aω)
+MUJOCO_QUOTED = (0.030, 0.018)
+
+
+@dataclass(frozen=True)
+class Setting:
+    """One point of the sweep: a backend and its options."""
+    backend: str = "bullet"
+    stepping: str = "fixed"
+    dt: float = 1e-5
+    solver_iterations: int = 10
+    plate_velocity_lag: float = 0.5
+    drag_coupling: str = "exact"
+
+    @property
+    def label(self) -> str:
+        if self.backend == "reference":
+            return "reference"
+        s = f"{self.stepping} dt={self.dt:g} it={self.solver_iterations}"
+        if self.plate_velocity_lag != 0.5:
+            s += f" lag={self.plate_velocity_lag:g}"
+        if self.drag_coupling != "exact":
+            s += f" drag={self.drag_coupling}"
+        return s
+
+    def options(self) -> dict[str, Any]:
+        """Keyword options of :func:`bullet_salt.simulate` for this setting."""
+        if self.backend == "reference":
+            return {}
+        from .backends.bullet import BulletSettings
+        st = BulletSettings(solver_iterations=self.solver_iterations,
+                            plate_velocity_lag=self.plate_velocity_lag)
+        return {"dt": self.dt, "settings": st, "drag_coupling": self.drag_coupling,
+                "stepping": self.stepping}
+
+
+@dataclass(frozen=True)
+class Plan:
+    """Sizes of one bench run (per particle). Times in s."""
+    settle: float = 2.0                  # reference time to the attractor before the starts
+    t_single: float = 0.3                # simulated time of the 1-sphere cost run (fixed stepping)
+    t_single_event: float = 3.0          # ... for event stepping and the reference
+    repeats: int = 3                     # repeats of the 1-sphere and batch cost runs
+    batch: int = 32                      # spheres per batch repeat
+    t_batch: dict | None = None          # simulated time per batch repeat, per particle
+    skip: int = 2                        # events discarded per sphere of a batch
+    n_phases: int = 12                   # single-impact grid
+    normal_speeds: tuple = (0.3, 1.0, 3.0)
+    ref_spheres: int = 64                # independent reference sample
+    ref_time: dict | None = None         # its simulated time per sphere, per particle
+
+    def batch_time(self, particle: str) -> float:
+        return (self.t_batch or {}).get(particle, 0.5)
+
+    def reference_time(self, particle: str) -> float:
+        return (self.ref_time or {}).get(particle, 10.0)
+
+
+FULL_PLAN = Plan(batch=64, t_batch={"A": 0.8, "B": 0.25, "C": 0.2},
+                 ref_time={"A": 30.0, "B": 10.0, "C": 10.0})
+QUICK_PLAN = Plan(settle=0.3, t_single=0.03, t_single_event=0.2, repeats=2, batch=4,
+                  t_batch={"A": 1.0, "B": 0.3, "C": 0.3}, n_phases=2, normal_speeds=(1.0,),
+                  ref_spheres=16, ref_time={"A": 2.0, "B": 1.0, "C": 1.0})
+
+
+def default_grid(quick: bool = False) -> list[Setting]:
+    """The settings swept: fixed dt 1e-4..1e-6, solver iterations, plate lag and drag coupling
+    at 1e-5, event stepping at 1e-4..1e-6; the reference last."""
+    if quick:
+        return [Setting(dt=1e-4), Setting(dt=3e-5), Setting(stepping="event", dt=1e-4),
+                Setting(backend="reference")]
+    g = [Setting(dt=dt) for dt in (1e-4, 3e-5, 1e-5, 3e-6, 1e-6)]
+    g += [Setting(dt=1e-5, solver_iterations=1), Setting(dt=1e-5, solver_iterations=3),
+          Setting(dt=1e-5, plate_velocity_lag=0.0), Setting(dt=1e-5, drag_coupling="force")]
+    g += [Setting(stepping="event", dt=dt) for dt in (1e-4, 1e-5, 1e-6)]
+    g += [Setting(stepping="event", dt=1e-4, solver_iterations=1)]
+    return g + [Setting(backend="reference")]
+
+
+# --- pure helpers ---------------------------------------------------------------------------
+
+def pareto_front(cost: Sequence[float], error: Sequence[float]) -> np.ndarray:
+    """Mask of non-dominated points (lower is better in both). A point is dominated if another
+    is no worse in both and better in one; points with a NaN are never on the front."""
+    c = np.asarray(cost, dtype=float)
+    e = np.asarray(error, dtype=float)
+    ok = np.isfinite(c) & np.isfinite(e)
+    front = ok.copy()
+    for i in np.flatnonzero(ok):
+        dom = ok & (c <= c[i]) & (e <= e[i]) & ((c < c[i]) | (e < e[i]))
+        front[i] = not dom.any()
+    return front
+
+
+def choose_default(table: pd.DataFrame, max_error: float = MAX_ERROR, ks_factor: float = KS_FACTOR,
+                   cost: str = "cost_1_s") -> dict[str, Any]:
+    """The cheapest Bullet setting (largest per-particle ``cost`` minimised) whose max
+    single-impact |Δv|/(Aω) <= ``max_error`` and whose max KS distance <= ``ks_factor`` x the
+    reference-vs-reference max KS, for every particle in ``table``. Returns the label and why."""
+    ref = table[table.backend == "reference"].set_index("particle")["ks_max"]
+    bul = table[table.backend == "bullet"]
+    particles = sorted(table.particle.unique())
+    best = None
+    for label, grp in bul.groupby("label", sort=False):
+        g = grp.set_index("particle")
+        if sorted(g.index) != particles:
+            continue
+        ok = all(g.at[p, "err_max"] <= max_error and g.at[p, "ks_max"] <= ks_factor * ref[p]
+                 for p in particles)
+        worst = float(g[cost].max())
+        if ok and (best is None or worst < best[1]):
+            best = (label, worst)
+    rule = (f"cheapest setting (max over particles of {cost}) with single-impact max |dv| <= "
+            f"{max_error:g} A*omega and max KS <= {ks_factor:g} x reference-vs-reference KS, "
+            f"for every particle")
+    return {"label": None if best is None else best[0], "cost": None if best is None else best[1],
+            "rule": rule}
+
+
+def ks_distances(sample: pd.DataFrame, reference: pd.DataFrame, resolution=None) -> dict[str, float]:
+    """KS distance of each resolved-bounce quantity of ``sample`` from ``reference``, and their
+    max (``ks_max``) and the sample's resolved-bounce count (``n_resolved``)."""
+    from scipy.stats import ks_2samp
+    from .stats import Resolution, quantity_values
+    res = resolution or Resolution()
+    a = quantity_values(sample, res, True)
+    b = quantity_values(reference, res, True)
+    out = {}
+    for q in KS_QUANTITIES:
+        out[f"ks_{q}"] = (float(ks_2samp(a[q], b[q]).statistic)
+                          if min(len(a[q]), len(b[q])) >= 20 else math.nan)
+    vals = [out[f"ks_{q}"] for q in KS_QUANTITIES]
+    out["ks_max"] = max(vals) if all(np.isfinite(vals)) else math.nan
+    out["n_resolved"] = int(len(a["height"]))
+    return out
+
+
+# --- measurements ---------------------------------------------------------------------------
+
+def _clear_backwards(scene: Scene, t: float, y: float, vy: float, span: float = 1.2e-4) -> bool:
+    """True if the exact flight from (t, y, vy) run back by ``span`` stays above the plate (so
+    fixed stepping can move the start to its grid point)."""
+    from .backends.bullet import flight_state
+    p = scene.plate
+    for j in range(1, 25):
+        s = -span * j / 24
+        yy = flight_state(s, 0.0, y, 0.0, vy, scene.gravity, scene.kdrag)[1]
+        if yy <= p.ay * math.sin(p.omega * (t + s) + p.phase) + 1e-9:
+            return False
+    return True
+
+
+def attractor_starts(scene: Scene, n: int, settle: float, seed: int) -> pd.DataFrame:
+    """``n`` states at t = ``settle`` of reference particles dropped at random (seed): only
+    particles in flight whose flight back 1.2e-4 s clears the plate are kept."""
+    from .simulate import simulate
+    m = 2 * n + 8
+    df = simulate(scene, backend="reference", n_particles=m, seed=seed, t_end=settle,
+                  n_bounces=int(3000 * settle) + 100, skip=0)
+    rows = [f for f in df.attrs["final_state"]
+            if not f["in_contact"] and _clear_backwards(scene, f["t"], f["y"], f["vy"])]
+    if len(rows) < n:
+        raise RuntimeError(f"only {len(rows)} of {m} settled particles are usable starts")
+    return pd.DataFrame(rows[:n])[["t", "x", "y", "vx", "vy"]].reset_index(drop=True)
+
+
+#: start leads [steps] tried per single-impact case: at dt = 1e-4 s the exact incoming flight
+#: of a slow approach is below the plate 3.37 steps before some impacts
+LEADS = (3.37, 2.37, 1.37, 0.87)
+
+
+def impact_grid(scene: Scene, setting: Setting, n_phases: int,
+                normal_speeds: Sequence[float]) -> pd.DataFrame:
+    """The :mod:`bullet_salt.fidelity` grid for ``setting``; each case starts ``LEADS[0]``
+    steps before its impact, or the next shorter lead if that start is below the plate."""
+    from .fidelity import SLIPS, single_impact
+    opts = setting.options()
+    dt = opts.pop("dt", 1e-5)
+    rows = []
+    for j in range(n_phases):
+        phase = 2 * math.pi * (j + 0.25) / n_phases
+        for w in normal_speeds:
+            for sl in SLIPS:
+                for lead in LEADS:
+                    try:
+                        r = single_impact(scene, phase, w, sl, backend=setting.backend, dt=dt,
+                                          lead_steps=lead, **opts)
+                    except ValueError:
+                        continue
+                    rows.append({**r, "lead_steps": lead})
+                    break
+                else:
+                    raise RuntimeError(f"no usable start for phase {phase}, w {w}, slip {sl}")
+    return pd.DataFrame(rows)
+
+
+def _timed(fn: Callable[[], pd.DataFrame]) -> tuple[float, float, pd.DataFrame]:
+    """(stepping-loop seconds, whole-call seconds, table) of one run: the loop is the backend's
+    ``loop_time_s`` (Bullet: world built, table not yet) or ``wall_time_s`` (reference kernel)."""
+    t0 = time.perf_counter()
+    df = fn()
+    call = time.perf_counter() - t0
+    return float(df.attrs.get("loop_time_s", df.attrs["wall_time_s"])), call, df
+
+
+def measure(scene: Scene, setting: Setting, plan: Plan, particle: str, starts: pd.DataFrame,
+            reference: pd.DataFrame) -> dict[str, Any]:
+    """One CSV row: costs, single-impact errors and KS distances of ``setting``."""
+    from .simulate import simulate
+    opts = setting.options()
+    t0 = float(starts["t"].iloc[0])
+    ref = setting.backend == "reference"
+
+    def run(st: pd.DataFrame, t_sim: float, skip: int) -> pd.DataFrame:
+        nb = int(3000 * t_sim) + 100 if ref else 10 ** 9
+        return simulate(scene, backend=setting.backend, n_particles=len(st), initial_state=st,
+                        t_end=t0 + t_sim, n_bounces=nb, skip=skip, **opts)
+
+    fixed = setting.backend == "bullet" and setting.stepping == "fixed"
+    t1 = plan.t_single if fixed else plan.t_single_event
+    run(starts.iloc[[0]], 0.05 * t1, 0)          # warm-up (JIT loading, caches), not timed
+    runs1 = [_timed(lambda: run(starts.iloc[[0]], t1, 0)) for _ in range(plan.repeats)]
+    walls1 = [r[0] for r in runs1]
+    tb = plan.batch_time(particle)
+    wallsb, callsb, tables = [], [], []
+    for r in range(plan.repeats):
+        sub = starts.iloc[r * plan.batch:(r + 1) * plan.batch].reset_index(drop=True)
+        w, c, df = _timed(lambda: run(sub, tb, plan.skip))
+        wallsb.append(w)
+        callsb.append(c)
+        df = df.copy()
+        df["particle"] = df["particle"] + r * plan.batch
+        tables.append(df)
+    sample = pd.concat(tables, ignore_index=True)
+    aw = scene.plate.speed_amplitude
+    e = impact_grid(scene, setting, plan.n_phases, plan.normal_speeds)
+    dv = np.hypot(e["dvx"].to_numpy(), e["dvy"].to_numpy())
+    row = {"particle": particle, "label": setting.label, **asdict(setting),
+           "cost_1_s": statistics.median(walls1) / t1,
+           "cost_batch_s": statistics.median(wallsb) / (plan.batch * tb),
+           "cost_1_repeats": json.dumps([round(w / t1, 6) for w in walls1]),
+           "overhead_1_s": statistics.median(r[1] - r[0] for r in runs1),
+           "overhead_batch_s": statistics.median(c - w for c, w in zip(callsb, wallsb)),
+           "cost_batch_repeats": json.dumps([round(w / (plan.batch * tb), 6) for w in wallsb]),
+           "err_median": float(np.median(dv)), "err_max": float(dv.max()),
+           "dvx_max": float(e["dvx"].abs().max()), "dvy_max": float(e["dvy"].abs().max()),
+           "n_impact_cases": int(len(e)), "impact_lead_steps_min": float(e["lead_steps"].min()),
+           **ks_distances(sample, reference),
+           "sample_events": int(len(sample)), "aw_m_s": aw}
+    if ref:
+        row.update(dt=math.nan, stepping="", solver_iterations=0, plate_velocity_lag=math.nan,
+                   drag_coupling="")
+    return row
+
+
+def run_bench(particles: Sequence[str], quick: bool = False, scene_path: str | Path | None = None,
+              progress: Callable[[str], None] = lambda s: None, seed: int = 0,
+              grid: Sequence[Setting] | None = None, plan: Plan | None = None
+              ) -> tuple[pd.DataFrame, dict[str, Any]]:
+    """Measure every setting of ``grid`` for every particle; returns (table, metadata)."""
+    from .cli import default_scene
+    from .simulate import simulate
+    plan = plan or (QUICK_PLAN if quick else FULL_PLAN)
+    grid = list(grid or default_grid(quick))
+    path = scene_path or default_scene()
+    meta = {"loadavg_start": list(os.getloadavg()), "plan": asdict(plan), "quick": quick,
+            "particles": list(particles), "seed": seed, "cpu_count": os.cpu_count()}
+    t_all = time.perf_counter()
+    rows = []
+    # warm the reference JIT outside every timing
+    simulate(load_scene(path, particles[0]), backend="reference", n_bounces=5, seed=0)
+    for pname in particles:
+        scene = load_scene(path, pname)
+        n = plan.repeats * plan.batch
+        starts = attractor_starts(scene, n, plan.settle, seed)
+        big_starts = attractor_starts(scene, plan.ref_spheres, plan.settle, seed + 1000)
+        tr = plan.reference_time(pname)
+        reference = simulate(scene, backend="reference", n_particles=len(big_starts),
+                             initial_state=big_starts, t_end=float(big_starts.t.iloc[0]) + tr,
+                             n_bounces=int(3000 * tr) + 100, skip=plan.skip)
+        progress(f"bench {pname}: {len(reference)} reference events, load {os.getloadavg()[0]:.2f}")
+        for st in grid:
+            t0 = time.perf_counter()
+            row = measure(scene, st, plan, pname, starts, reference)
+            rows.append(row)
+            progress(f"bench {pname} {st.label}: cost {row['cost_1_s'] * 1e3:.3g} ms/sphere-s "
+                     f"(batch {row['cost_batch_s'] * 1e3:.3g}), max |dv| {row['err_max']:.2g} Aw, "
+                     f"KS max {row['ks_max']:.3f} (n={row['n_resolved']}) "
+                     f"[{time.perf_counter() - t0:.1f} s]")
+    table = pd.DataFrame(rows)
+    table["front_1"] = False
+    table["front_batch"] = False
+    for pname, idx in table.groupby("particle").groups.items():
+        sub = table.loc[idx]
+        b = (sub.backend == "bullet").to_numpy()
+        for col, flag in (("cost_1_s", "front_1"), ("cost_batch_s", "front_batch")):
+            f = np.zeros(len(sub), dtype=bool)
+            f[b] = pareto_front(sub[col].to_numpy()[b], sub["err_max"].to_numpy()[b])
+            table.loc[idx, flag] = f
+    meta["default"] = choose_default(table)
+    meta["loadavg_end"] = list(os.getloadavg())
+    meta["wall_s"] = time.perf_counter() - t_all
+    return table, meta
+
+
+# --- output ---------------------------------------------------------------------------------
+
+def plot_pareto(table: pd.DataFrame, path: Path, default_label: str | None = None) -> None:
+    """Three rows of panels per particle: max single-impact error against 1-sphere cost and
+    against batch cost, and max KS distance against batch cost (log-log); the front is joined,
+    the exact reference's cost is the dashed line, the issue's MuJoCo figure a grey star."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    parts = sorted(table.particle.unique())
+    fig, axes = plt.subplots(3, len(parts), figsize=(5.2 * len(parts), 12), squeeze=False)
+    styles = {"fixed": ("o", "C0"), "event": ("s", "C3")}
+    panels = (("cost_1_s", "err_max", "front_1", "max single-impact |Δv| / Aω"),
+              ("cost_batch_s", "err_max", "front_batch", "max single-impact |Δv| / Aω"),
+              ("cost_batch_s", "ks_max", None, "max KS distance to reference"))
+    for j, pn in enumerate(parts):
+        sub = table[table.particle == pn]
+        refrow = sub[sub.backend == "reference"].iloc[0]
+        bul = sub[sub.backend == "bullet"]
+        for i, (xc, yc, fc, ylab) in enumerate(panels):
+            ax = axes[i][j]
+            for mode, (mk, col) in styles.items():
+                s = bul[bul.stepping == mode]
+                ax.scatter(s[xc], s[yc].clip(lower=1e-12), marker=mk, c=col, label=f"{mode} stepping",
+                           zorder=3)
+            for _, r in bul.iterrows():
+                lab = r.label.replace(" it=10", "")
+                ax.annotate(lab, (r[xc], max(r[yc], 1e-12)), fontsize=6, xytext=(3, 3),
+                            textcoords="offset points")
+            if fc is not None:
+                fr = bul[bul[fc]].sort_values(xc)
+                ax.plot(fr[xc], fr[yc].clip(lower=1e-12), "k-", lw=0.8, label="non-dominated", zorder=2)
+                ax.scatter(fr[xc], fr[yc].clip(lower=1e-12), s=90, facecolors="none",
+                           edgecolors="k", zorder=4)
+                ax.plot(*MUJOCO_QUOTED, "*", c="0.5", ms=11, label="MuJoCo (issue figure)")
+            else:
+                ax.axhline(refrow.ks_max, color="g", ls=":", label="reference vs reference KS")
+            ax.axvline(refrow[xc], color="g", ls="--", label="exact reference cost")
+            if default_label is not None:
+                d = bul[bul.label == default_label]
+                ax.scatter(d[xc], d[yc].clip(lower=1e-12), marker="x", s=120, c="k", zorder=5,
+                           label="chosen default")
+            ax.set_xscale("log")
+            if (sub[yc].to_numpy(dtype=float) > 0).any():
+                ax.set_yscale("log")
+            ax.set_xlabel(("1-sphere" if xc == "cost_1_s" else "batch") +
+                          " wall time per simulated sphere-second [s]")
+            ax.set_ylabel(ylab)
+            ax.set_title(f"particle {pn}")
+            ax.grid(True, which="both", alpha=0.3)
+            if j == 0:
+                ax.legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
+
+
+def write_outputs(out: Path, table: pd.DataFrame, meta: dict[str, Any]) -> None:
+    """bench.csv, bench.json, pareto.png and pareto.svg in ``out`` (atomic writes)."""
+    from .cli import atomic_write
+    atomic_write(out / "bench.csv", lambda p: table.to_csv(p, index=False))
+    doc = {**meta, "rows": json.loads(table.to_json(orient="records"))}
+    atomic_write(out / "bench.json", lambda p: p.write_text(json.dumps(doc, indent=1)))
+    for ext in ("png", "svg"):
+        # the temporary name ends in .<ext>, from which matplotlib takes the format
+        atomic_write(out / f"pareto.{ext}", lambda p: plot_pareto(table, p, meta["default"]["label"]))
+
+
+def parse_particles(text: str) -> list[str]:
+    """"A,B,C" -> ["A", "B", "C"] (ValueError on an empty list or duplicates)."""
+    names = [s.strip() for s in text.split(",") if s.strip()]
+    if not names or len(set(names)) != len(names):
+        raise ValueError(f"--particles must be a comma-separated list of distinct names, got {text!r}")
+    return names
+
+
+def _main(args: argparse.Namespace) -> int:
+    from .cli import default_scene, prepare_out_dir
+    particles = parse_particles(args.particles)
+    scene_path = args.scene or default_scene()
+    for p in particles:  # fail early on a bad scene or particle name
+        load_scene(scene_path, p)
+    out = prepare_out_dir(args.out)
+
+    def progress(msg: str) -> None:
+        print(msg, file=sys.stderr, flush=True)
+
+    table, meta = run_bench(particles, quick=args.quick, scene_path=scene_path, progress=progress,
+                            seed=args.seed)
+    write_outputs(out, table, meta)
+    d = meta["default"]
+    progress(f"bench: default by rule: {d['label']} ({d['rule']}); wrote {out}/bench.csv, "
+             f"bench.json, pareto.png, pareto.svg in {meta['wall_s']:.0f} s")
+    return 0
+
+
+def add_parser(subparsers) -> None:
+    """Register ``bullet-salt bench``."""
+    p = subparsers.add_parser("bench", help="PyBullet speed against error (CSV, Pareto plot)",
+                              description=__doc__.splitlines()[0])
+    p.add_argument("--out", required=True, help="output folder")
+    p.add_argument("--quick", action="store_true", help="tiny sweep for tests (< 60 s)")
+    p.add_argument("--particles", default=None, help="comma-separated particle names "
+                   "(default A,B,C; A with --quick)")
+    p.add_argument("--scene", default=None, help="scene TOML (default: models/paper.toml)")
+    p.add_argument("--seed", type=int, default=0, help="seed of the start states")
+    p.set_defaults(func=lambda a: _main(_fill(a)))
+
+
+def _fill(args: argparse.Namespace) -> argparse.Namespace:
+    if args.particles is None:
+        args.particles = "A" if args.quick else "A,B,C"
+    if args.seed < 0:
+        raise ValueError(f"--seed must be >= 0, got {args.seed}")
+    return args
