@@ -98,7 +98,7 @@ class Plan:
         return (self.ref_time or {}).get(particle, 10.0)
 
 
-FULL_PLAN = Plan(batch=64, t_batch={"A": 0.8, "B": 0.25, "C": 0.2},
+FULL_PLAN = Plan(batch=32, t_batch={"A": 0.4, "B": 0.2, "C": 0.15},
                  ref_time={"A": 30.0, "B": 10.0, "C": 10.0})
 QUICK_PLAN = Plan(settle=0.3, t_single=0.03, t_single_event=0.2, repeats=2, batch=4,
                   t_batch={"A": 1.0, "B": 0.3, "C": 0.3}, n_phases=2, normal_speeds=(1.0,),

@@ -257,3 +257,75 @@ def test_contact_watch_misses_nothing(scenes):
     assert a.attrs["contact_queries"] < 0.5 * b.attrs["contact_queries"]
     assert b.attrs["contact_queries"] == b.attrs["steps"]
     pd.testing.assert_frame_equal(a, b, check_exact=True, check_like=False)
+
+
+# --- event stepping -------------------------------------------------------------------------
+
+def test_event_stepping_schema_same_as_reference(scenes):
+    for n, sc in scenes.items():
+        b = simulate(sc, backend="bullet", n_bounces=15, n_particles=2, seed=1, skip=3,
+                     stepping="event")
+        r = simulate(sc, backend="reference", n_bounces=15, n_particles=2, seed=1, skip=3)
+        check_table(b)
+        assert list(b.columns) == list(r.columns) and (b.dtypes == r.dtypes).all()
+        assert b.groupby("particle").size().tolist() == [15, 15]
+        assert b.attrs["solver"]["stepping"] == "event"
+        assert b.attrs["missed_contacts"] == 0
+        # Bullet saw the intended incoming velocity (post-solve minus its impulse), round-off
+        assert b.attrs["presolve_error"] < 1e-9
+        imp = b[b.kind == "impact"]
+        assert np.allclose(imp.y, sc.plate.ay * np.sin(imp.phase), atol=1e-12 * sc.plate.ay)
+        assert (imp.vy_in < imp.vsy).all()
+        rel = b[b.kind == "release"]
+        assert np.allclose(rel.vy_out, rel.vsy, rtol=0, atol=1e-12)
+
+
+def test_event_stepping_single_impact_beats_the_floor(scenes):
+    """Measured over the 108-case grid: max |Δv| 4e-8 (A), 6e-5 (B), 2e-6 (C) Aω, against
+    1.6e-2 for fixed stepping at dt = 1e-5. The first step of a fresh world used to keep the
+    solid-sphere inertia (error 5/7 of the slip for stuck cases): the cap cases catch that."""
+    for n, sc in scenes.items():
+        e = F.impact_errors(sc, dt=1e-5, n_phases=3, stepping="event")
+        s = F.summarize(e)
+        assert s["max_dvy"] < 1e-4 and s["max_dvx"] < 1e-4, n
+        assert e.dvy_in.abs().max() < 1e-9 and s["max_dt_impact"] < 1e-12
+    # dt only sets the contact-interval steps: an isolated impact does not depend on it
+    big = F.summarize(F.impact_errors(scenes["A"], dt=1e-4, n_phases=2, normal_speeds=(1.0,),
+                                      stepping="event"))
+    assert big["max_dvy"] < 1e-6 and big["max_dvx"] < 1e-6
+
+
+def test_event_stepping_exact_flight_and_repeated_impacts(scenes):
+    """Still plate, e = 0.9: 40 impacts in one world keep e exactly (the contact manifold is
+    dropped between impacts, so Bullet's resting-contact rule never zeroes e) and follow the
+    reference (a non-chaotic orbit), flight with drag exact."""
+    sc = scenes["A"].replace(**{"plate.ax": 0.0, "plate.ay": 0.0, "particle.diameter": 100e-6})
+    st = {"t": [0.0], "x": [0.0], "y": [1e-3], "vx": [0.01], "vy": [0.0]}
+    b = simulate(sc, backend="bullet", n_bounces=40, initial_state=st, stepping="event")
+    r = simulate(sc, backend="reference", n_bounces=40, initial_state=st)
+    assert len(b) == 40 and (b.kind == "impact").all()
+    ratio = b.vy_out / -b.vy_in
+    assert np.abs(ratio - sc.particle.restitution).max() < 1e-9
+    v0 = math.sqrt(2 * sc.gravity * 1e-3)
+    assert np.abs(b.t - r.t).max() < 1e-9
+    assert np.abs(b.vy_out - r.vy_out).max() < 1e-7 * v0
+    d = F.drop_drift(scenes["C"], stepping="event")
+    assert abs(d["fall_time_error_s"]) < 1e-13 and abs(d["impact_speed_rel_error"]) < 1e-12
+
+
+def test_event_stepping_batch_and_options(scenes):
+    sc = scenes["C"]
+    a = simulate(sc, backend="bullet", n_particles=3, n_bounces=20, seed=4, skip=2, stepping="event")
+    for i in range(3):
+        from bullet_salt.simulate import random_starts
+        st = random_starts(sc, 3, 4).iloc[[i]]
+        one = simulate(sc, backend="bullet", n_bounces=20, initial_state=st, skip=2, stepping="event")
+        part = a[a.particle == i].reset_index(drop=True)
+        assert np.abs(part.t - one.t).max() < 1e-12
+    assert (a.kind == "release").any() and a.contact.any()    # C has contact intervals
+    t = simulate(sc, backend="bullet", n_bounces=10 ** 6, t_end=0.05, seed=0, skip=0, stepping="event")
+    assert t.attrs["ended_by"] == ["t_end"] and t.t.max() <= 0.05
+    with pytest.raises(ValueError, match="stepping"):
+        simulate(sc, backend="bullet", stepping="magic")
+    with pytest.raises(ValueError, match="drag_coupling"):
+        simulate(sc, backend="bullet", stepping="event", drag_coupling="force")
