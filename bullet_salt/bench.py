@@ -460,3 +460,17 @@ def _fill(args: argparse.Namespace) -> argparse.Namespace:
     if args.seed < 0:
         raise ValueError(f"--seed must be >= 0, got {args.seed}")
     return args
+
+
+def markdown_table(table: pd.DataFrame) -> str:
+    """The bench table as Markdown: costs in ms per simulated sphere-second, errors / Aω."""
+    head = ("| particle | setting | 1-sphere ms/sphere-s | batch ms/sphere-s | median abs dv | "
+            "max abs dv | KS max | n resolved | front (1 / batch) |")
+    lines = [head, "|" + "---|" * 9]
+    for r in table.itertuples(index=False):
+        front = "" if r.backend == "reference" else (("1" if r.front_1 else "-") + " / " +
+                                                     ("b" if r.front_batch else "-"))
+        lines.append(f"| {r.particle} | {r.label} | {r.cost_1_s * 1e3:.3g} | {r.cost_batch_s * 1e3:.3g} "
+                     f"| {r.err_median:.2g} | {r.err_max:.2g} | {r.ks_max:.3f} | {r.n_resolved} "
+                     f"| {front} |")
+    return "\n".join(lines)
