@@ -386,7 +386,7 @@ def run_task(task: dict[str, Any]) -> dict[str, Any]:
     from .simulate import simulate
     t0 = time.perf_counter()
     p = task["payload"]
-    out: dict[str, Any] = {"id": task["id"], "pid": os.getpid()}
+    out: dict[str, Any] = {"id": task["id"], "pid": os.getpid(), "start": time.time()}
     try:
         scene = Scene.from_dict(p["scene"])
         t1 = time.perf_counter()
@@ -401,6 +401,7 @@ def run_task(task: dict[str, Any]) -> dict[str, Any]:
     except Exception as exc:  # a task's failure is data, not a crash of the sweep
         out.update(ok=False, error=f"{type(exc).__name__}: {exc}", traceback=traceback.format_exc())
     out["task_s"] = time.perf_counter() - t0
+    out["end"] = time.time()
     return out
 
 
@@ -637,7 +638,7 @@ def run_sweep(sweep_path: str | Path, out: str | Path, workers: int | None = Non
     ``workers``: 0 = in this process, N >= 1 = local process pool (default: CPU count);
     ``scheduler``: Dask scheduler address (then ``workers`` is ignored). Returns counts
     (``n_tasks, n_skipped, n_ran, n_ok, n_failed``), ``wall_s`` of the run and the per-task
-    timings ``results`` (id, ok, sim_s, backend_s, task_s, pid, error).
+    timings ``results`` (id, ok, sim_s, backend_s, task_s, pid, start/end epoch s, error).
     """
     sweep = read_sweep(sweep_path)
     tasks = make_tasks(sweep)
@@ -652,7 +653,7 @@ def run_sweep(sweep_path: str | Path, out: str | Path, workers: int | None = Non
             if error_file(out, t["id"]).is_file():
                 status[t["id"]] = {"status": "failed",
                                    "error": json.loads(error_file(out, t["id"]).read_text())["error"]}
-        workers = (os.cpu_count() or 1) if workers is None else workers
+        workers = _cpu_count() if workers is None else workers
         if workers < 0:
             raise UsageError(f"--workers must be >= 0, got {workers}")
         warm = any(t["payload"]["backend"] == "reference" for t in todo)
@@ -667,13 +668,13 @@ def run_sweep(sweep_path: str | Path, out: str | Path, workers: int | None = Non
             results = run_pool(todo, min(workers, max(len(todo), 1)), warm)
         bar = _progress(len(todo), progress)
         timings, n_failed, last = [], 0, time.monotonic()
-        t0 = time.perf_counter()
+        t0, run["start_epoch"] = time.perf_counter(), time.time()
         try:
             for res in (results if todo else ()):
                 record(out, res)
                 status[res["id"]] = ({"status": "done"} if res["ok"] else {"status": "failed", "error": res["error"]})
                 n_failed += not res["ok"]
-                timings.append({k: res.get(k) for k in ("id", "ok", "sim_s", "backend_s", "task_s", "pid", "error")})
+                timings.append({k: res.get(k) for k in ("id", "ok", "sim_s", "backend_s", "task_s", "pid", "start", "end", "error")})
                 if on_result:
                     on_result(res)
                 bar.update(1)
@@ -693,7 +694,15 @@ def run_sweep(sweep_path: str | Path, out: str | Path, workers: int | None = Non
         lock.close()
     return {"n_tasks": len(tasks), "n_skipped": len(tasks) - len(todo), "n_ran": len(timings),
             "n_ok": len(timings) - n_failed, "n_failed": n_failed, "wall_s": run["wall_s"],
-            "executor": how, "results": timings, "out": str(out)}
+            "executor": how, "start_epoch": run["start_epoch"], "results": timings, "out": str(out)}
+
+
+def _cpu_count() -> int:
+    """CPUs this process may use (affinity mask where the OS has one)."""
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:
+        return os.cpu_count() or 1
 
 
 def _progress(total: int, enabled: bool):

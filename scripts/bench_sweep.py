@@ -124,7 +124,15 @@ skip = 0
         sim = sum(x["sim_s"] for x in res["results"])
         back = sum(x["backend_s"] for x in res["results"])
         task = sum(x["task_s"] for x in res["results"])
-        rows.append({"wall_s": res["wall_s"], "outside_simulate": 1 - sim / cap,
+        ok = [x for x in res["results"] if x["ok"]]
+        # pool start: run start to each worker's first task start; after it the steady state
+        first = {}
+        for x in ok:
+            first[x["pid"]] = min(first.get(x["pid"], x["start"]), x["start"])
+        startup = sum(v - res["start_epoch"] for v in first.values())
+        rows.append({"wall_s": res["wall_s"], "pool_start_s_per_worker": startup / max(len(first), 1),
+                     "outside_simulate_after_start": 1 - sim / (cap - startup),
+                     "outside_simulate": 1 - sim / cap,
                      "outside_backend": 1 - back / cap, "outside_run_task": 1 - task / cap,
                      "median_sim_s": statistics.median(x["sim_s"] for x in res["results"])})
     after = load()

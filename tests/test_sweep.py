@@ -106,13 +106,14 @@ def test_validation_errors_name_file_and_key(tmp_path, body, message):
 
 
 def test_task_ids_are_content_hashes(tmp_path):
-    body = 'n_bounces = {n}\n[grids.a.vary]\n"particle.restitution" = [0.5, 0.9]\n' \
+    body = 'n_bounces = {n}\n[grids.a]\nset = {{"particle.friction" = 0.1}}\n' \
+           '[grids.a.vary]\n"particle.restitution" = [0.5, 0.9]\n' \
            '[grids.b.vary]\n"particle.restitution" = [0.9]\n"particle.friction" = [0.1]\n'
     t1 = make_tasks(read_sweep(sweep_file(tmp_path, body.format(n=50))))
     t2 = make_tasks(read_sweep(sweep_file(tmp_path, body.format(n=50), "copy.toml")))
     t3 = make_tasks(read_sweep(sweep_file(tmp_path, body.format(n=51), "other.toml")))
     assert [t["id"] for t in t1] == [t["id"] for t in t2]
-    # grid b's point equals grid a's e = 0.9 point (friction 0.1 is the base value): one task
+    # grid b's point equals grid a's e = 0.9 point: one task in both grids
     assert len(t1) == 2 and sorted(map(len, (t["points"] for t in t1))) == [1, 2]
     assert not {t["id"] for t in t1} & {t["id"] for t in t3}
     assert task_id(t1[0]["payload"]) == t1[0]["id"]
@@ -155,7 +156,9 @@ def test_serial_run_writes_tables_summary_manifest_plots(serial_smoke):
 def test_pool_equals_serial(serial_smoke, tmp_path):
     _, _, serial = serial_smoke
     res = run_sweep(SMOKE, tmp_path, workers=2, progress=False)
-    assert res["n_ok"] == 12 and len({r["pid"] for r in res["results"]}) == 2
+    pids = {r["pid"] for r in res["results"]}
+    # ran in worker processes, at most 2 (under load one worker may take every tiny task)
+    assert res["n_ok"] == 12 and 1 <= len(pids) <= 2 and os.getpid() not in pids
     pd.testing.assert_frame_equal(results(pd.read_parquet(tmp_path / "summary.parquet")), results(serial))
     # rerun: nothing to do
     again = run_sweep(SMOKE, tmp_path, workers=2, progress=False)
