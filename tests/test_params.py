@@ -56,7 +56,7 @@ def test_frozen_and_derived(paper_scenes):
     assert s.plate.speed_amplitude == pytest.approx(35e-6 * 2 * math.pi * 280)  # 61.6 mm/s
     assert s.plate.gamma() == pytest.approx(35e-6 * (2 * math.pi * 280) ** 2 / 9.81)  # ~11
     assert s.tau == pytest.approx(s.particle.density * s.particle.diameter ** 2 / (18 * 1.8e-5))
-    assert s.particle.mass == pytest.approx(2500 * math.pi * (500e-6) ** 3 / 6)
+    assert s.particle.mass == pytest.approx(s.particle.density * math.pi * s.particle.diameter ** 3 / 6)
     assert s.replace(drag=False).kdrag == 0.0
     assert s.replace(**{"particle.restitution": 0.3}).particle.restitution == 0.3
     with pytest.raises(ValueError, match="unknown scene parameter"):

@@ -14,6 +14,7 @@ from bullet_salt.simulate import random_starts
 from conftest import still_scene
 
 G = 9.81
+PAPER_PLATE = Plate(35e-6, 35e-6, 280.0)
 
 
 def plate_y(scene, t):
@@ -200,8 +201,8 @@ def test_pure_sliding_matches_independent_coulomb_integration(mu):
 
 
 def test_micron_particle_is_stable(paper_scenes):
-    sc = paper_scenes["B"].replace(**{"particle.diameter": 1e-6})
-    assert sc.tau < 1e-5  # τ << plate period 3.6 ms
+    sc = paper_scenes["B"].replace(**{"particle.diameter": 1e-6, "particle.density": 2500.0})
+    assert sc.tau < 1e-5  # 7.7 µs << plate period 3.6 ms
     df = simulate(sc, n_bounces=3000, seed=1)
     check_table(df)
     fl = df[~df.contact].dropna()
@@ -307,7 +308,9 @@ def scipy_impacts(sc, st, n):
 
 
 def test_first_impacts_agree_with_solve_ivp(paper_scenes):
-    sc = paper_scenes["A"]
+    # explicit particle (the growth rate measured below depends on it, not on Table 1 fits)
+    sc = paper_scenes["A"].replace(plate=PAPER_PLATE, **{"particle.restitution": 0.9, "particle.friction": 0.1,
+                                                           "particle.density": 2500.0, "particle.diameter": 500e-6})
     st = start(t=0.0011, y=5e-4)
     ref = simulate(sc, initial_state=st, n_bounces=20)
     ivp = scipy_impacts(sc, st, 20)
