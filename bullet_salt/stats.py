@@ -171,6 +171,9 @@ def split_samples(tables: pd.DataFrame | Sequence[pd.DataFrame], n_events: int |
         tables = [tables]
     out = []
     for df in tables:
+        # pandas deep-copies attrs on every column access: samples carry none (25x faster)
+        df = df.copy(deep=False)
+        df.attrs = {}
         for _, g in df.groupby("particle", sort=True):
             g = g.reset_index(drop=True)
             if n_events is None:
@@ -183,11 +186,12 @@ def split_samples(tables: pd.DataFrame | Sequence[pd.DataFrame], n_events: int |
     return out
 
 
-def _flatten(d: dict[str, Any], prefix: str = "") -> dict[str, float]:
+def flatten(d: dict[str, Any], prefix: str = "") -> dict[str, float]:
+    """Nested statistics dict -> {'resolved.height.median': value, ...}."""
     flat = {}
     for k, v in d.items():
         if isinstance(v, dict):
-            flat.update(_flatten(v, f"{prefix}{k}."))
+            flat.update(flatten(v, f"{prefix}{k}."))
         else:
             flat[f"{prefix}{k}"] = v
     return flat
@@ -199,7 +203,7 @@ def sample_table(samples: Iterable[pd.DataFrame], resolution: Resolution = Resol
     for s in samples:
         st = bounce_statistics(s, resolution)
         st.pop("resolution")
-        rows.append(_flatten(st))
+        rows.append(flatten(st))
     return pd.DataFrame(rows)
 
 

@@ -33,7 +33,7 @@ import pandas as pd
 
 from .cli import UsageError, atomic_write, prepare_out_dir
 from .params import Scene, load_scene
-from .stats import Resolution, _flatten, quantity_values, ratios, summarize
+from .stats import Resolution, flatten, quantity_values, ratios, summarize
 
 #: Version of the task payload; part of every task id.
 TASK_FORMAT = 1
@@ -355,7 +355,7 @@ def summary_row(df: pd.DataFrame, resolution: Resolution = Resolution()) -> dict
     span, disp = _particle_spans(df)
     return {"transport_velocity": disp / span if span > 0 else math.nan,
             "simulated_time": span, "n_events": int(len(df)),
-            **{f"resolved.{k}": v for k, v in _flatten(st).items()}}
+            **{f"resolved.{k}": v for k, v in flatten(st).items()}}
 
 
 def table_bytes(df: pd.DataFrame) -> bytes:
@@ -555,7 +555,7 @@ def summary_table(out: Path, tasks: list[dict[str, Any]]) -> pd.DataFrame:
         scene = Scene.from_dict(p["scene"])
         rows.append({"id": t["id"], "backend": p["backend"], "seed": p["seed"],
                      "grids": ";".join(sorted(t["points"])), "n_particles": p["n_particles"],
-                     "n_bounces": p["n_bounces"], **_flatten(p["scene"]), **derived_values(scene),
+                     "n_bounces": p["n_bounces"], **flatten(p["scene"]), **derived_values(scene),
                      **meta["sweep_summary"], "backend_wall_time_s": meta.get("wall_time_s")})
     return pd.DataFrame(rows)
 
