@@ -8,6 +8,20 @@ from pathlib import Path
 from .cli import UsageError, atomic_write, default_scene
 
 
+def encode_table(df) -> bytes:
+    """An event table as Parquet bytes; ``df.attrs`` go in as JSON under the ``bullet_salt``
+    metadata key (restored by :func:`read_table`)."""
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+    bare = df.copy(deep=False)
+    bare.attrs = {}  # pandas would deep-copy attrs on every column access during conversion
+    table = pa.Table.from_pandas(bare, preserve_index=False)
+    meta = {**(table.schema.metadata or {}), b"bullet_salt": json.dumps(df.attrs, default=str).encode()}
+    sink = pa.BufferOutputStream()
+    pq.write_table(table.replace_schema_metadata(meta), sink)
+    return sink.getvalue().to_pybytes()
+
+
 def write_table(df, path: str | Path) -> None:
     """Write an event table atomically: Parquet (attrs kept as JSON metadata) or CSV by suffix."""
     path = Path(path)
@@ -19,12 +33,7 @@ def write_table(df, path: str | Path) -> None:
         if suffix == ".csv":
             df.to_csv(tmp, index=False)
         else:
-            import pyarrow as pa
-            import pyarrow.parquet as pq
-            table = pa.Table.from_pandas(df, preserve_index=False)
-            meta = dict(table.schema.metadata or {})
-            meta[b"bullet_salt"] = json.dumps(df.attrs, default=str).encode()
-            pq.write_table(table.replace_schema_metadata(meta), tmp)
+            tmp.write_bytes(encode_table(df))
 
     atomic_write(path, write)
 

@@ -359,15 +359,9 @@ def summary_row(df: pd.DataFrame, resolution: Resolution = Resolution()) -> dict
 
 
 def table_bytes(df: pd.DataFrame) -> bytes:
-    """The table as Parquet bytes in :func:`cli_simulate.write_table`'s layout (attrs as JSON
-    under the ``bullet_salt`` metadata key, so :func:`cli_simulate.read_table` restores them)."""
-    import pyarrow as pa
-    import pyarrow.parquet as pq
-    table = pa.Table.from_pandas(_bare(df), preserve_index=False)
-    meta = {**(table.schema.metadata or {}), b"bullet_salt": json.dumps(df.attrs, default=str).encode()}
-    sink = pa.BufferOutputStream()
-    pq.write_table(table.replace_schema_metadata(meta), sink)
-    return sink.getvalue().to_pybytes()
+    """The table as Parquet bytes, as :func:`cli_simulate.write_table` writes it."""
+    from .cli_simulate import encode_table
+    return encode_table(df)
 
 
 def warm_worker() -> float:
