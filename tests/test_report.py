@@ -1,0 +1,200 @@
+"""``bullet-salt validate`` / ``reproduce``: the report builds from a small run and contains every
+section, figures are written and non-empty, summary.json is valid JSON with finite numbers, and
+bad input ends with exit code 2 before anything is written. Plus the pure helpers (KS noise
+floor, sample sizing, ECDF sampling, trajectory reconstruction) on hand-made data.
+
+One ``validate --quick`` run (module fixture, ~25 s on 2 cores) serves the report tests."""
+from __future__ import annotations
+
+import json
+import math
+import re
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from bullet_salt import figures, report
+from bullet_salt.cli import main
+from bullet_salt.physics import flight
+from bullet_salt.stats import Resolution
+
+ROOT = Path(__file__).resolve().parent.parent
+PAPER = ROOT / "models" / "paper.toml"
+PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
+
+
+@pytest.fixture(scope="module")
+def quick_run(tmp_path_factory):
+    out = tmp_path_factory.mktemp("validate") / "out"
+    rc = main(["validate", "--quick", "--scene", str(PAPER), "--out", str(out), "--workers", "1"])
+    assert rc == 0
+    return out
+
+
+def test_report_has_every_section_and_embedded_figures(quick_run):
+    page = (quick_run / "report.html").read_text(encoding="utf-8")
+    for sid, title in report.SECTIONS:
+        assert f"<section id='{sid}'>" in page, sid
+    # every paper figure is embedded as a base64 PNG that decodes to a PNG
+    imgs = re.findall(r"src='data:image/png;base64,([A-Za-z0-9+/=]+)'", page)
+    assert len(imgs) >= 8
+    import base64
+    assert all(base64.b64decode(i)[:8] == PNG_MAGIC for i in imgs[:8])
+    # self-contained: no reference to a local file or a remote resource
+    assert not re.search(r"src=['\"](?!data:)", page)
+    assert "http://" not in page and "https://" not in page
+    for particle in "ABC":
+        assert f"<td>{particle}</td>" in page
+
+
+def test_optional_sections_are_included_when_a_provider_exists(quick_run):
+    page = (quick_run / "report.html").read_text(encoding="utf-8")
+    summ = json.loads((quick_run / "summary.json").read_text())
+    providers = report.section_providers()
+    assert len(summ["sections"]) == len(providers)
+    for i, s in enumerate(summ["sections"]):
+        assert f"<section id='extra{i}'>" in page
+        assert "error" not in s, s.get("error")
+
+
+def test_figures_written_and_nonempty(quick_run):
+    for stem, _ in report.FIGURES:
+        png = quick_run / "figures" / f"{stem}.png"
+        svg = quick_run / "figures" / f"{stem}.svg"
+        assert png.read_bytes()[:8] == PNG_MAGIC and png.stat().st_size > 10_000, stem
+        text = svg.read_text(encoding="utf-8")
+        assert "<svg" in text and text.count("<path") > 20, stem
+    assert not list(quick_run.rglob("*.tmp*")), "temporary files left behind"
+
+
+def _numbers(obj):
+    if isinstance(obj, dict):
+        for v in obj.values():
+            yield from _numbers(v)
+    elif isinstance(obj, list):
+        for v in obj:
+            yield from _numbers(v)
+    elif isinstance(obj, (int, float)) and not isinstance(obj, bool):
+        yield obj
+
+
+def test_summary_json_keys_and_finite_numbers(quick_run):
+    text = (quick_run / "summary.json").read_text()
+    summ = json.loads(text)   # strict JSON: NaN would have been written as null
+    assert "NaN" not in text and "Infinity" not in text
+    for key in ("scene_file", "scene_tables", "seeds", "plan", "resolution", "reported", "ks", "particles",
+                "fig7_thresholds", "versions", "wall_times_s"):
+        assert key in summ, key
+    assert all(math.isfinite(v) for v in _numbers(summ))
+    # one row per reported number and particle, each with paper / reference / bullet
+    assert len(summ["reported"]) == 3 * len(report.REPORTED)
+    for r in summ["reported"]:
+        assert r["reference"]["n"] >= 2 and r["bullet"]["n"] >= 2
+        if r["key"] in ("resolved.backward_fraction", "resolved.incident_vy.median", "fig7_threshold"):
+            assert r["reference"]["mean"] is not None and r["bullet"]["mean"] is not None
+    assert len(summ["ks"]) == 3 * len(report.QUANTITIES)
+    for r in summ["ks"]:
+        assert 0 <= r["ks_bullet_reference"] <= 1 and 0 <= r["noise_q95"] <= 1
+    for p in "ABC":
+        f = summ["particles"][p]["fidelity"]["summary"]
+        assert f["n_cases"] == 4 and f["max_dvy"] < 0.05     # docs/bullet.md: max 0.016 Aω at dt = 1e-5
+        assert summ["particles"][p]["bullet"]["attrs"]["solver"]["settings"]
+    assert summ["versions"]["pybullet_api"] and summ["wall_times_s"]["total_s"] > 0
+    assert summ["scene_tables"]["particles"]["A"]["provenance"]
+
+
+@pytest.mark.parametrize("cmd", ["validate", "reproduce"])
+def test_bad_scene_exits_2_and_writes_nothing(tmp_path, capsys, cmd):
+    bad = tmp_path / "bad.toml"
+    bad.write_text("[plate]\nax = 35e-6\n")
+    out = tmp_path / "out"
+    rc = main([cmd, "--quick", "--scene", str(bad), "--out", str(out)])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert rc == 2 and len(err) == 1 and err[0].startswith("bullet-salt: error: ") and "bad.toml" in err[0]
+    assert not out.exists()
+
+
+def test_unwritable_out_exits_2(tmp_path, capsys):
+    (tmp_path / "file.txt").write_text("x")
+    rc = main(["reproduce", "--quick", "--scene", str(PAPER), "--out", str(tmp_path / "file.txt" / "out")])
+    assert rc == 2 and "cannot write" in capsys.readouterr().err
+
+
+# ------------------------------------------------------------------------------ pure helpers
+
+def test_ks_noise_floor_flags_a_shift_and_not_noise():
+    """Same distribution: the PyBullet stand-in stays under the 95 % noise quantile; a sample
+    shifted by 0.5 standard deviations (KS ≈ 0.2 at n = 400, noise ≈ 0.05-0.1) exceeds it."""
+    rng = np.random.default_rng(3)
+    groups = [{"height": rng.normal(size=400)} for _ in range(40)]
+    same = report.ks_distances({"height": rng.normal(size=400)}, groups, "height")
+    shifted = report.ks_distances({"height": rng.normal(0.5, 1.0, size=400)}, groups, "height")
+    assert same["n_noise_pairs"] == 20 and same["exceeds_noise"] is False
+    assert shifted["exceeds_noise"] is True and shifted["ks_bullet_reference"] > 2 * shifted["noise_q95"]
+    # the iid KS 95 % critical value for n = m = 400 is 1.36 sqrt(2/400) = 0.096
+    assert 0.06 < same["noise_q95"] < 0.13
+
+
+def test_events_per_sample_from_resolved_share():
+    """Half of the rows are long flights, half short chatter: 2 events per resolved bounce."""
+    n = 100
+    long = np.arange(n) % 2 == 0
+    df = pd.DataFrame({"particle": 0, "kind": "impact", "t": np.arange(n) * 0.01, "contact": False,
+                       "flight_time": np.where(long, 1e-2, 1e-5), "rise": np.where(long, 1e-3, 1e-7)})
+    df.loc[n - 1, "flight_time"] = np.nan
+    n_ev, share, per_event = report.events_per_sample(df, Resolution(), 200)
+    assert share == pytest.approx(0.5) and n_ev == 400 and per_event == pytest.approx(0.01)
+
+
+def test_ecdf_curve_is_exact_when_small_and_quantiles_when_large():
+    x, F = figures.ecdf_curve([3.0, 1.0, np.nan, 2.0])
+    assert x.tolist() == [1.0, 2.0, 3.0] and F.tolist() == pytest.approx([1 / 3, 2 / 3, 1.0])
+    v = np.random.default_rng(0).random(10_000)
+    x, F = figures.ecdf_curve(v, max_points=100)
+    assert len(x) == 100 and F[-1] == 1.0 and x[-1] == v.max()
+    # each point is an exact ECDF point: F = (#values <= x)/n
+    assert np.allclose([(v <= xi).mean() for xi in x], F, atol=1e-12)
+
+
+def test_trajectory_segments_follow_the_flight_and_end_at_the_next_event():
+    g, k = 9.81, 20.0
+    x1, y1, _, _ = flight(0.02, 0.0, 0.0, 0.03, 0.2, g, k)
+    rows = [{"x": 0.0, "y": 0.0, "vx_out": 0.03, "vy_out": 0.2, "flight_time": 0.02, "contact": False},
+            {"x": x1, "y": y1, "vx_out": -0.01, "vy_out": 0.0, "flight_time": np.nan, "contact": True},
+            {"x": x1 - 1e-4, "y": y1, "vx_out": 0.0, "vy_out": 0.0, "flight_time": np.nan, "contact": False}]
+    segs = figures.trajectory_segments(rows, g, k, n_points=50)
+    assert len(segs) == 2
+    assert segs[0]["x"][-1] == pytest.approx(x1, abs=1e-15) and segs[0]["y"][-1] == pytest.approx(y1, abs=1e-15)
+    assert segs[0]["y"].max() > 1e-3 and not segs[0]["backward"]
+    assert segs[1]["contact"] and segs[1]["backward"] and len(segs[1]["x"]) == 2
+
+
+def test_inline_images_makes_provider_html_self_contained(tmp_path):
+    (tmp_path / "a.png").write_bytes(PNG_MAGIC + b"rest")
+    out = report.inline_images("<img src='a.png'> <img src=\"missing.png\">", tmp_path)
+    assert "data:image/png;base64," in out and "missing.png" in out and "'a.png'" not in out
+
+
+def test_json_clean_drops_nan_and_numpy_types():
+    out = report.json_clean({"a": np.float64("nan"), "b": (np.int64(2), np.bool_(True)), "c": np.arange(2)})
+    assert out == {"a": None, "b": [2, True], "c": [0, 1]}
+    json.dumps(out, allow_nan=False)
+
+
+def test_truncate_to_bounces_keeps_exactly_n_resolved_bounces_per_particle():
+    """Particle 0 alternates resolved flights and chatter; particle 1 has only 2 resolved bounces."""
+    from bullet_salt.stats import resolved_mask
+    rows = []
+    for p, n in ((0, 20), (1, 6)):
+        for i in range(n):
+            big = (i % 2 == 0) if p == 0 else i in (1, 4)
+            rows.append({"particle": p, "kind": "impact", "t": i * 0.01, "contact": False,
+                         "flight_time": 1e-2 if big else 1e-5, "rise": 1e-3 if big else 1e-7})
+    df = pd.DataFrame(rows)
+    cut = report.truncate_to_bounces(df, Resolution(), 3)
+    kept = cut.groupby("particle").size().to_dict()
+    assert kept == {0: 5, 1: 6}          # rows 0-4 hold resolved bounces at rows 0, 2, 4
+    per = pd.Series(resolved_mask(cut, Resolution())).groupby(cut["particle"]).sum().to_dict()
+    assert per == {0: 3, 1: 2}
