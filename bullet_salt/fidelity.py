@@ -10,6 +10,13 @@ true impact instant. Errors of velocities are reported in units of the plate spe
 Slip classes (u = v_x1 - v_sx, Δ = μ (1 + e) w is the largest slip friction can remove):
 "forward" u = +3Δ (slides forward throughout), "backward" u = -3Δ, "cap" u = +Δ/2 (the slip is
 stopped: v_x2 = v_sx, the no-reversal cap of Eq. 12).
+
+Rotating sphere (``inertia_factor`` c finite, I = c m r², Q = 1/c; docs/rotation.md): the case
+also has an incident spin (``spin`` = ω r / (Aω)), the slip is u = v_x1 - ω r - v_sx and each
+class's u is scaled by (1 + Q), because friction moves u (1 + Q) times as fast as v_x (so
+"forward"/"backward" still slide and "cap" still sticks); the exact rebound is
+:func:`bullet_salt.backends.reference.impact_law_spin` and the spin error is reported as
+Δ(ω r)/(Aω).
 """
 from __future__ import annotations
 
@@ -35,9 +42,12 @@ def _flight(s: float, x: float, y: float, vx: float, vy: float, g: float, k: flo
 
 
 def impact_case(scene: Scene, phase: float, normal_speed: float, slip: str,
-                cycles: int = 10) -> dict[str, float]:
+                cycles: int = 10, inertia_factor: float = math.inf, spin: float = 0.0
+                ) -> dict[str, float]:
     """Incident state of one case: impact time t_c [s] (plate phase ``phase`` after ``cycles``
-    periods), position and incident velocity, plate velocity and the exact rebound."""
+    periods), position and incident velocity, plate velocity and the exact rebound; with a
+    finite ``inertia_factor`` also the incident and exact rebound spin ``spin1``, ``spin2``
+    [rad/s] (``spin`` = incident ω r / (Aω)) and the spin decay rate ``kr`` [1/s]."""
     p, q = scene.plate, scene.particle
     aw = p.speed_amplitude
     th = phase % (2 * math.pi)
@@ -46,57 +56,85 @@ def impact_case(scene: Scene, phase: float, normal_speed: float, slip: str,
     vsx, vsy = p.ax * p.omega * math.cos(th), p.ay * p.omega * math.cos(th)
     vy1 = vsy - normal_speed * aw
     dv = q.friction * (1.0 + q.restitution) * (vsy - vy1)
-    vx1 = vsx + SLIPS[slip] * dv
-    vx2, vy2 = impact_law(vx1, vy1, vsx, vsy, q.restitution, q.friction)
-    return {"t_c": tc, "x": 0.0, "y": p.ay * math.sin(th), "vx1": vx1, "vy1": vy1,
-            "vsx": vsx, "vsy": vsy, "vx2": float(vx2), "vy2": float(vy2)}
+    out = {"t_c": tc, "x": 0.0, "y": p.ay * math.sin(th), "vy1": vy1, "vsx": vsx, "vsy": vsy}
+    if math.isinf(inertia_factor):
+        vx1 = vsx + SLIPS[slip] * dv
+        vx2, vy2 = impact_law(vx1, vy1, vsx, vsy, q.restitution, q.friction)
+        return {**out, "vx1": vx1, "vx2": float(vx2), "vy2": float(vy2)}
+    from .backends.reference import impact_law_spin, rotation_rates
+    qq, kr, _ = rotation_rates(scene, inertia_factor)
+    r = 0.5 * q.diameter
+    wr1 = spin * aw
+    vx1 = vsx + wr1 + SLIPS[slip] * dv * (1.0 + qq)
+    vx2, vy2, wr2 = impact_law_spin(vx1, vy1, wr1, vsx, vsy, q.restitution, q.friction, qq)
+    return {**out, "vx1": vx1, "vx2": float(vx2), "vy2": float(vy2), "spin1": wr1 / r,
+            "spin2": float(wr2) / r, "kr": kr}
 
 
 def start_before(scene: Scene, case: dict[str, float], lead: float) -> dict[str, list[float]]:
     """``initial_state`` a time ``lead`` [s] before the impact, on the exact incoming flight."""
     x, y, vx, vy = _flight(-lead, case["x"], case["y"], case["vx1"], case["vy1"], scene.gravity,
                            scene.kdrag)
-    return {"t": [case["t_c"] - lead], "x": [x], "y": [y], "vx": [vx], "vy": [vy]}
+    out = {"t": [case["t_c"] - lead], "x": [x], "y": [y], "vx": [vx], "vy": [vy]}
+    if "spin1" in case:
+        out["spin"] = [case["spin1"] * math.exp(case["kr"] * lead)]   # exact spin decay
+    return out
 
 
 def single_impact(scene: Scene, phase: float, normal_speed: float, slip: str,
                   backend: str = "bullet", dt: float = 1e-5, lead_steps: float = 3.37,
+                  inertia_factor: float = math.inf, spin: float = 0.0,
                   **options: Any) -> dict[str, Any]:
-    """Run one case and return its errors (velocities / Aω, impact time in s and in steps)."""
-    case = impact_case(scene, phase, normal_speed, slip)
+    """Run one case and return its errors (velocities / Aω, impact time in s and in steps);
+    a finite ``inertia_factor`` runs the rotating sphere (incident ``spin`` = ω r/(Aω)) and
+    adds the spin errors ``dspin``, ``dspin_in`` = Δ(ω r)/(Aω)."""
+    case = impact_case(scene, phase, normal_speed, slip, inertia_factor=inertia_factor, spin=spin)
     start = start_before(scene, case, lead_steps * dt)
     if backend == "bullet":
         options = {"dt": dt, **options}
+    rotating = "spin1" in case
+    if rotating:
+        options = {**options, "rotation": True, "inertia_factor": inertia_factor}
     df = simulate(scene, backend=backend, n_bounces=1, initial_state=start, **options)
     aw = scene.plate.speed_amplitude
     if len(df) == 0 or df["kind"].iloc[0] != "impact":
         raise RuntimeError(f"no impact recorded for phase={phase}, w={normal_speed}, slip={slip}")
     r = df.iloc[0]
-    return {"phase": phase % (2 * math.pi), "normal_speed": normal_speed, "slip": slip,
-            "dvx": (r.vx_out - case["vx2"]) / aw, "dvy": (r.vy_out - case["vy2"]) / aw,
-            "dvx_in": (r.vx_in - case["vx1"]) / aw, "dvy_in": (r.vy_in - case["vy1"]) / aw,
-            "dt_impact": r.t - case["t_c"], "dt_impact_steps": (r.t - case["t_c"]) / dt,
-            "contact": bool(r.contact)}
+    out = {"phase": phase % (2 * math.pi), "normal_speed": normal_speed, "slip": slip,
+           "dvx": (r.vx_out - case["vx2"]) / aw, "dvy": (r.vy_out - case["vy2"]) / aw,
+           "dvx_in": (r.vx_in - case["vx1"]) / aw, "dvy_in": (r.vy_in - case["vy1"]) / aw,
+           "dt_impact": r.t - case["t_c"], "dt_impact_steps": (r.t - case["t_c"]) / dt,
+           "contact": bool(r.contact)}
+    if rotating:
+        rad = 0.5 * scene.particle.diameter
+        out.update(spin=spin, dspin=(r.spin_out - case["spin2"]) * rad / aw,
+                   dspin_in=(r.spin_in - case["spin1"]) * rad / aw)
+    return out
 
 
 def impact_errors(scene: Scene, backend: str = "bullet", dt: float = 1e-5, n_phases: int = 12,
                   normal_speeds: Iterable[float] = NORMAL_SPEEDS,
-                  slips: Iterable[str] = tuple(SLIPS), **options: Any) -> pd.DataFrame:
+                  slips: Iterable[str] = tuple(SLIPS), spins: Iterable[float] = (0.0,),
+                  **options: Any) -> pd.DataFrame:
     """The grid of cases (phases 2πj/n_phases + π/(2 n_phases), so no case sits on a turning
-    point) as one row per case."""
+    point) as one row per case; ``spins`` (ω r/(Aω)) only with a finite ``inertia_factor``."""
     rows = []
     for j in range(n_phases):
         phase = 2 * math.pi * (j + 0.25) / n_phases
         for w in normal_speeds:
             for s in slips:
-                rows.append(single_impact(scene, phase, w, s, backend=backend, dt=dt, **options))
+                for sp in spins:
+                    extra = {"spin": sp} if sp else {}
+                    rows.append(single_impact(scene, phase, w, s, backend=backend, dt=dt,
+                                              **options, **extra))
     return pd.DataFrame(rows)
 
 
 def summarize(errors: pd.DataFrame) -> dict[str, float]:
-    """Median and max of |Δvx|/Aω, |Δvy|/Aω and |impact time error| [s]."""
+    """Median and max of |Δvx|/Aω, |Δvy|/Aω, |impact time error| [s] (and |Δ(ω r)|/Aω if
+    the cases carry it)."""
     out = {}
-    for col in ("dvx", "dvy", "dt_impact"):
+    for col in ("dvx", "dvy", "dt_impact") + (("dspin",) if "dspin" in errors else ()):
         a = errors[col].abs().to_numpy()
         out[f"median_{col}"] = float(np.median(a))
         out[f"max_{col}"] = float(a.max())

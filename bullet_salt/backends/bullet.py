@@ -66,6 +66,12 @@ STEPPINGS = ("fixed", "event")
 
 END_NAMES = ("n_bounces", "t_end")
 
+#: Bullet axes: x_b = paper x, z_b = paper y (normal), so y_b = z_b × x_b = -z of the paper's
+#: right-handed (x, y, z) frame. The paper's clockwise-positive spin (rotation about -z) is a
+#: rotation about +y_b: ω_paper = SPIN_AXIS · ω_y(Bullet). Check: the bottom point of a sphere
+#: (offset -r z_b) moves at v_x + (ω_y ŷ × (-r ẑ))_x = v_x - ω_y r, the reference's slip u.
+SPIN_AXIS = 1.0
+
 
 @dataclass(frozen=True)
 class BulletSettings:
@@ -198,7 +204,8 @@ class BulletWorld:
     """
 
     def __init__(self, scene: Scene, n: int, dt: float, settings: BulletSettings, units: Units,
-                 drag_coupling: str = "exact"):
+                 drag_coupling: str = "exact", inertia_factor: float = math.inf):
+        from .reference import rotation_rates
         self.settings = settings
         self.units = units
         self.n = n
@@ -211,6 +218,13 @@ class BulletWorld:
         self.g = scene.gravity / u.acceleration                 # physical gravity [L/T²]
         self.k = scene.kdrag * u.time                           # drag rate [1/T]
         self.drag_coupling = drag_coupling
+        # rotating sphere (finite c): I = c m r², rotational drag rate k_r = (4/3) k / c
+        self.rotating = math.isfinite(inertia_factor)
+        self.inertia = inertia_factor * self.mass * self.radius ** 2 if self.rotating else 0.0
+        self.kr = rotation_rates(scene, inertia_factor)[1] * u.time   # [1/T]
+        # ω <- ω (1 - d_a)^dt: the exact decay e^{-k_r dt} (no torque other than the drag)
+        self.angular_damping = (-math.expm1(-self.kr) if drag_coupling == "exact" and self.rotating
+                                else 0.0)
         kdt = self.k * self.dt
         if drag_coupling == "exact" and kdt > 0:
             # v <- v (1-d)^dt then v += g_b dt: exact flight map for one step
@@ -261,11 +275,11 @@ class BulletWorld:
             b = pb.createMultiBody(baseMass=self.mass, baseCollisionShapeIndex=sph,
                                    basePosition=[0.0, self.y_lane[i], 10.0 + self.radius],
                                    useMaximalCoordinates=True, physicsClientId=c)
-            # mass and zero inertia in one call (a zero-inertia body is a non-rotating mass point)
-            pb.changeDynamics(b, -1, mass=self.mass, localInertiaDiagonal=[0.0, 0.0, 0.0],
+            # mass and inertia in one call (a zero-inertia body is a non-rotating mass point)
+            pb.changeDynamics(b, -1, mass=self.mass, localInertiaDiagonal=[self.inertia] * 3,
                               restitution=q.restitution, lateralFriction=q.friction,
                               rollingFriction=0.0, spinningFriction=0.0,
-                              linearDamping=self.damping, angularDamping=0.0,
+                              linearDamping=self.damping, angularDamping=self.angular_damping,
                               contactProcessingThreshold=s.contact_processing_threshold,
                               frictionAnchor=0, ccdSweptSphereRadius=0.0,
                               activationState=pb.ACTIVATION_STATE_DISABLE_SLEEPING,
@@ -286,11 +300,17 @@ class BulletWorld:
         self.close()
 
     # per-sphere access (used at events and at start only)
-    def set_sphere(self, i: int, x: float, y_bottom: float, vx: float, vz: float) -> None:
+    def set_sphere(self, i: int, x: float, y_bottom: float, vx: float, vz: float,
+                   spin: float = 0.0) -> None:
+        """Place sphere i; ``spin`` [1/T] is the paper's clockwise-positive ω (:data:`SPIN_AXIS`)."""
         b = self.spheres[i]
         pb.resetBasePositionAndOrientation(b, [x, self.y_lane[i], y_bottom + self.radius], [0, 0, 0, 1],
                                            physicsClientId=self.cid)
-        pb.resetBaseVelocity(b, [vx, 0.0, vz], [0.0, 0.0, 0.0], physicsClientId=self.cid)
+        pb.resetBaseVelocity(b, [vx, 0.0, vz], [0.0, SPIN_AXIS * spin, 0.0], physicsClientId=self.cid)
+
+    def sphere_spin(self, i: int) -> float:
+        """Spin of sphere i now [1/T], clockwise positive in the paper's x-y plane."""
+        return SPIN_AXIS * pb.getBaseVelocity(self.spheres[i], physicsClientId=self.cid)[1][1]
 
     def shift_sphere(self, i: int, dx: float) -> None:
         """Translate sphere i by -dx in x, keeping its velocity (the plate is uniform in x)."""
@@ -381,7 +401,8 @@ def _apex(vy: float, g: float, k: float) -> float:
 def run(scene: Scene, starts: pd.DataFrame, n_bounces: int, t_end: float | None, skip: int,
         dt: float = DEFAULT_DT, settings: BulletSettings | None = None,
         drag_coupling: str = "exact", max_steps: int | None = None,
-        stepping: str = "fixed") -> pd.DataFrame:
+        stepping: str = "fixed", rotation: bool = False, inertia_factor: float = 0.4,
+        initial_spin=None) -> pd.DataFrame:
     """Run the batch in one Bullet world; see :func:`bullet_salt.simulate.simulate`.
 
     dt: physical time step [s]; settings: :class:`BulletSettings` (default: ``BulletSettings()``);
@@ -389,7 +410,14 @@ def run(scene: Scene, starts: pd.DataFrame, n_bounces: int, t_end: float | None,
     (explicit ``applyExternalForce``); max_steps: safety cap on the number of steps (default:
     100 simulated seconds or t_end); stepping: "fixed" (every step on the grid n dt) or
     "event" (exact flights, one Bullet step at each exact contact instant; ``_run_event``).
+    rotation: a rotating sphere with I = c m r², c = ``inertia_factor`` (0.4: solid sphere;
+    Bullet's localInertiaDiagonal), its angular velocity kept, rotational Stokes drag
+    -πηD³ω coupled like the linear drag (exact: angular damping 1 - d = e^{-k_r T}; force:
+    a torque per step), no rolling/spinning friction; adds ``spin_in``, ``spin_out`` [rad/s]
+    (clockwise positive as the reference; :data:`SPIN_AXIS`). ``initial_spin`` [rad/s]:
+    scalar or per particle (a ``spin`` column of the starts wins). Fixed stepping only.
     """
+    from .reference import SPIN_CONVENTION, check_rotation, initial_spins
     if isinstance(dt, bool) or not isinstance(dt, (int, float)) or not math.isfinite(dt) or dt <= 0:
         raise ValueError(f"dt must be a time step > 0 s, got {dt!r}")
     dt = float(dt)
@@ -402,6 +430,12 @@ def run(scene: Scene, starts: pd.DataFrame, n_bounces: int, t_end: float | None,
         raise ValueError(f"stepping must be one of {STEPPINGS}, got {stepping!r}")
     if stepping == "event" and drag_coupling != "exact":
         raise ValueError("stepping='event' flies the exact drag law: drag_coupling must be 'exact'")
+    c = check_rotation(rotation, inertia_factor)
+    spins = initial_spins(starts, len(starts), initial_spin)
+    if not rotation and np.any(spins != 0.0):
+        raise ValueError("an initial spin needs rotation=True (the mass point never rotates)")
+    if rotation and stepping != "fixed":
+        raise ValueError("rotation=True needs stepping='fixed' (event stepping is mass-point only)")
     settings = BulletSettings() if settings is None else settings
     if not isinstance(settings, BulletSettings):
         raise ValueError("settings must be a BulletSettings")
@@ -409,10 +443,13 @@ def run(scene: Scene, starts: pd.DataFrame, n_bounces: int, t_end: float | None,
     n = len(starts)
     p, q = scene.plate, scene.particle
     t_wall = _time.perf_counter()
-    world = BulletWorld(scene, n if stepping == "fixed" else 1, dt, settings, units, drag_coupling)
-    loop = _run_world if stepping == "fixed" else _run_event
+    world = BulletWorld(scene, n if stepping == "fixed" else 1, dt, settings, units, drag_coupling, c)
     try:
-        out = loop(world, scene, starts, n_bounces, t_end, skip, dt, max_steps)
+        if stepping == "fixed":
+            out = _run_world(world, scene, starts, n_bounces, t_end, skip, dt, max_steps,
+                             spins if rotation else None)
+        else:
+            out = _run_event(world, scene, starts, n_bounces, t_end, skip, dt, max_steps)
     finally:
         world.close()
     data, ends, counters = out
@@ -420,7 +457,8 @@ def run(scene: Scene, starts: pd.DataFrame, n_bounces: int, t_end: float | None,
         "solver": {"name": "bullet", "pybullet_api": int(pb.getAPIVersion()), "dt": dt,
                    "drag_coupling": drag_coupling, "stepping": stepping,
                    "settings": settings.to_dict(),
-                   "units": asdict(units)},
+                   "units": asdict(units),
+                   "angular_damping": world.angular_damping},
         "ended_by": ends,
         "unbracketed_impacts": counters["unbracketed"],
         "steps": counters["steps"],
@@ -428,9 +466,15 @@ def run(scene: Scene, starts: pd.DataFrame, n_bounces: int, t_end: float | None,
         "loop_time_s": counters["loop_s"],
         **({"missed_contacts": counters["missed_contacts"],
             "presolve_error": counters["presolve_error"]} if stepping == "event" else {}),
+        "rotation": {"enabled": bool(rotation), "inertia_factor": c if rotation else None,
+                     "spin_convention": SPIN_CONVENTION},
         "wall_time_s": _time.perf_counter() - t_wall,
     }
-    return build_table(data, attrs)
+    df = build_table(data, attrs)
+    if rotation:
+        df["spin_in"] = data["spin_in"]
+        df["spin_out"] = data["spin_out"]
+    return df
 
 
 def free_flight(scene: Scene, x: float, y: float, vx: float, vy: float, n_steps: int,
@@ -491,8 +535,12 @@ def _time_to_level(y: float, vy: float, level: float, g: float, k: float) -> flo
 
 
 def _run_world(world: BulletWorld, scene: Scene, starts: pd.DataFrame, n_bounces: int,
-               t_end: float | None, skip: int, dt_si: float, max_steps: int | None):
+               t_end: float | None, skip: int, dt_si: float, max_steps: int | None,
+               spins: np.ndarray | None = None):
     """The stepping loop. Returns (data dict in SI, ended_by list, counters).
+
+    ``spins``: initial spin per start [rad/s] (rotating sphere only; rows then carry
+    spin_in, spin_out [1/T] at positions 13, 14).
 
     Contact points are read only on steps where some sphere may touch the plate: a sphere in
     flight is "watched" from a few steps before its exact flight (from the Bullet state read at
@@ -510,6 +558,10 @@ def _run_world(world: BulletWorld, scene: Scene, starts: pd.DataFrame, n_bounces
     st = world.settings
     lag = st.plate_velocity_lag
     force_drag = world.drag_coupling == "force" and k > 0
+    rotating = world.rotating
+    ikr = world.inertia * world.kr     # rotational Stokes torque per unit ω [M L² / T]
+    apply_torque = pb.applyExternalTorque
+    get_pos = pb.getBasePositionAndOrientation
     watch_level = ay + st.watch_margin
     watch_lead = st.watch_lead_steps
 
@@ -533,7 +585,9 @@ def _run_world(world: BulletWorld, scene: Scene, starts: pd.DataFrame, n_bounces
                                  f"the particle's flight back to it crosses the plate; give all "
                                  f"particles starts at the same time or above the plate stroke")
         vxh, vyh = flight_velocity(-0.5 * dt, vxb, vyb, g, k)
-        world.set_sphere(i, xb, yb, vxh, vyh)
+        # spin at t_n0 - dt/2: exact decay e^{-k_r s} over the flight s = s_back - dt/2 (<= 0)
+        spin_h = 0.0 if spins is None else spins[i] * T * math.exp(-world.kr * (s_back - 0.5 * dt))
+        world.set_sphere(i, xb, yb, vxh, vyh, spin_h)
         s_w = _time_to_level(yb, vyb, watch_level, g, k)
         watch_from[i] = n0 + max(0, int(s_w / dt) - watch_lead)
 
@@ -624,10 +678,31 @@ def _run_world(world: BulletWorld, scene: Scene, starts: pd.DataFrame, n_bounces
         cs_l = cs * cl + sn * sl       # cos(th - w lag dt)
         reset_pose(plate, (ax * sn, 0.0, ay * sn - hz), quat, cid)
         reset_vel(plate, (axw * cs_l, 0.0, ayw * cs_l + dz), zero3, cid)
+        if rotating:
+            # a sphere's pose carries no physics (isotropic shape and inertia), but a contact
+            # point stored in the manifold rotates with the body: a point added one step before
+            # the impact (inside the breaking threshold) then survives next to the new one,
+            # takes part of the impulse and, tilted by ω dt, adds a spurious normal torque
+            # (measured: up to 0.09 Aω spin error, particle B). Keeping the watched spheres at
+            # identity orientation makes manifold points behave as for the mass point (the
+            # pose reset zeroes the velocity and the applied forces: velocity read and set again,
+            # drag force/torque applied after).
+            for i in watched:
+                b = spheres[i]
+                lin, ang = get_vel(b, cid)
+                reset_pose(b, get_pos(b, cid)[0], quat, cid)
+                reset_vel(b, lin, ang, cid)
         if force_drag:
             for b in spheres:
-                vel = get_vel(b, cid)[0]
-                apply_force(b, -1, (-mk * vel[0], 0.0, -mk * vel[2]), zero3, pb.LINK_FRAME, cid)
+                vel, ang = get_vel(b, cid)
+                if rotating:
+                    # a spinning body's LINK_FRAME turns: world frame, applied at the centre
+                    apply_force(b, -1, (-mk * vel[0], 0.0, -mk * vel[2]), get_pos(b, cid)[0],
+                                pb.WORLD_FRAME, cid)
+                    apply_torque(b, -1, (-ikr * ang[0], -ikr * ang[1], -ikr * ang[2]),
+                                 pb.WORLD_FRAME, cid)
+                else:
+                    apply_force(b, -1, (-mk * vel[0], 0.0, -mk * vel[2]), zero3, pb.LINK_FRAME, cid)
         step_sim(cid)
         while heap and heap[0][0] <= step_n:
             _, gi, kind, i = heapq.heappop(heap)
@@ -668,8 +743,12 @@ def _run_world(world: BulletWorld, scene: Scene, starts: pd.DataFrame, n_bounces
                         x, yb, vx, vz = world.sphere_state(i)
                         vx0, vz0 = flight_velocity(-half, vx, vz, g, k)
                         x0 = x - dt * vx
-                        record(i, [1.0, t, th, x0 + x_offset[i], ay * sn, vx0, ayw * cs, vx0,
-                                   ayw * cs, axw * cs, ayw * cs, 0.0, math.nan])
+                        row = [1.0, t, th, x0 + x_offset[i], ay * sn, vx0, ayw * cs, vx0,
+                               ayw * cs, axw * cs, ayw * cs, 0.0, math.nan]
+                        if rotating:
+                            sp0 = world.sphere_spin(i) * math.exp(world.kr * half)
+                            row += [sp0, sp0]
+                        record(i, row)
                     mode[i] = FLIGHT
                     schedule(i, step_n)
             in_contact_prev = set(now)
@@ -709,6 +788,15 @@ def _impact(world, i, cp, t, dt, g, k, ax, ay, w, ph, x_off, record, last_impact
     sc, cc = math.sin(thc), math.cos(thc)
     row = [0.0, tc, thc, xc + x_off, ay * sc if ok else yc, vxi, vyi, vxo, vyo, ax * w * cc, ay * w * cc, 0.0,
            math.nan]
+    if world.rotating:
+        # pre-solve spin = post-solve spin minus the impulse's torque (r_c × J)_y / I, with the
+        # lever r_c = r n (n = normalOnB points from the sphere to the plate); both carried
+        # from t + dt/2 back to t_c by the exact flight decay e^{-k_r s_in}
+        r = world.radius
+        sp1 = world.sphere_spin(i)
+        dsp = SPIN_AXIS * m * r * (nrm[2] * jx - nrm[0] * jz) / world.inertia
+        decay = math.exp(-world.kr * s_in)
+        row += [(sp1 - dsp) * decay, sp1 * decay]
     record(i, row)
     last_impact_row[i] = row
     return x_now
@@ -753,6 +841,9 @@ def _to_si(rows, world, scene, T, L, V):
             cols["vsy"].append(row[10] * V)
             cols["contact"].append(row[11] > 0.5)
             cols["height"].append(hmax * L)
+    if world.rotating:
+        cols["spin_in"] = [row[13] / T for rr in rows for row in rr]
+        cols["spin_out"] = [row[14] / T for rr in rows for row in rr]
     data = {kname: np.asarray(v) for kname, v in cols.items()}
     data["particle"] = data["particle"].astype(np.int64)
     data["kind_code"] = data["kind_code"].astype(np.int64)
