@@ -44,13 +44,8 @@ def assert_finite_table(df, n_bounces):
     assert np.isfinite(inner[["flight_time", "height", "rise", "distance"]].to_numpy()).all()
 
 
-#: μ above this is excluded from the reference's valid-range property: the reference kernel
-#: hangs in resting contact for ax = ay, Γ ~ 1.5-3, μ >= 0.5 (test_reference_contact_hang below)
-REFERENCE_MU_MAX = 0.3
-
-
 @settings(max_examples=150, **PROFILE)
-@given(scene=scenes(mu=(-3, math.log10(REFERENCE_MU_MAX))), seed=st.integers(0, 2 ** 32 - 1),
+@given(scene=scenes(), seed=st.integers(0, 2 ** 32 - 1),
        t_end=st.one_of(st.none(), log_uniform(-4, 1)))
 def test_reference_never_crashes_on_valid_scenes(scene, seed, t_end):
     df = simulate(scene, n_bounces=15, seed=seed, skip=0, t_end=t_end)
@@ -149,12 +144,11 @@ def test_invalid_initial_state_raises(col, value):
         simulate(SCENE, n_bounces=3, initial_state={**state, col: [0.0], "y": [-1e-3]})
 
 
-@pytest.mark.xfail(run=False, strict=True, reason="reference kernel never returns (found by hypothesis, "
-                   "reported to the lead); run with --runxfail once fixed")
 def test_reference_contact_hang():
     """Found by the valid-range property (μ = 1, Γ = 1.18, ax = ay = 1 m, e = 0.066, tiny
-    particle, g = 194); a paper-scale version: ax = ay = 35 µm, Γ = 1.5, μ = 1, e = 0, no drag
-    (also Γ = 3 with μ = 0.5 or 1; Γ = 11 and μ <= 0.3 are fine): the run should take < 1 s."""
+    particle, g = 194): the slip onset was degenerate (friction margin and slip slope both 0),
+    the kernel looped on zero-length slides. A paper-scale version: ax = ay = 35 µm, Γ = 1.5,
+    μ = 1, e = 0, no drag; it must finish (the test suite's timeout is the bound)."""
     ay = 35e-6
     f = math.sqrt(1.5 * 9.81 / ay) / (2 * math.pi)
     sc = Scene(Plate(ay, ay, f), Particle(500e-6, 2500.0, 0.0, 1.0), drag=False)

@@ -83,9 +83,15 @@ def test_mass_point_tables_are_bit_identical_to_the_pre_rotation_code(paper_scen
     """tests/data/reference_masspoint_baseline.npz was written by the reference before rotation
     existed (commit 6522c3d); rotation=False and rotation with c = inf must reproduce it."""
     base = np.load(BASELINE)
-    cases = {p: paper_scenes[p] for p in "ABC"}
-    cases["C_slide"] = paper_scenes["C"].replace(**{"particle.friction": 0.03, "plate.ax": 60e-6})
-    cases["B_nodrag"] = paper_scenes["B"].replace(drag=False)
+    # the provisional Table 1 the baseline was written with (models/paper.toml has since been
+    # calibrated): explicit, so the pin does not move with the scene file
+    provisional = {"A": (500e-6, 2500.0, 0.9, 0.1), "B": (50e-6, 2500.0, 0.57, 0.1),
+                   "C": (150e-6, 1000.0, 0.2, 0.125)}
+    cases = {p: paper_scenes[p].replace(**dict(zip(
+        ("particle.diameter", "particle.density", "particle.restitution", "particle.friction"), v)))
+        for p, v in provisional.items()}
+    cases["C_slide"] = cases["C"].replace(**{"particle.friction": 0.03, "plate.ax": 60e-6})
+    cases["B_nodrag"] = cases["B"].replace(drag=False)
     for name, sc in cases.items():
         for opts in ({}, {"rotation": True, "inertia_factor": math.inf}):
             df = simulate(sc, n_bounces=300, n_particles=2, seed=3, **opts)

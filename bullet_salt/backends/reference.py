@@ -646,6 +646,18 @@ def run_particle(P, phase0, t0, x0, y0, vx0, vy0, wr0, n_rows, t_end, skip, out,
                     fin[5] = 1.0
                     return nrow, END_REST
                 s_w = lim
+            forced = False
+            if s_w == 0.0 and status == 0:
+                nzero += 1
+                if nzero > 2 and lim > 10.0 * XTOL:
+                    # degenerate slip onset (friction margin and slip slope both ~0, the slip
+                    # grows only at second order): slide a few root tolerances on, then decide
+                    # again from the slip sign
+                    counters[2] += 1
+                    s_w = 10.0 * XTOL
+                    forced = True
+            else:
+                nzero = 0
             th_a = th
             xn, vxn, _a = _forced(s_w, th, x, vx, c0, c1, c2, k, w)
             cyc, th = _advance_phase(cyc, th, w * s_w)
@@ -657,7 +669,10 @@ def run_particle(P, phase0, t0, x0, y0, vx0, vy0, wr0, n_rows, t_end, skip, out,
                 fin[0] = t_end; fin[1] = x; fin[2] = ay * math.sin(th); fin[3] = vx
                 fin[4] = ay * w * math.cos(th); fin[5] = 1.0
                 return nrow, END_TIME
-            if status == 0 and s_w < s_rel:
+            if forced and vx != ax * w * math.cos(th):
+                released = False
+                sigma = 1.0 if vx > ax * w * math.cos(th) else -1.0
+            elif status == 0 and s_w < s_rel:
                 released = False
                 sn, cs = math.sin(th), math.cos(th)
                 vx = ax * w * cs
