@@ -775,11 +775,12 @@ def run_calibrate(args: argparse.Namespace) -> int:
     for p, _ in jobs:
         if p not in names_in_file:
             raise UsageError(f"{scene_path}: no particle {p!r} (file has: {', '.join(names_in_file)})")
+    scenes = {p: load_scene(scene_path, p) for p, _ in jobs}  # every input checked before any output
     out = prepare_out_dir(args.out)
     log = (lambda s: None) if args.quiet else (lambda s: print(s, file=sys.stderr, flush=True))
     table, residuals, results, checks = [], [], {}, {}
     for p, targets in jobs:
-        scene = load_scene(scene_path, p)
+        scene = scenes[p]
         if not args.measured and not math.isclose(scene.particle.diameter, PAPER_DIAMETERS[p], rel_tol=1e-9):
             scene = scene.replace(**{"particle.diameter": PAPER_DIAMETERS[p]})
         log(f"particle {p}: fitting {', '.join(fit_names)} to {sum(t.fit for t in targets)} targets")
