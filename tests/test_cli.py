@@ -84,12 +84,19 @@ def run_main(capsys, argv: list[str]) -> tuple[int, str]:
 
 # ---------------------------------------------------------------- discovery
 
+#: subcommands whose scene comes from another input file instead of --scene
+SCENE_FROM_FILE = {"sweep": "the sweep file names its base scene (`base = ...`)"}
+
+
 def test_every_subcommand_takes_scene_and_out():
     cmds = subcommands()
     assert "simulate" in cmds
     missing = {n: sorted({"--scene", "--out"} - options(p)) for n, p in cmds.items()
-               if not {"--scene", "--out"} <= options(p)}
+               if not {"--scene", "--out"} <= options(p) and n not in SCENE_FROM_FILE}
     assert not missing, f"subcommands lacking options: {missing}"
+    for n in SCENE_FROM_FILE:
+        if n in cmds:
+            assert "--out" in options(cmds[n])
 
 
 @pytest.mark.parametrize("cmd", SCENE_COMMANDS)
