@@ -6,6 +6,8 @@ comes with its sampling noise (spread over 200-event blocks, :func:`stats.sampli
 transport velocity: standard error over independent particles). A map of the transport
 velocity ratio rotating / mass point over restitution e × friction μ shows where the
 assumption breaks, and the paper's conclusions are re-tested with and without rotation.
+The same two models also run in PyBullet (fewer, shorter trajectories started on the
+reference's attractor; :data:`BULLET_SIZES`), with the same statistics and noise.
 """
 from __future__ import annotations
 
@@ -13,6 +15,7 @@ import argparse
 import html
 import json
 import math
+import time
 from pathlib import Path
 from typing import Any
 
@@ -41,6 +44,14 @@ SIZES = {
               "e": (0.2, 0.5, 0.9), "mu": (0.05, 0.2, 0.8)},
 }
 BLOCK = 200
+#: PyBullet runs (fixed stepping, dt = BULLET_DT): particles x simulated seconds per model,
+#: started from reference states after BULLET_SETTLE s; the first BULLET_SKIP events dropped;
+#: block statistics over BULLET_BLOCK-event blocks (shorter runs than the reference's)
+BULLET_SIZES = {"full": {"n_particles": 8, "t_sim": 8.0, "block": 50},
+                "quick": {"n_particles": 3, "t_sim": 2.0, "block": 20}}
+BULLET_DT = 1e-5
+BULLET_SETTLE = 1.0
+BULLET_SKIP = 5
 
 
 def model_options(rotating: bool, inertia_factor: float = SOLID_SPHERE) -> dict[str, Any]:
@@ -72,9 +83,11 @@ def ratio_with_error(a: dict[str, float], b: dict[str, float]) -> dict[str, floa
     return {"ratio": r, "sem": err}
 
 
-def case_summary(df: pd.DataFrame, resolution: Resolution = Resolution()) -> dict[str, Any]:
-    """Transport velocity, the :data:`STATS` with their block spread, and the spin scale."""
-    spread = sampling_spread(df, resolution, n_events=BLOCK, block=True)
+def case_summary(df: pd.DataFrame, resolution: Resolution = Resolution(), block: int = BLOCK
+                 ) -> dict[str, Any]:
+    """Transport velocity, the :data:`STATS` with their spread over ``block``-event blocks,
+    and the spin scale."""
+    spread = sampling_spread(df, resolution, n_events=block, block=True)
     stats = {k: spread["stats"].get(k, {"mean": math.nan, "std": math.nan, "n": 0}) for k in STATS}
     for s in stats.values():
         s["sem"] = s["std"] / math.sqrt(s["n"]) if s.get("n", 0) > 1 else math.nan
@@ -93,16 +106,72 @@ def run_model(scene: Scene, rotating: bool, n_particles: int, n_events: int, see
                     seed=seed, **model_options(rotating))
 
 
-def compare_particles(scenes: dict[str, Scene], n_particles: int, n_events: int,
-                      resolution: Resolution = Resolution()) -> dict[str, Any]:
-    """Mass point vs rotating sphere for every scene: summaries and rotating/mass-point ratios."""
+def settled_starts(scene: Scene, rotating: bool, n: int, settle: float = BULLET_SETTLE,
+                   seed: int = 0) -> pd.DataFrame:
+    """``n`` reference states (with ``spin`` if rotating) at t = ``settle`` [s] of particles
+    dropped at random: only particles in flight whose flight back 1.2e-4 s clears the plate
+    (so Bullet's fixed stepping can move them to its grid)."""
+    from .bench import _clear_backwards
+    m = 2 * n + 8
+    df = simulate(scene, backend="reference", n_particles=m, seed=seed, t_end=settle,
+                  n_bounces=int(3000 * settle) + 100, skip=0, **model_options(rotating))
+    rows = [f for f in df.attrs["final_state"]
+            if not f["in_contact"] and _clear_backwards(scene, f["t"], f["y"], f["vy"])]
+    if len(rows) < n:
+        raise RuntimeError(f"only {len(rows)} of {m} settled particles are usable starts")
+    cols = ["t", "x", "y", "vx", "vy"] + (["spin"] if rotating else [])
+    return pd.DataFrame(rows[:n])[cols].reset_index(drop=True)
+
+
+def run_bullet(scene: Scene, rotating: bool, n_particles: int, t_sim: float, seed: int = 0
+               ) -> pd.DataFrame:
+    """PyBullet run of the mass point or the rotating solid sphere for ``t_sim`` [s] from
+    :func:`settled_starts` (the first ``BULLET_SKIP`` events dropped)."""
+    st = settled_starts(scene, rotating, n_particles, seed=seed)
+    t0 = float(st["t"].max())
+    return simulate(scene, backend="bullet", initial_state=st, t_end=t0 + t_sim, n_bounces=10 ** 7,
+                    skip=BULLET_SKIP, dt=BULLET_DT, **model_options(rotating))
+
+
+def compare_models(scenes: dict[str, Scene], run, resolution: Resolution = Resolution(),
+                   block: int = BLOCK) -> dict[str, Any]:
+    """Mass point vs rotating sphere for every scene (``run(scene, rotating)`` -> event table):
+    summaries and rotating/mass-point ratios."""
     out = {}
     for name, sc in scenes.items():
-        mp = case_summary(run_model(sc, False, n_particles, n_events), resolution)
-        rot = case_summary(run_model(sc, True, n_particles, n_events), resolution)
+        mp = case_summary(run(sc, False), resolution, block)
+        rot = case_summary(run(sc, True), resolution, block)
         out[name] = {"mass_point": mp, "rotating": rot,
                      "transport_ratio": ratio_with_error(rot["transport_velocity"], mp["transport_velocity"])}
     return out
+
+
+def compare_particles(scenes: dict[str, Scene], n_particles: int, n_events: int,
+                      resolution: Resolution = Resolution()) -> dict[str, Any]:
+    """Mass point vs rotating sphere in the exact reference for every scene."""
+    return compare_models(scenes, lambda sc, rot: run_model(sc, rot, n_particles, n_events), resolution)
+
+
+def compare_bullet(scenes: dict[str, Scene], n_particles: int, t_sim: float, block: int,
+                   resolution: Resolution = Resolution()) -> dict[str, Any]:
+    """Mass point vs rotating sphere in PyBullet for every scene (``block``-event blocks)."""
+    return compare_models(scenes, lambda sc, rot: run_bullet(sc, rot, n_particles, t_sim), resolution,
+                          block)
+
+
+def backend_agreement(ref: dict[str, Any], bul: dict[str, Any]) -> list[dict[str, Any]]:
+    """Per particle: the rotating/mass-point transport ratio in both backends, their
+    difference in combined standard errors, and the backward-bounce ratios of both models."""
+    rows = []
+    for p in ref:
+        a, b = ref[p]["transport_ratio"], bul[p]["transport_ratio"]
+        d = b["ratio"] - a["ratio"]
+        s = math.hypot(a["sem"], b["sem"])
+        back = {f"{be}_{m}": r[p][m]["stats"]["resolved.backward_fraction"]["mean"]
+                for be, r in (("reference", ref), ("bullet", bul)) for m in ("mass_point", "rotating")}
+        rows.append({"particle": p, "reference_ratio": a, "bullet_ratio": b, "difference": d,
+                     "z": d / s if s > 0 else math.nan, **back})
+    return rows
 
 
 def ratio_map(scene: Scene, e_values, mu_values, n_particles: int, n_events: int) -> dict[str, Any]:
@@ -186,11 +255,17 @@ def study(scene_path: str | Path, quick: bool = False) -> dict[str, Any]:
     res = compare_particles(scenes, size["n_particles"], size["n_events"])
     claims = paper_conclusions(res)
     cmap = ratio_map(scenes["A"], size["e"], size["mu"], size["map_particles"], size["map_events"])
+    bsize = BULLET_SIZES["quick" if quick else "full"]
+    t_wall = time.perf_counter()
+    bul = compare_bullet(scenes, bsize["n_particles"], bsize["t_sim"], bsize["block"])
+    bullet = {"particles": bul, "conclusions": conclusion_table(paper_conclusions(bul)),
+              "agreement": backend_agreement(res, bul),
+              "sizes": {**bsize, "dt": BULLET_DT, "settle_s": BULLET_SETTLE, "skip": BULLET_SKIP},
+              "wall_time_s": time.perf_counter() - t_wall}
     return {"scene": str(scene_path), "quick": quick, "inertia_factor": SOLID_SPHERE,
             "sizes": {k: (list(v) if isinstance(v, tuple) else v) for k, v in size.items()},
             "block_events": BLOCK, "particles": res, "conclusions": conclusion_table(claims),
-            "map": cmap, "map_particle": "A", "backends": ["reference"],
-            "bullet": "not run: the PyBullet backend has no rotation option yet (docs/rotation.md)"}
+            "map": cmap, "map_particle": "A", "backends": ["reference", "bullet"], "bullet": bullet}
 
 
 def figure_comparison(res: dict[str, Any], path: Path) -> None:
@@ -198,18 +273,11 @@ def figure_comparison(res: dict[str, Any], path: Path) -> None:
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    keys = ["transport_velocity"] + list(STATS)
-    labels = ["transport velocity"] + [STATS[k][0].split(" N_")[0] for k in STATS]
+    keys, labels = _ratio_keys()
     fig, ax = plt.subplots(figsize=(9, 4))
     width = 0.8 / len(res)
     for j, (name, r) in enumerate(res.items()):
-        vals, errs = [], []
-        for k in keys:
-            a = r["rotating"]["transport_velocity"] if k == "transport_velocity" else r["rotating"]["stats"][k]
-            b = r["mass_point"]["transport_velocity"] if k == "transport_velocity" else r["mass_point"]["stats"][k]
-            q = ratio_with_error(a, b)
-            vals.append(q["ratio"])
-            errs.append(q["sem"])
+        vals, errs = _ratios(r, keys)
         x = np.arange(len(keys)) + (j - (len(res) - 1) / 2) * width
         ax.bar(x, vals, width, yerr=errs, capsize=2, label=f"particle {name}")
     ax.axhline(1.0, color="k", lw=0.8)
@@ -217,6 +285,47 @@ def figure_comparison(res: dict[str, Any], path: Path) -> None:
     ax.set_ylabel("rotating sphere / mass point")
     ax.set_title("Rotation vs mass point (exact reference, ±1 s.e.)")
     ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def _ratio_keys() -> tuple[list[str], list[str]]:
+    """Compared quantities (transport velocity + :data:`STATS`) and their short labels."""
+    return (["transport_velocity"] + list(STATS),
+            ["transport velocity"] + [STATS[k][0].split(" N_")[0] for k in STATS])
+
+
+def _ratios(r: dict[str, Any], keys: list[str]) -> tuple[list[float], list[float]]:
+    """Rotating / mass-point ratio of each quantity of one particle's result, with its s.e."""
+    vals, errs = [], []
+    for k in keys:
+        a = r["rotating"]["transport_velocity"] if k == "transport_velocity" else r["rotating"]["stats"][k]
+        b = r["mass_point"]["transport_velocity"] if k == "transport_velocity" else r["mass_point"]["stats"][k]
+        q = ratio_with_error(a, b)
+        vals.append(q["ratio"])
+        errs.append(q["sem"])
+    return vals, errs
+
+
+def figure_backends(ref: dict[str, Any], bul: dict[str, Any], path: Path) -> None:
+    """Rotating / mass-point ratios per particle: exact reference next to PyBullet, ±1 s.e."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    keys, labels = _ratio_keys()
+    fig, axes = plt.subplots(1, len(ref), figsize=(4 * len(ref), 4), sharey=True, squeeze=False)
+    x = np.arange(len(keys))
+    for ax, p in zip(axes[0], ref):
+        for off, name, res, hatch in ((-0.2, "reference", ref, ""), (0.2, "PyBullet", bul, "//")):
+            vals, errs = _ratios(res[p], keys)
+            ax.bar(x + off, vals, 0.4, yerr=errs, capsize=2, label=name, hatch=hatch,
+                   color="C0" if not hatch else "C1")
+        ax.axhline(1.0, color="k", lw=0.8)
+        ax.set_xticks(x, labels, rotation=35, ha="right", fontsize=7)
+        ax.set_title(f"particle {p}")
+    axes[0][0].set_ylabel("rotating sphere / mass point")
+    axes[0][0].legend(fontsize=8)
     fig.tight_layout()
     fig.savefig(path, dpi=120)
     plt.close(fig)
@@ -266,7 +375,7 @@ def markdown(result: dict[str, Any]) -> str:
              f"Exact reference, scene `{result['scene']}`, rotating solid sphere c = {result['inertia_factor']}; "
              f"{result['sizes']['n_particles']} particles × {result['sizes']['n_events']} events per case; "
              f"noise = standard error (transport: over particles; others: over {result['block_events']}-event blocks). "
-             f"PyBullet: {result['bullet']}.", "",
+             f"PyBullet: see the last sections.", "",
              "| particle | quantity | mass point | rotating sphere |", "|---|---|---|---|"]
     lines += [f"| {' | '.join(r)} |" for r in summary_rows(result["particles"])]
     lines += ["", "## The paper's conclusions with rotation", "",
@@ -282,19 +391,46 @@ def markdown(result: dict[str, Any]) -> str:
     for i, e in enumerate(m["e"]):
         lines.append(f"| {e:g} | " + " | ".join(f"{m['ratio'][i][j]:.2f} ± {m['ratio_sem'][i][j]:.2f}"
                                                for j in range(len(m["mu"]))) + " |")
-    lines += ["", "Figures: rotation_comparison.png, rotation_map.png.", ""]
+    lines += bullet_markdown(result["bullet"])
+    lines += ["", "Figures: rotation_comparison.png, rotation_map.png, rotation_backends.png.", ""]
     return "\n".join(lines)
+
+
+def bullet_markdown(bullet: dict[str, Any]) -> list[str]:
+    """The PyBullet part of rotation.md: statistics, agreement with the reference, conclusions."""
+    z = bullet["sizes"]
+    lines = ["", f"## PyBullet (fixed stepping, dt = {z['dt']:g} s; {z['n_particles']} particles × "
+                 f"{z['t_sim']:g} s per model from reference states after {z['settle_s']:g} s; noise over "
+                 f"{z['block']}-event blocks; {bullet['wall_time_s']:.0f} s wall)", "",
+             "| particle | quantity | mass point | rotating sphere |", "|---|---|---|---|"]
+    lines += [f"| {' | '.join(r)} |" for r in summary_rows(bullet["particles"])]
+    lines += ["", "### Rotation effect in both backends", "",
+              "| particle | transport ratio reference | transport ratio PyBullet | difference / s.e. | "
+              "backward ratio mass point (ref; Bullet) | backward ratio rotating (ref; Bullet) |",
+              "|---|---|---|---|---|---|"]
+    for a in bullet["agreement"]:
+        lines.append(f"| {a['particle']} | {a['reference_ratio']['ratio']:.3f} ± {a['reference_ratio']['sem']:.3f} | "
+                     f"{a['bullet_ratio']['ratio']:.3f} ± {a['bullet_ratio']['sem']:.3f} | {a['z']:+.1f} | "
+                     f"{a['reference_mass_point']:.3f}; {a['bullet_mass_point']:.3f} | "
+                     f"{a['reference_rotating']:.3f}; {a['bullet_rotating']:.3f} |")
+    lines += ["", "### The paper's conclusions with rotation, in PyBullet", "",
+              "| claim | mass point | rotating | survives |", "|---|---|---|---|"]
+    lines += [f"| {c['claim']} | {c['mass_point']} | {c['rotating']} | {c['survives_rotation']} |"
+              for c in bullet["conclusions"]]
+    return lines
 
 
 def write_outputs(result: dict[str, Any], out_dir: Path) -> dict[str, Path]:
     """rotation.json, rotation.md and the two figures in ``out_dir`` (atomic writes)."""
     from .cli import atomic_write
     paths = {"json": out_dir / "rotation.json", "md": out_dir / "rotation.md",
-             "comparison": out_dir / "rotation_comparison.png", "map": out_dir / "rotation_map.png"}
+             "comparison": out_dir / "rotation_comparison.png", "map": out_dir / "rotation_map.png",
+             "backends": out_dir / "rotation_backends.png"}
     atomic_write(paths["json"], lambda p: p.write_text(json.dumps(result, indent=1, allow_nan=True)))
     atomic_write(paths["md"], lambda p: p.write_text(markdown(result)))
     atomic_write(paths["comparison"], lambda p: figure_comparison(result["particles"], p))
     atomic_write(paths["map"], lambda p: figure_map(result["map"], p))
+    atomic_write(paths["backends"], lambda p: figure_backends(result["particles"], result["bullet"]["particles"], p))
     return paths
 
 
@@ -303,7 +439,10 @@ def summary(result: dict[str, Any]) -> dict[str, Any]:
     r = np.asarray(result["map"]["ratio"], dtype=float)
     return {"transport_ratio": {p: v["transport_ratio"] for p, v in result["particles"].items()},
             "conclusions_survive": {c["claim"]: c["survives_rotation"] for c in result["conclusions"]},
-            "map_ratio_min": float(np.nanmin(r)), "map_ratio_max": float(np.nanmax(r))}
+            "map_ratio_min": float(np.nanmin(r)), "map_ratio_max": float(np.nanmax(r)),
+            "bullet_transport_ratio": {p: v["transport_ratio"] for p, v in result["bullet"]["particles"].items()},
+            "bullet_conclusions_survive": {c["claim"]: c["survives_rotation"]
+                                           for c in result["bullet"]["conclusions"]}}
 
 
 def report_section(scene_path, quick: bool, out_dir) -> tuple[str, str, dict[str, Any]]:
@@ -317,13 +456,21 @@ def report_section(scene_path, quick: bool, out_dir) -> tuple[str, str, dict[str
     concl = "".join(f"<tr><td>{esc(c['claim'])}</td><td>{c['mass_point']}</td><td>{c['rotating']}</td>"
                     f"<td><b>{c['survives_rotation']}</b></td><td>{esc(c['mass_point_evidence'])}; "
                     f"{esc(c['rotating_evidence'])}</td></tr>" for c in result["conclusions"])
-    frag = (f"<p>Exact reference, rotating solid sphere (I = 0.4 m r²) vs mass point; "
-            f"{esc(result['bullet'])}.</p>"
+    bul = result["bullet"]
+    agree = "".join(f"<tr><td>{a['particle']}</td><td>{a['reference_ratio']['ratio']:.3f} ± "
+                    f"{a['reference_ratio']['sem']:.3f}</td><td>{a['bullet_ratio']['ratio']:.3f} ± "
+                    f"{a['bullet_ratio']['sem']:.3f}</td><td>{a['z']:+.1f}</td></tr>" for a in bul["agreement"])
+    frag = (f"<p>Exact reference, rotating solid sphere (I = 0.4 m r²) vs mass point; the same in "
+            f"PyBullet (dt = {bul['sizes']['dt']:g} s, {bul['sizes']['n_particles']} particles × "
+            f"{bul['sizes']['t_sim']:g} s per model).</p>"
             f"<table><tr><th>particle</th><th>quantity</th><th>mass point</th><th>rotating</th></tr>{rows}</table>"
             f"<h4>The paper's conclusions with rotation</h4><table><tr><th>claim</th><th>mass point</th>"
             f"<th>rotating</th><th>survives</th><th>evidence</th></tr>{concl}</table>"
+            f"<h4>Transport ratio rotating / mass point in both backends</h4><table><tr><th>particle</th>"
+            f"<th>reference</th><th>PyBullet</th><th>difference / s.e.</th></tr>{agree}</table>"
             f"<img src='{paths['comparison'].name}' alt='rotation comparison'>"
-            f"<img src='{paths['map'].name}' alt='rotation map'>")
+            f"<img src='{paths['map'].name}' alt='rotation map'>"
+            f"<img src='{paths['backends'].name}' alt='rotation in both backends'>")
     return "Rotation vs the mass-point assumption", frag, summary(result)
 
 
@@ -338,6 +485,8 @@ def _main(args: argparse.Namespace) -> int:
     s = summary(result)
     for p, r in s["transport_ratio"].items():
         print(f"particle {p}: transport velocity rotating/mass point = {r['ratio']:.3f} ± {r['sem']:.3f}")
+    for p, r in s["bullet_transport_ratio"].items():
+        print(f"particle {p} (PyBullet): transport velocity rotating/mass point = {r['ratio']:.3f} ± {r['sem']:.3f}")
     print(f"map ratio range {s['map_ratio_min']:.2f} .. {s['map_ratio_max']:.2f}; wrote {paths['md']}")
     return 0
 

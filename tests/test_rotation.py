@@ -243,8 +243,10 @@ def test_study_cli_writes_outputs_and_solid_sphere_slows_transport(tmp_path, mon
     from bullet_salt.cli import main
     monkeypatch.setitem(rotation.SIZES, "quick", {"n_particles": 4, "n_events": 400, "map_particles": 3,
                                                   "map_events": 300, "e": (0.3, 0.9), "mu": (0.1, 0.8)})
+    monkeypatch.setitem(rotation.BULLET_SIZES, "quick", {"n_particles": 2, "t_sim": 0.5, "block": 10})
     assert main(["rotation", "--out", str(tmp_path), "--quick"]) == 0
-    for f in ("rotation.json", "rotation.md", "rotation_comparison.png", "rotation_map.png"):
+    for f in ("rotation.json", "rotation.md", "rotation_comparison.png", "rotation_map.png",
+              "rotation_backends.png"):
         assert (tmp_path / f).stat().st_size > 200
     import json
     res = json.loads((tmp_path / "rotation.json").read_text())
@@ -252,5 +254,27 @@ def test_study_cli_writes_outputs_and_solid_sphere_slows_transport(tmp_path, mon
         tr = res["particles"][p]["transport_ratio"]
         assert tr["ratio"] + 3 * tr["sem"] < 0.9, (p, tr)
     assert len(res["conclusions"]) == 4
+    assert res["backends"] == ["reference", "bullet"]
+    assert set(res["bullet"]["particles"]) == set("ABC") and len(res["bullet"]["agreement"]) == 3
+    assert "## PyBullet" in (tmp_path / "rotation.md").read_text()
     assert np.asarray(res["map"]["ratio"]).shape == (2, 2)
     assert main(["rotation", "--out", str(tmp_path), "--quick", "--scene", str(tmp_path / "none.toml")]) == 2
+
+
+def test_bullet_rotating_sphere_slows_transport_like_the_reference(paper_scenes):
+    """PyBullet, particle B (3 particles x 1 s per model from reference attractor states): the
+    rotating sphere is slower than the mass point, by the reference's factor. The full study
+    measured 0.538 ± 0.006 (Bullet) vs 0.554 ± 0.002 (reference); 0.1 covers this short run's
+    noise (3 s.e. ~ 0.05) and that 0.016 offset."""
+    from bullet_salt import rotation
+    sc = {"B": paper_scenes["B"]}
+    bul = rotation.compare_bullet(sc, 3, 1.0, 20)["B"]
+    ref = rotation.compare_particles(sc, 4, 400)["B"]
+    rb, rr = bul["transport_ratio"], ref["transport_ratio"]
+    assert rb["ratio"] + 3 * rb["sem"] < 0.8
+    assert abs(rb["ratio"] - rr["ratio"]) < 0.1, (rb, rr)
+    # normal motion is untouched by rotation in Bullet too (same normal impulses)
+    for k in ("resolved.rise.median", "resolved.down_fraction"):
+        a, b = bul["mass_point"]["stats"][k], bul["rotating"]["stats"][k]
+        assert abs(a["mean"] - b["mean"]) < 3 * math.hypot(a["sem"], b["sem"]) + 1e-12
+    assert bul["rotating"]["median_abs_spin_rad_s"] > 0
