@@ -202,7 +202,8 @@ def fig1_trajectories(trajectories: Mapping[str, Mapping[str, Sequence[Mapping[s
                 if m.get("distance") is not None:
                     lo, hi = m["distance"]
                     txt += f", Δx {lo * 1e3:g}–{hi * 1e3:g} mm"
-            ax.text(0.02, 0.97, txt, transform=ax.transAxes, fontsize=7, va="top")
+            ax.text(0.02, 0.97, txt, transform=ax.transAxes, fontsize=7, va="top",
+                    bbox={"facecolor": "white", "alpha": 0.8, "lw": 0})
             ax.set_title(f"particle {name} — {BACKEND_STYLE[backend]['label']}", fontsize=9)
             ax.set_xlabel("horizontal displacement $x$ [mm]")
             ax.set_ylabel("vertical displacement $y$ [mm]")

@@ -266,10 +266,10 @@ def task_section(module: str, scene_path: str, quick: bool, out_dir: str) -> dic
                 "error": f"{type(exc).__name__}: {exc}", "wall_s": time.perf_counter() - t0}
 
 
-def section_providers(names: Sequence[str] = SECTION_PROVIDERS) -> list[str]:
-    """The provider modules that exist and define ``report_section``."""
+def section_providers(names: Sequence[str] | None = None) -> list[str]:
+    """The provider modules (default :data:`SECTION_PROVIDERS`) that exist and define ``report_section``."""
     found = []
-    for name in names:
+    for name in SECTION_PROVIDERS if names is None else names:
         try:
             mod = importlib.import_module(name)
         except ModuleNotFoundError as exc:

@@ -9,6 +9,8 @@ from __future__ import annotations
 import json
 import math
 import re
+import sys
+import types
 from pathlib import Path
 
 import numpy as np
@@ -25,10 +27,32 @@ PAPER = ROOT / "models" / "paper.toml"
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 
 
+def _fake_provider(name: str, fail: bool) -> types.ModuleType:
+    """A section provider that writes a PNG into out_dir and references it, or raises."""
+    mod = types.ModuleType(name)
+
+    def report_section(scene_path, quick, out_dir):
+        if fail:
+            raise RuntimeError("provider broke on purpose")
+        (Path(out_dir) / f"{name}.png").write_bytes(PNG_MAGIC + b"fake")
+        return f"Fake section {name}", f"<p>fake body</p><img src='{name}.png'>", {"quick": quick, "x": 1.5}
+
+    mod.report_section = report_section
+    return mod
+
+
+FAKE_OK, FAKE_BAD = "fake_section_ok", "fake_section_bad"
+
+
 @pytest.fixture(scope="module")
 def quick_run(tmp_path_factory):
+    """One in-process ``validate --quick`` with the real providers plus a working and a failing fake."""
     out = tmp_path_factory.mktemp("validate") / "out"
-    rc = main(["validate", "--quick", "--scene", str(PAPER), "--out", str(out), "--workers", "1"])
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setitem(sys.modules, FAKE_OK, _fake_provider(FAKE_OK, False))
+        mp.setitem(sys.modules, FAKE_BAD, _fake_provider(FAKE_BAD, True))
+        mp.setattr(report, "SECTION_PROVIDERS", report.SECTION_PROVIDERS + (FAKE_OK, FAKE_BAD))
+        rc = main(["validate", "--quick", "--scene", str(PAPER), "--out", str(out), "--workers", "1"])
     assert rc == 0
     return out
 
@@ -50,13 +74,20 @@ def test_report_has_every_section_and_embedded_figures(quick_run):
 
 
 def test_optional_sections_are_included_when_a_provider_exists(quick_run):
+    """Every existing provider gets a section; a working one is inlined with its image and its
+    summary lands in summary.json; a failing one shows its error and does not stop the report;
+    a missing module is skipped."""
     page = (quick_run / "report.html").read_text(encoding="utf-8")
     summ = json.loads((quick_run / "summary.json").read_text())
-    providers = report.section_providers()
-    assert len(summ["sections"]) == len(providers)
-    for i, s in enumerate(summ["sections"]):
+    mods = [s["module"] for s in summ["sections"]]
+    assert mods == report.section_providers() + [FAKE_OK, FAKE_BAD]
+    assert report.section_providers(["no_such_provider_module"]) == []
+    for i in range(len(mods)):
         assert f"<section id='extra{i}'>" in page
-        assert "error" not in s, s.get("error")
+    ok, bad = summ["sections"][-2], summ["sections"][-1]
+    assert ok["summary"] == {"quick": True, "x": 1.5} and "error" not in ok
+    assert f"Fake section {FAKE_OK}" in page and f"{FAKE_OK}.png'" not in page
+    assert "provider broke on purpose" in bad["error"] and "Section failed" in page
 
 
 def test_figures_written_and_nonempty(quick_run):
