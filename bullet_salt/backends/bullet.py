@@ -9,6 +9,11 @@ other than the Stokes drag. Spheres never collide with each other (collision gro
 sit apart in Bullet's y direction so their bounding boxes never overlap: one ``stepSimulation``
 advances the whole batch. Bullet's z axis is the paper's normal y; Bullet's x is the paper's x.
 
+Rotating sphere (``rotation=True``): I = c m r², angular velocity kept, rotational Stokes drag
+as angular damping (or a torque with ``drag_coupling="force"``), spin = Bullet's +ω_y
+(:data:`SPIN_AXIS`), watched spheres kept at identity pose so manifold points do not turn with
+them; columns ``spin_in``, ``spin_out`` as the reference's (docs/bullet.md, "Rotating sphere").
+
 Units. Inside Bullet lengths are in units of ``L`` (default max(ax, ay), or D for a still plate),
 time in units of the step (``T = dt`` by default, so Bullet's step is 1) and mass in units of the
 particle mass. Users see SI only.
