@@ -476,10 +476,10 @@ def report_section(scene_path, quick: bool, out_dir) -> tuple[str, str, dict[str
 
 def _main(args: argparse.Namespace) -> int:
     from .cli import default_scene, prepare_out_dir
-    out = prepare_out_dir(args.out)
     scene = Path(args.scene) if args.scene else default_scene()
-    if not scene.is_file():
-        raise FileNotFoundError(f"scene file {scene} not found")
+    for p in "ABC":  # every input checked before any output exists
+        load_scene(scene, p)
+    out = prepare_out_dir(args.out)
     result = study(scene, args.quick)
     paths = write_outputs(result, out)
     s = summary(result)
