@@ -868,13 +868,25 @@ EVENT_PENETRATION = 1e-9
 
 
 def _next_contact(P: np.ndarray, t: float, y: float, vy: float, omega: float, phase: float,
-                  s_max: float) -> float:
+                  s_max: float, s_start: float = 0.0) -> float:
     """Time [s] from t until the exact flight (y, vy) [m, m/s] next touches the plate, or inf
-    if not before ``s_max``: the reference backend's rigorous first-root search (SI)."""
+    if not before ``s_max``: the reference backend's rigorous first-root search (SI), started
+    ``s_start`` after t (a flight that leaves the plate at its own velocity is searched from
+    where the normal force rises through 0 again, as the reference does)."""
     from .reference import GAP, _first_root
     th0 = (omega * t + phase) % (2.0 * math.pi)
-    s, status = _first_root(GAP, P, th0, y, vy, 0.0, 0.0, 0.0, 0.0, 0.0, s_max)
+    s, status = _first_root(GAP, P, th0, y, vy, 0.0, 0.0, 0.0, 0.0, s_start, s_max)
     return float(s) if status == 0 else math.inf
+
+
+def _release_phases(g: float, k: float, ay: float, omega: float) -> tuple[float, float] | None:
+    """Plate phases where N/m = g - ay ω² sin θ + k ay ω cos θ falls / rises through 0 (SI),
+    or None if N never vanishes."""
+    r = ay * omega * math.hypot(omega, k)
+    if r <= g:
+        return None
+    a, alpha = math.acos(-g / r), math.atan2(omega, k)
+    return (a - alpha) % (2.0 * math.pi), (-a - alpha) % (2.0 * math.pi)
 
 
 def _run_event(world: BulletWorld, scene: Scene, starts: pd.DataFrame, n_bounces: int,
@@ -946,8 +958,10 @@ def _run_event(world: BulletWorld, scene: Scene, starts: pd.DataFrame, n_bounces
         # flight state (SI) at time t
         t, x, y, vx, vy = t0, float(row0.x), float(row0.y), float(row0.vx), float(row0.vy)
         end = None
+        s_from = 0.0
         while end is None:
-            s = _next_contact(P, t, y, vy, omega, ph, t_stop - t)
+            s = _next_contact(P, t, y, vy, omega, ph, t_stop - t, s_from)
+            s_from = 0.0
             if not math.isfinite(s):
                 end = END_NAMES[1]
                 break
@@ -1023,24 +1037,32 @@ def _run_event(world: BulletWorld, scene: Scene, starts: pd.DataFrame, n_bounces
                 vel = get_vel(sph, cid)[0]
                 vx0 = flight_velocity(-0.5 * dt, vel[0], vel[2], g, k)[0]
                 x0 = pos[0] - dt * vel[0]
-                # the flight that follows: from the plate surface with the plate's normal
-                # velocity, evaluated as _next_contact does (gap and its slope exactly 0)
-                th_r = (omega * tn + ph) % (2.0 * math.pi)
-                t_r, x_r, vx_r = tn, (x_base + x0) * L, vx0 * V
-                y_r, vy_r = p.ay * math.sin(th_r), p.ay * omega * math.cos(th_r)
-                if not math.isfinite(_next_contact(P, t_r, y_r, vy_r, omega, ph, dt_si)):
-                    row = [1.0, tni, th, x_base + x0, ay * sn, vx0, ay * w * cs, vx0, ay * w * cs,
-                           ax * w * cs, ay * w * cs, 0.0, math.nan]
-                    if nev >= skip:
-                        rows.append(row)
-                    nev += 1
-                    if len(rows) >= n_bounces + 1:
-                        rows.pop()
-                        end = END_NAMES[0]
-                    t, x, y, vx, vy = t_r, x_r, y_r, vx_r, vy_r
-                    reset_pose(sph, park, quat, cid)
-                    collide(cid)
-                    break
+                # The release (triggered by Bullet: a step without impulse while the exact N < 0)
+                # is placed at the exact instant N fell through 0, at or before this step start
+                # and not before the contact began (like impacts at the exact gap root); x, vx
+                # are carried back to it with the drag law. The next contact is searched from
+                # where N rises through 0 again (docs/bullet_vs_reference_C.md).
+                th_fall, th_rise = _release_phases(g_si, k_si, p.ay, omega)
+                back = (((omega * tn + ph) - th_fall) % (2.0 * math.pi)) / omega
+                t_r = max(tn - back, tc)
+                xb, _, vxb, _ = flight_state((t_r - tn) / T, x0, 0.0, vx0, 0.0, 0.0, k)
+                th_r = omega * t_r + ph
+                sn_r, cs_r = math.sin(th_r), math.cos(th_r)
+                x_r, vx_r = (x_base + xb) * L, vxb * V
+                y_r, vy_r = p.ay * sn_r, p.ay * omega * cs_r
+                s_from = ((th_rise - th_r) % (2.0 * math.pi)) / omega
+                row = [1.0, t_r / T, th_r, x_base + xb, ay * sn_r, vxb, ay * w * cs_r, vxb,
+                       ay * w * cs_r, ax * w * cs_r, ay * w * cs_r, 0.0, math.nan]
+                if nev >= skip:
+                    rows.append(row)
+                nev += 1
+                if len(rows) >= n_bounces + 1:
+                    rows.pop()
+                    end = END_NAMES[0]
+                t, x, y, vx, vy = t_r, x_r, y_r, vx_r, vy_r
+                reset_pose(sph, park, quat, cid)
+                collide(cid)
+                break
         rows_all.append(rows)
         ends.append(end)
     counters["loop_s"] = _time.perf_counter() - t_loop
