@@ -571,12 +571,13 @@ def run_particle(P, phase0, t0, x0, y0, vx0, vy0, wr0, n_rows, t_end, skip, out,
                 forced = False
                 if s_seg == 0.0 and status == 0:
                     nzero += 1
-                    if nzero > 2 and lim > 10.0 * XTOL:
+                    if nzero > 2:
                         # degenerate transition (friction margin and slip slope both ~0):
-                        # slide a few root tolerances on, then decide again from the slip sign
+                        # slide a few root tolerances on (at most to the release), then
+                        # decide again from the slip sign
                         counters[2] += 1
-                        s_seg = 10.0 * XTOL
-                        forced = True
+                        s_seg = min(10.0 * XTOL, lim)
+                        forced = s_seg < s_rel
                 else:
                     nzero = 0
                 x, vxn, _a = _forced(s_seg, th, x, vx, c0, c1, c2, k, w)
@@ -649,12 +650,12 @@ def run_particle(P, phase0, t0, x0, y0, vx0, vy0, wr0, n_rows, t_end, skip, out,
             forced = False
             if s_w == 0.0 and status == 0:
                 nzero += 1
-                if nzero > 2 and lim > 10.0 * XTOL:
+                if nzero > 2:
                     # degenerate slip onset (friction margin and slip slope both ~0, the slip
-                    # grows only at second order): slide a few root tolerances on, then decide
-                    # again from the slip sign
+                    # grows only at second order): slide a few root tolerances on (at most to
+                    # the release), then decide again from the slip sign
                     counters[2] += 1
-                    s_w = 10.0 * XTOL
+                    s_w = min(10.0 * XTOL, lim)
                     forced = True
             else:
                 nzero = 0
@@ -669,7 +670,7 @@ def run_particle(P, phase0, t0, x0, y0, vx0, vy0, wr0, n_rows, t_end, skip, out,
                 fin[0] = t_end; fin[1] = x; fin[2] = ay * math.sin(th); fin[3] = vx
                 fin[4] = ay * w * math.cos(th); fin[5] = 1.0
                 return nrow, END_TIME
-            if forced and vx != ax * w * math.cos(th):
+            if forced and s_w < s_rel and vx != ax * w * math.cos(th):
                 released = False
                 sigma = 1.0 if vx > ax * w * math.cos(th) else -1.0
             elif status == 0 and s_w < s_rel:
