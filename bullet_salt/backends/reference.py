@@ -313,6 +313,29 @@ def _first_root(kind, P, th0, y0, v0, sigma, c0, c1, c2, s_start, s_max):
 
 
 @njit(cache=True)
+def _slide_search(kind, P, th, y0, vx, sigma, c0, c1, c2, lim, nzero, counters):
+    """End of a sliding contact segment: the first slip zero before ``lim`` (status 0) or lim.
+
+    Returns (s, status, nzero, forced). A degenerate slip onset (friction margin and slip slope
+    both ~0, the slip grows only at second order) gives repeated zero-length segments: after
+    the third in a row the particle slides 10 XTOL on (at most to ``lim``) and ``forced`` is
+    set, so the caller decides again from the slip sign (counted in ``counters[2]``).
+    """
+    s, status = _first_root(kind, P, th, y0, vx, sigma, c0, c1, c2, 0.0, lim)
+    if status == 3:
+        counters[1] += 1
+    if status != 0:
+        return lim, status, 0, False
+    if s == 0.0:
+        nzero += 1
+        if nzero > 2:
+            counters[2] += 1
+            return min(10.0 * XTOL, lim), status, nzero, True
+        return s, status, nzero, False
+    return s, status, 0, False
+
+
+@njit(cache=True)
 def _polish(kind, P, th0, y0, v0, sigma, c0, c1, c2, s0, lo, hi, s_max):
     """Root of q on a bracket [lo, hi] with q(lo) >= 0 >= q(hi) and exactly one root there.
 
@@ -560,26 +583,12 @@ def run_particle(P, phase0, t0, x0, y0, vx0, vy0, wr0, n_rows, t_end, skip, out,
                     sigma = -1.0 if sp <= sm else 1.0
             else:
                 c0, c1, c2 = _slide_coeffs(P, sigma)
-                s_seg, status = _first_root(SLIPR, P, th, wr, vx, sigma, c0, c1, c2, 0.0, lim)
-                if status == 3:
-                    counters[1] += 1
-                if status != 0:
-                    if lim == math.inf:  # slides forever, never rolls nor leaves
-                        fin[5] = 1.0
-                        return nrow, END_REST
-                    s_seg = lim
-                forced = False
-                if s_seg == 0.0 and status == 0:
-                    nzero += 1
-                    if nzero > 2:
-                        # degenerate transition (friction margin and slip slope both ~0):
-                        # slide a few root tolerances on (at most to the release), then
-                        # decide again from the slip sign
-                        counters[2] += 1
-                        s_seg = min(10.0 * XTOL, lim)
-                        forced = s_seg < s_rel
-                else:
-                    nzero = 0
+                s_seg, status, nzero, forced = _slide_search(SLIPR, P, th, wr, vx, sigma, c0, c1, c2,
+                                                             lim, nzero, counters)
+                if status != 0 and lim == math.inf:  # slides forever, never rolls nor leaves
+                    fin[5] = 1.0
+                    return nrow, END_REST
+                forced = forced and s_seg < s_rel
                 x, vxn, _a = _forced(s_seg, th, x, vx, c0, c1, c2, k, w)
                 _xr, wr, _ar = _forced(s_seg, th, 0.0, wr, -qq * c0, -qq * c1, -qq * c2, kr, w)
                 vx = vxn
@@ -639,26 +648,11 @@ def run_particle(P, phase0, t0, x0, y0, vx0, vy0, wr0, n_rows, t_end, skip, out,
         else:
             c0, c1, c2 = _slide_coeffs(P, sigma)
             lim = min(s_rel, s_max)
-            s_w, status = _first_root(SLIP, P, th, 0.0, vx, sigma, c0, c1, c2, 0.0, lim)
-            if status == 3:
-                counters[1] += 1
-            if status != 0:
-                if lim == math.inf:  # slides forever, never sticks nor leaves
-                    fin[5] = 1.0
-                    return nrow, END_REST
-                s_w = lim
-            forced = False
-            if s_w == 0.0 and status == 0:
-                nzero += 1
-                if nzero > 2:
-                    # degenerate slip onset (friction margin and slip slope both ~0, the slip
-                    # grows only at second order): slide a few root tolerances on (at most to
-                    # the release), then decide again from the slip sign
-                    counters[2] += 1
-                    s_w = min(10.0 * XTOL, lim)
-                    forced = True
-            else:
-                nzero = 0
+            s_w, status, nzero, forced = _slide_search(SLIP, P, th, 0.0, vx, sigma, c0, c1, c2, lim,
+                                                       nzero, counters)
+            if status != 0 and lim == math.inf:  # slides forever, never sticks nor leaves
+                fin[5] = 1.0
+                return nrow, END_REST
             th_a = th
             xn, vxn, _a = _forced(s_w, th, x, vx, c0, c1, c2, k, w)
             cyc, th = _advance_phase(cyc, th, w * s_w)
