@@ -901,9 +901,9 @@ def _run_event(world: BulletWorld, scene: Scene, starts: pd.DataFrame, n_bounces
     solver (restitution, friction) produces the rebound, read back as vx_out, vy_out. If the
     next exact flight would be shorter than dt, the impact row gets ``contact=True`` and the
     sphere stays in Bullet, stepped at dt (plate driven as in fixed stepping) until a step
-    without impulse, at which the plate pulls away (exact normal force < 0) and whose
-    following exact flight (from the plate surface at the plate velocity) lasts at least dt:
-    the release, placed at that step's start. The spheres of a
+    without impulse at which the plate pulls away (exact normal force < 0): the release,
+    placed at the exact instant N fell through 0 (not before the contact began); the next
+    contact is searched from where N rises through 0 again. The spheres of a
     batch run one after another in one single-sphere world (each on its own clock).
     """
     from .reference import params_vector
