@@ -312,6 +312,26 @@ def _first_root(kind, P, th0, y0, v0, sigma, c0, c1, c2, s_start, s_max):
     return s, 3
 
 
+@njit(cache=True, inline="always")
+def _close_row(out, nrow, cmax):
+    """The previous row's flight has ended: store its highest y."""
+    if nrow > 0:
+        out[nrow - 1, 12] = cmax
+
+
+@njit(cache=True, inline="always")
+def _emit(out, nrow, cmax, kind, t, th, x, y, vx_in, vy_in, vx_out, vy_out, vsx, vsy, contact,
+          wr_in, wr_out):
+    """Close the previous row and write event row ``nrow`` (layout: ``run_particle``); returns
+    the next row index."""
+    _close_row(out, nrow, cmax)
+    o = out[nrow]
+    o[0] = kind; o[1] = t; o[2] = th; o[3] = x; o[4] = y
+    o[5] = vx_in; o[6] = vy_in; o[7] = vx_out; o[8] = vy_out; o[9] = vsx; o[10] = vsy
+    o[11] = contact; o[13] = wr_in; o[14] = wr_out
+    return nrow + 1
+
+
 @njit(cache=True)
 def _slide_search(kind, P, th, y0, vx, sigma, c0, c1, c2, lim, nzero, counters):
     """End of a sliding contact segment: the first slip zero before ``lim`` (status 0) or lim.
@@ -514,19 +534,12 @@ def run_particle(P, phase0, t0, x0, y0, vx0, vy0, wr0, n_rows, t_end, skip, out,
                     vy2 = vsy
                 else:
                     start_free = True
-            # emit impact
             if nev >= skip:
-                if nrow > 0:
-                    out[nrow - 1, 12] = cmax
                 if nrow >= n_rows:
+                    _close_row(out, nrow, cmax)
                     return nrow, END_EVENTS
-                tt = (cyc * TWO_PI + th - phase0) / w
-                o = out[nrow]
-                o[0] = 0.0; o[1] = tt; o[2] = th; o[3] = x; o[4] = y
-                o[5] = vx1; o[6] = vy1; o[7] = vx2; o[8] = vy2; o[9] = vsx; o[10] = vsy
-                o[11] = 1.0 if contact else 0.0
-                o[13] = wr1; o[14] = wr
-                nrow += 1
+                nrow = _emit(out, nrow, cmax, 0.0, (cyc * TWO_PI + th - phase0) / w, th, x, y,
+                             vx1, vy1, vx2, vy2, vsx, vsy, 1.0 if contact else 0.0, wr1, wr)
             nev += 1
             cmax = y
             vx, vy = vx2, vy2
@@ -687,17 +700,11 @@ def run_particle(P, phase0, t0, x0, y0, vx0, vy0, wr0, n_rows, t_end, skip, out,
             y = ys
             vy = vsy
             if nev >= skip:
-                if nrow > 0:
-                    out[nrow - 1, 12] = cmax
                 if nrow >= n_rows:
+                    _close_row(out, nrow, cmax)
                     return nrow, END_EVENTS
-                tt = (cyc * TWO_PI + th - phase0) / w
-                o = out[nrow]
-                o[0] = 1.0; o[1] = tt; o[2] = th; o[3] = x; o[4] = y
-                o[5] = vx; o[6] = vy; o[7] = vx; o[8] = vy; o[9] = vsx; o[10] = vsy
-                o[11] = 0.0
-                o[13] = wr; o[14] = wr
-                nrow += 1
+                nrow = _emit(out, nrow, cmax, 1.0, (cyc * TWO_PI + th - phase0) / w, th, x, y,
+                             vx, vy, vx, vy, vsx, vsy, 0.0, wr, wr)
             nev += 1
             cmax = y
             in_contact = False
