@@ -215,12 +215,11 @@ def impact_grid(scene: Scene, setting: Setting, n_phases: int,
                 normal_speeds: Sequence[float]) -> pd.DataFrame:
     """The :mod:`bullet_salt.fidelity` grid for ``setting``; each case starts ``LEADS[0]``
     steps before its impact, or the next shorter lead if that start is below the plate."""
-    from .fidelity import SLIPS, single_impact
+    from .fidelity import SLIPS, case_phases, single_impact
     opts = setting.options()
     dt = opts.pop("dt", 1e-5)
     rows = []
-    for j in range(n_phases):
-        phase = 2 * math.pi * (j + 0.25) / n_phases
+    for phase in case_phases(n_phases):
         for w in normal_speeds:
             for sl in SLIPS:
                 for lead in LEADS:

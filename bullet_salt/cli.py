@@ -79,18 +79,24 @@ def prepare_out_dir(path: str | Path) -> Path:
     return path
 
 
+def optional_module(name: str):
+    """The module ``name``, or None if it does not exist (an import error inside it still raises)."""
+    try:
+        return importlib.import_module(name)
+    except ModuleNotFoundError as exc:
+        if exc.name == name:
+            return None
+        raise
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(prog="bullet-salt", description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
     sub.required = True
     for name in SUBCOMMAND_MODULES:
-        try:
-            module = importlib.import_module(name)
-        except ModuleNotFoundError as exc:
-            if exc.name == name:
-                continue
-            raise
-        module.add_parser(sub)
+        module = optional_module(name)
+        if module is not None:
+            module.add_parser(sub)
     return parser
 
 

@@ -112,6 +112,11 @@ def single_impact(scene: Scene, phase: float, normal_speed: float, slip: str,
     return out
 
 
+def case_phases(n_phases: int) -> list[float]:
+    """Impact phases of the grid: 2π(j + 1/4)/n_phases, so no case sits on a turning point."""
+    return [2 * math.pi * (j + 0.25) / n_phases for j in range(n_phases)]
+
+
 def impact_errors(scene: Scene, backend: str = "bullet", dt: float = 1e-5, n_phases: int = 12,
                   normal_speeds: Iterable[float] = NORMAL_SPEEDS,
                   slips: Iterable[str] = tuple(SLIPS), spins: Iterable[float] = (0.0,),
@@ -119,8 +124,7 @@ def impact_errors(scene: Scene, backend: str = "bullet", dt: float = 1e-5, n_pha
     """The grid of cases (phases 2πj/n_phases + π/(2 n_phases), so no case sits on a turning
     point) as one row per case; ``spins`` (ω r/(Aω)) only with a finite ``inertia_factor``."""
     rows = []
-    for j in range(n_phases):
-        phase = 2 * math.pi * (j + 0.25) / n_phases
+    for phase in case_phases(n_phases):
         for w in normal_speeds:
             for s in slips:
                 for sp in spins:

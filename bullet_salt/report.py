@@ -268,15 +268,11 @@ def task_section(module: str, scene_path: str, quick: bool, out_dir: str) -> dic
 
 def section_providers(names: Sequence[str] | None = None) -> list[str]:
     """The provider modules (default :data:`SECTION_PROVIDERS`) that exist and define ``report_section``."""
+    from .cli import optional_module
     found = []
     for name in SECTION_PROVIDERS if names is None else names:
-        try:
-            mod = importlib.import_module(name)
-        except ModuleNotFoundError as exc:
-            if exc.name == name:
-                continue
-            raise
-        if callable(getattr(mod, "report_section", None)):
+        mod = optional_module(name)
+        if mod is not None and callable(getattr(mod, "report_section", None)):
             found.append(name)
     return found
 

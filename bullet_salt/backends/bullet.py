@@ -879,6 +879,20 @@ def _next_contact(P: np.ndarray, t: float, y: float, vy: float, omega: float, ph
     return float(s) if status == 0 else math.inf
 
 
+def _keep_row(rows: list, row: list, nev: int, skip: int, n_bounces: int) -> bool:
+    """Record event ``row`` (the ``nev``-th of its sphere) unless it is in the skipped transient.
+
+    True once the sphere is complete: its (n_bounces + 1)-th row only closed the previous row's
+    flight and is dropped again.
+    """
+    if nev >= skip:
+        rows.append(row)
+        if len(rows) >= n_bounces + 1:
+            rows.pop()
+            return True
+    return False
+
+
 def _release_phases(g: float, k: float, ay: float, omega: float) -> tuple[float, float] | None:
     """Plate phases where N/m = g - ay ω² sin θ + k ay ω cos θ falls / rises through 0 (SI),
     or None if N never vanishes."""
@@ -997,11 +1011,9 @@ def _run_event(world: BulletWorld, scene: Scene, starts: pd.DataFrame, n_bounces
                 err = max(abs(vx2 - jx - vx1i), abs(vy2 - jz - vy1i)) / (max(ax, ay) * w or 1.0)
                 counters["presolve_error"] = max(counters["presolve_error"], err)
             row = [0.0, tc / T, thc, xc / L, yc, vx1i, vy1i, vx2, vy2, vsx, vsy, 0.0, math.nan]
-            if nev >= skip:
-                rows.append(row)
+            full = _keep_row(rows, row, nev, skip, n_bounces)
             nev += 1
-            if len(rows) >= n_bounces + 1:
-                rows.pop()
+            if full:
                 end = END_NAMES[0]
                 break
             t, x, y, vx, vy = tc, xc, yc * L, vx2 * V, vy2 * V
@@ -1053,12 +1065,9 @@ def _run_event(world: BulletWorld, scene: Scene, starts: pd.DataFrame, n_bounces
                 s_from = ((th_rise - th_r) % (2.0 * math.pi)) / omega
                 row = [1.0, t_r / T, th_r, x_base + xb, ay * sn_r, vxb, ay * w * cs_r, vxb,
                        ay * w * cs_r, ax * w * cs_r, ay * w * cs_r, 0.0, math.nan]
-                if nev >= skip:
-                    rows.append(row)
-                nev += 1
-                if len(rows) >= n_bounces + 1:
-                    rows.pop()
+                if _keep_row(rows, row, nev, skip, n_bounces):
                     end = END_NAMES[0]
+                nev += 1
                 t, x, y, vx, vy = t_r, x_r, y_r, vx_r, vy_r
                 reset_pose(sph, park, quat, cid)
                 collide(cid)
