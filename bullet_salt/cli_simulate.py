@@ -8,17 +8,27 @@ from pathlib import Path
 from .cli import UsageError, atomic_write, default_scene
 
 
-def encode_table(df) -> bytes:
-    """An event table as Parquet bytes; ``df.attrs`` go in as JSON under the ``bullet_salt``
-    metadata key (restored by :func:`read_table`)."""
+def encode_table(df, attrs: dict | None = None) -> bytes:
+    """An event table as Parquet bytes; ``attrs`` (default ``df.attrs``) go in as JSON under the
+    ``bullet_salt`` metadata key (restored by :func:`read_table`).
+
+    Built from the column arrays (no pandas index/dtype metadata: the columns are plain int64,
+    float64, bool and str), uncompressed, dictionary encoding only for the string column and
+    no column statistics: about 3x faster than ``DataFrame.to_parquet`` defaults for a
+    2000-event table (≈1 vs 2.8 ms), for a file about 10 % smaller. Sweeps encode one table
+    per task.
+    """
     import pyarrow as pa
     import pyarrow.parquet as pq
-    bare = df.copy(deep=False)
-    bare.attrs = {}  # pandas would deep-copy attrs on every column access during conversion
-    table = pa.Table.from_pandas(bare, preserve_index=False)
-    meta = {**(table.schema.metadata or {}), b"bullet_salt": json.dumps(df.attrs, default=str).encode()}
+    attrs = df.attrs if attrs is None else attrs
+    if df.attrs:
+        df = df.copy(deep=False)
+        df.attrs = {}  # pandas would deep-copy attrs on every column access
+    strings = [c for c, dtype in df.dtypes.items() if dtype == object]
+    table = pa.table({c: s.to_numpy() for c, s in df.items()},
+                     metadata={b"bullet_salt": json.dumps(attrs, default=str).encode()})
     sink = pa.BufferOutputStream()
-    pq.write_table(table.replace_schema_metadata(meta), sink)
+    pq.write_table(table, sink, compression="none", use_dictionary=strings, write_statistics=False)
     return sink.getvalue().to_pybytes()
 
 

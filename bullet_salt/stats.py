@@ -78,21 +78,23 @@ def resolved_mask(df: pd.DataFrame, resolution: Resolution) -> np.ndarray:
 
 def impact_mask(df: pd.DataFrame, resolution: Resolution, resolved: bool) -> np.ndarray:
     """Impact rows; with ``resolved`` only those that end a resolved bounce of the same particle."""
-    imp = (df["kind"] == "impact").to_numpy()
-    if not resolved:
-        return imp
-    prev_ok = np.zeros(len(df), dtype=bool)
-    if len(df) > 1:
-        same = df["particle"].to_numpy()[1:] == df["particle"].to_numpy()[:-1]
-        prev_ok[1:] = resolved_mask(df, resolution)[:-1] & same
-    return imp & prev_ok
+    return _subset_masks(df, resolution, resolved)[1]
 
 
-def quantity_values(df: pd.DataFrame, resolution: Resolution = Resolution(),
-                    resolved: bool = True) -> dict[str, np.ndarray]:
-    """Arrays of every quantity in :data:`QUANTITIES` for resolved bounces or all flights."""
+def _subset_masks(df: pd.DataFrame, resolution: Resolution, resolved: bool) -> tuple[np.ndarray, np.ndarray]:
+    """(flight rows, impact rows) of a subset, each mask computed once."""
     fm = resolved_mask(df, resolution) if resolved else flight_mask(df)
-    im = impact_mask(df, resolution, resolved)
+    im = df["kind"].to_numpy() == "impact"
+    if resolved:
+        prev_ok = np.zeros(len(df), dtype=bool)
+        if len(df) > 1:
+            pid = df["particle"].to_numpy()
+            prev_ok[1:] = fm[:-1] & (pid[1:] == pid[:-1])
+        im = im & prev_ok
+    return fm, im
+
+
+def _values(df: pd.DataFrame, fm: np.ndarray, im: np.ndarray) -> dict[str, np.ndarray]:
     out = {q: df[q].to_numpy(dtype=float)[fm] for q in ("height", "rise", "distance", "flight_time", "mean_vx")}
     out["rebound_vx"] = df["vx_out"].to_numpy(dtype=float)[fm]
     out["incident_vy"] = -df["vy_in"].to_numpy(dtype=float)[im]
@@ -100,17 +102,43 @@ def quantity_values(df: pd.DataFrame, resolution: Resolution = Resolution(),
     return out
 
 
+def quantity_values(df: pd.DataFrame, resolution: Resolution = Resolution(),
+                    resolved: bool = True) -> dict[str, np.ndarray]:
+    """Arrays of every quantity in :data:`QUANTITIES` for resolved bounces or all flights."""
+    return _values(df, *_subset_masks(df, resolution, resolved))
+
+
 # --- summaries --------------------------------------------------------------------------------
 
 def summarize(values: Any) -> dict[str, float]:
-    """n, min, 5 %, median, 95 %, max and mean of finite values (NaN when there are none)."""
+    """n, min, 5 %, median, 95 %, max and mean of finite values (NaN when there are none).
+
+    The quantiles are those of ``np.quantile`` (method "linear"), bit for bit, from one sort:
+    np.quantile's per-call overhead made it most of the cost of a sweep task's summary.
+    """
     v = np.asarray(values, dtype=float)
     v = v[np.isfinite(v)]
     if not len(v):
         return {"n": 0, **{k: math.nan for k in ("min", "q05", "median", "q95", "max", "mean")}}
-    q05, med, q95 = np.quantile(v, [0.05, 0.5, 0.95])
-    return {"n": int(len(v)), "min": float(v.min()), "q05": float(q05), "median": float(med),
-            "q95": float(q95), "max": float(v.max()), "mean": float(v.mean())}
+    q05, med, q95 = _linear_quantiles(np.sort(v), (0.05, 0.5, 0.95))
+    return {"n": int(len(v)), "min": float(v.min()), "q05": q05, "median": med,
+            "q95": q95, "max": float(v.max()), "mean": float(v.mean())}
+
+
+def _linear_quantiles(sorted_v: np.ndarray, qs: Sequence[float]) -> list[float]:
+    """np.quantile(v, qs) for sorted, finite, non-empty v: numpy's "linear" method and its
+    lerp (a + d t below t = 0.5, b - d (1 - t) from there on), so results are identical."""
+    n = len(sorted_v)
+    out = []
+    for q in qs:
+        pos = q * (n - 1)
+        lo = min(int(math.floor(pos)), n - 1)
+        hi = min(lo + 1, n - 1)
+        t = pos - lo
+        a, b = float(sorted_v[lo]), float(sorted_v[hi])
+        d = b - a
+        out.append(b - d * (1.0 - t) if t >= 0.5 else a + d * t)
+    return out
 
 
 def ratios(df: pd.DataFrame, resolution: Resolution = Resolution(), resolved: bool = True) -> dict[str, float]:
@@ -118,8 +146,10 @@ def ratios(df: pd.DataFrame, resolution: Resolution = Resolution(), resolved: bo
 
     Also ``forward_fraction`` and the counts. NaN when the denominator is 0.
     """
-    fm = resolved_mask(df, resolution) if resolved else flight_mask(df)
-    im = impact_mask(df, resolution, resolved)
+    return _ratios(df, *_subset_masks(df, resolution, resolved))
+
+
+def _ratios(df: pd.DataFrame, fm: np.ndarray, im: np.ndarray) -> dict[str, float]:
     nb, ni = int(fm.sum()), int(im.sum())
     dist = df["distance"].to_numpy(dtype=float)[fm]
     back = int((dist < 0).sum())
@@ -129,10 +159,17 @@ def ratios(df: pd.DataFrame, resolution: Resolution = Resolution(), resolved: bo
             "forward_fraction": float((dist > 0).sum()) / nb if nb else math.nan}
 
 
-def _one_subset(df: pd.DataFrame, resolution: Resolution, resolved: bool) -> dict[str, Any]:
-    vals = quantity_values(df, resolution, resolved)
+def subset_statistics(df: pd.DataFrame, resolution: Resolution = Resolution(),
+                      resolved: bool = True) -> dict[str, Any]:
+    """One subset of :func:`bounce_statistics`: {quantity: summary, ratio: value} over resolved
+    bounces (``resolved``) or every flight / impact."""
+    if df.attrs:  # pandas deep-copies attrs on every column access
+        df = df.copy(deep=False)
+        df.attrs = {}
+    fm, im = _subset_masks(df, resolution, resolved)
+    vals = _values(df, fm, im)
     out: dict[str, Any] = {q: summarize(vals[q]) for q in QUANTITIES}
-    out.update(ratios(df, resolution, resolved))
+    out.update(_ratios(df, fm, im))
     return out
 
 
@@ -142,7 +179,7 @@ def bounce_statistics(df: pd.DataFrame, resolution: Resolution = Resolution()) -
     Returns {"resolution": {...}, "resolved": {quantity: summary, ratio: value}, "all": {...}}.
     """
     return {"resolution": asdict(resolution),
-            **{key: _one_subset(df, resolution, key == "resolved") for key in SUBSETS}}
+            **{key: subset_statistics(df, resolution, key == "resolved") for key in SUBSETS}}
 
 
 def ecdf(values: Any) -> dict[str, list[float]]:

@@ -6,9 +6,11 @@ seed, n_bounces, n_particles, skip, t_end) is one *task*, identified by a hash o
 its event table goes to ``OUT/tasks/<id>.parquet`` (written atomically, with the task and its
 summary row in the Parquet metadata), a failure to ``OUT/tasks/<id>.error.json``. Rerunning
 the sweep runs only the tasks without a table. Tasks run in this process (``workers=0``), on a
-local process pool (spawn context, one PyBullet DIRECT client per task, numba warmed once per
-worker) or on an existing Dask cluster (``scheduler``). Plain dicts travel to the workers; the
-tables come back as Parquet bytes, so only the main process writes files.
+local process pool (spawn context, one PyBullet DIRECT client per worker process, numba warmed
+once per worker, tiny tasks sent in chunks) or on an existing Dask cluster (``scheduler``).
+Plain dicts travel to the workers. Pool workers write their task files themselves; Dask
+workers (which need not share the folder) send the tables back as Parquet bytes and the main
+process writes them. Every file is written to a temporary name and renamed.
 
 Exit codes: 0 every task has a table; 1 some task failed (the others ran); 2 bad input;
 130 interrupted.
@@ -33,7 +35,7 @@ import pandas as pd
 
 from .cli import UsageError, atomic_write, prepare_out_dir
 from .params import Scene, load_scene
-from .stats import Resolution, flatten, quantity_values, ratios, summarize
+from .stats import Resolution, flatten, subset_statistics
 
 #: Version of the task payload; part of every task id.
 TASK_FORMAT = 1
@@ -349,19 +351,19 @@ def _bare(df: pd.DataFrame) -> pd.DataFrame:
 def summary_row(df: pd.DataFrame, resolution: Resolution = Resolution()) -> dict[str, Any]:
     """Transport velocity, simulated time and the resolved paper statistics (the ``"resolved"``
     part of :func:`stats.bounce_statistics`) of one table."""
-    df = _bare(df)
-    vals = quantity_values(df, resolution, resolved=True)
-    st = {**{q: summarize(v) for q, v in vals.items()}, **ratios(df, resolution, resolved=True)}
+    df = _bare(df) if df.attrs else df
+    st = subset_statistics(df, resolution, resolved=True)
     span, disp = _particle_spans(df)
     return {"transport_velocity": disp / span if span > 0 else math.nan,
             "simulated_time": span, "n_events": int(len(df)),
             **{f"resolved.{k}": v for k, v in flatten(st).items()}}
 
 
-def table_bytes(df: pd.DataFrame) -> bytes:
-    """The table as Parquet bytes, as :func:`cli_simulate.write_table` writes it."""
+def table_bytes(df: pd.DataFrame, attrs: dict[str, Any] | None = None) -> bytes:
+    """The table as Parquet bytes with ``attrs`` (default ``df.attrs``), as
+    :func:`cli_simulate.write_table` writes it."""
     from .cli_simulate import encode_table
-    return encode_table(df)
+    return encode_table(df, attrs)
 
 
 def warm_worker() -> float:
@@ -373,40 +375,52 @@ def warm_worker() -> float:
     return time.perf_counter() - t
 
 
-def run_task(task: dict[str, Any]) -> dict[str, Any]:
-    """Run one task; return its id, ``ok``, the table as Parquet bytes and its summary row,
-    or the error. Never raises for a task's own failure. Times: ``sim_s`` (the ``simulate``
-    call), ``backend_s`` (the backend's own ``wall_time_s``), ``task_s`` (this whole call)."""
+def run_task(task: dict[str, Any], out: str | None = None) -> dict[str, Any]:
+    """Run one task; return its id, ``ok``, its summary row and the table as Parquet bytes, or
+    the error. Never raises for a task's own failure. With ``out`` (a folder this process can
+    write, the pool's case) the table or error file is written here, atomically, and the
+    result carries ``written=True`` instead of the bytes. Times: ``sim_s`` (the ``simulate``
+    call; ``sim_cpu_s`` its CPU time in this process), ``backend_s`` (the backend's own
+    ``wall_time_s``), ``task_s`` (this call up to writing the file)."""
     from .simulate import simulate
     t0 = time.perf_counter()
     p = task["payload"]
-    out: dict[str, Any] = {"id": task["id"], "pid": os.getpid(), "start": time.time()}
+    res: dict[str, Any] = {"id": task["id"], "pid": os.getpid(), "start": time.time()}
     try:
         scene = Scene.from_dict(p["scene"])
-        t1 = time.perf_counter()
+        t1, c1 = time.perf_counter(), time.process_time()
         df = simulate(scene, backend=p["backend"], n_bounces=p["n_bounces"], t_end=p["t_end"],
                       n_particles=p["n_particles"], seed=p["seed"], skip=p["skip"], **p["options"])
-        out["sim_s"] = time.perf_counter() - t1
-        out["backend_s"] = float(df.attrs.get("wall_time_s", math.nan))
+        res["sim_s"], res["sim_cpu_s"] = time.perf_counter() - t1, time.process_time() - c1
+        attrs, df.attrs = df.attrs, {}  # a bare table: pandas deep-copies attrs on column access
+        res["backend_s"] = float(attrs.get("wall_time_s", math.nan))
         row = summary_row(df)
-        df.attrs["sweep_task"] = task
-        df.attrs["sweep_summary"] = row
-        out.update(ok=True, table=table_bytes(df), summary=row)
+        res.update(ok=True, table=table_bytes(df, {**attrs, "sweep_task": task, "sweep_summary": row}),
+                   summary=row)
     except Exception as exc:  # a task's failure is data, not a crash of the sweep
-        out.update(ok=False, error=f"{type(exc).__name__}: {exc}", traceback=traceback.format_exc())
-    out["task_s"] = time.perf_counter() - t0
-    out["end"] = time.time()
-    return out
+        res.update(ok=False, error=f"{type(exc).__name__}: {exc}", traceback=traceback.format_exc())
+    res["task_s"] = time.perf_counter() - t0
+    if out is not None:
+        record(Path(out), res)
+        res.update(table=None, written=True)
+    res["end"] = time.time()
+    return res
+
+
+def run_chunk(tasks: list[dict[str, Any]], out: str | None = None) -> list[dict[str, Any]]:
+    """:func:`run_task` on each task of a chunk (one pool call for several tiny tasks); each
+    result notes its chunk's size (``chunk``)."""
+    return [{**run_task(t, out), "chunk": len(tasks)} for t in tasks]
 
 
 # --- executors: each yields run_task results as they complete ------------------------------------
 
-def run_serial(tasks: list[dict[str, Any]], warm: bool) -> Iterator[dict[str, Any]]:
+def run_serial(tasks: list[dict[str, Any]], warm: bool, out: Path | None = None) -> Iterator[dict[str, Any]]:
     """In this process, one after the other."""
     if warm:
         warm_worker()
     for task in tasks:
-        yield run_task(task)
+        yield run_task(task, None if out is None else str(out))
 
 
 def _failure(task: dict[str, Any], exc: BaseException) -> dict[str, Any]:
@@ -414,19 +428,71 @@ def _failure(task: dict[str, Any], exc: BaseException) -> dict[str, Any]:
             "traceback": "".join(traceback.format_exception(exc)), "task_s": math.nan}
 
 
-def run_pool(tasks: list[dict[str, Any]], workers: int, warm: bool) -> Iterator[dict[str, Any]]:
-    """On a local ``ProcessPoolExecutor`` (spawn context) of ``workers`` processes."""
+#: Pool calls are chunks of tasks sized to take about this long [s] (from the tasks seen so far).
+CHUNK_TARGET_S = 0.25
+#: Largest chunk, and chunks in flight per worker (the queue is filled as results come back).
+CHUNK_MAX = 64
+IN_FLIGHT_PER_WORKER = 2
+
+
+def chunk_size(durations: list[float], n_pending: int, workers: int) -> int:
+    """Tasks in the next pool call: 1 until a task has finished, then about CHUNK_TARGET_S of
+    work at the median duration of the last 32 tasks, at most CHUNK_MAX, and small enough near
+    the end that the last chunks still spread over every worker."""
+    size = 1
+    if durations:
+        med = float(np.median(durations[-32:]))
+        size = max(1, min(CHUNK_MAX, int(CHUNK_TARGET_S / max(med, 1e-6))))
+    return max(1, min(size, n_pending // (IN_FLIGHT_PER_WORKER * workers)))
+
+
+def run_pool(tasks: list[dict[str, Any]], workers: int, warm: bool, out: Path | None = None,
+             call: Callable[[list[dict[str, Any]], str | None], list[dict[str, Any]]] = run_chunk
+             ) -> Iterator[dict[str, Any]]:
+    """On a local ``ProcessPoolExecutor`` (spawn context) of ``workers`` processes.
+
+    Tasks go out in chunks (:func:`chunk_size`), at most IN_FLIGHT_PER_WORKER chunks per worker
+    at a time; with ``out`` the workers write their task files themselves, so a finished task
+    is on disk even while the rest of its chunk runs. If a worker dies the pool is broken: the
+    tasks it still held fail ("worker lost"), except those whose table is already on disk.
+    ``call``: the function a worker runs on a chunk (a test replaces it to kill a worker).
+    """
     import multiprocessing
-    from concurrent.futures import ProcessPoolExecutor, as_completed
+    from collections import deque
+    from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
     ctx = multiprocessing.get_context("spawn")
     pool = ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=warm_worker if warm else None)
+    target = None if out is None else str(out)
+    pending, inflight, durations = deque(tasks), {}, []
+
+    def lost(chunk: list[dict[str, Any]], exc: BaseException) -> list[dict[str, Any]]:
+        return [{"id": t["id"], "ok": True, "written": True} if out is not None and is_done(out, t["id"])
+                else _failure(t, exc) for t in chunk]
+
     try:
-        futures = {pool.submit(run_task, t): t for t in tasks}
-        for fut in as_completed(futures):
-            try:
-                yield fut.result()
-            except Exception as exc:  # a dead worker (BrokenProcessPool): the task failed
-                yield _failure(futures[fut], exc)
+        while pending or inflight:
+            while pending and len(inflight) < IN_FLIGHT_PER_WORKER * workers:
+                n = chunk_size(durations, len(pending), workers)
+                chunk = [pending.popleft() for _ in range(min(n, len(pending)))]
+                try:
+                    inflight[pool.submit(call, chunk, target)] = chunk
+                except Exception as exc:  # the pool broke: nothing more can run
+                    for t in lost(chunk + list(pending), exc):
+                        yield t
+                    pending.clear()
+            if not inflight:
+                break
+            done, _ = wait(inflight, return_when=FIRST_COMPLETED)
+            for fut in done:
+                chunk = inflight.pop(fut)
+                try:
+                    results = fut.result()
+                except Exception as exc:  # a dead worker (BrokenProcessPool)
+                    results = lost(chunk, exc)
+                for r in results:
+                    if isinstance(r.get("task_s"), float) and math.isfinite(r["task_s"]):
+                        durations.append(r["task_s"])
+                    yield r
     finally:  # on an interrupt: drop queued tasks, do not wait for running ones
         pool.shutdown(wait=False, cancel_futures=True)
 
@@ -482,7 +548,10 @@ def is_done(out: Path, tid: str) -> bool:
 
 
 def record(out: Path, result: dict[str, Any]) -> None:
-    """Write a result atomically: the table, or the error (a later success removes the error)."""
+    """Write a result atomically: the table, or the error (a later success removes the error).
+    Nothing to do for a result a worker has already written."""
+    if result.get("written"):
+        return
     tid = result["id"]
     if result["ok"]:
         atomic_write(task_file(out, tid), lambda tmp: tmp.write_bytes(result["table"]))
@@ -534,23 +603,42 @@ def write_manifest(out: Path, sweep: Sweep, tasks: list[dict[str, Any]], status:
            "sweep_sha256": hashlib.sha256(sweep.path.read_bytes()).hexdigest(),
            "description": sweep.description, "n_tasks": len(rows), **{f"n_{k}": v for k, v in counts.items()},
            "last_run": run, "tasks": rows}
-    atomic_write(out / "manifest.json", lambda tmp: tmp.write_text(json.dumps(doc, indent=1, default=str)))
+    atomic_write(out / "manifest.json", lambda tmp: tmp.write_text(_manifest_text(doc)))
 
 
-def summary_table(out: Path, tasks: list[dict[str, Any]]) -> pd.DataFrame:
-    """One row per finished task: id, backend, seed, grids, scene parameters (+ derived), summary."""
+def _manifest_text(doc: dict[str, Any]) -> str:
+    """The manifest as JSON with one task per line. Indented JSON goes through the pure-Python
+    encoder; this writes each row with the C one (a 1000-task manifest in a few ms)."""
+    head = json.dumps({k: v for k, v in doc.items() if k != "tasks"}, indent=1, default=str)
+    rows = ",\n  ".join(json.dumps(r, default=str) for r in doc["tasks"])
+    return f'{head[:-2]},\n "tasks": [\n  {rows}\n ]\n}}\n'
+
+
+
+def summary_table(out: Path, tasks: list[dict[str, Any]],
+                  known: dict[str, dict[str, Any]] | None = None) -> pd.DataFrame:
+    """One row per finished task: id, backend, seed, grids, scene parameters (+ derived), summary.
+
+    ``known``: {id: {"summary": row, "backend_s": s}} of tasks that ran in this process (their
+    files are not read again); the others come from their task files' metadata.
+    """
+    known = known or {}
     rows = []
     for t in tasks:
-        path = task_file(out, t["id"])
-        if not path.is_file():
-            continue
-        meta = task_meta(path)
+        if t["id"] in known:
+            summary, wall = known[t["id"]]["summary"], known[t["id"]]["backend_s"]
+        else:
+            path = task_file(out, t["id"])
+            if not path.is_file():
+                continue
+            meta = task_meta(path)
+            summary, wall = meta["sweep_summary"], meta.get("wall_time_s")
         p = t["payload"]
         scene = Scene.from_dict(p["scene"])
         rows.append({"id": t["id"], "backend": p["backend"], "seed": p["seed"],
                      "grids": ";".join(sorted(t["points"])), "n_particles": p["n_particles"],
                      "n_bounces": p["n_bounces"], **flatten(p["scene"]), **derived_values(scene),
-                     **meta["sweep_summary"], "backend_wall_time_s": meta.get("wall_time_s")})
+                     **summary, "backend_wall_time_s": wall})
     return pd.DataFrame(rows)
 
 
@@ -600,9 +688,11 @@ def plot_map(maps: pd.DataFrame, grid: str, axes: list[str], path: Path) -> None
     plt.close(fig)
 
 
-def write_results(out: Path, sweep: Sweep, tasks: list[dict[str, Any]]) -> pd.DataFrame:
-    """summary.csv/.parquet, maps.csv and plots/<grid>.png (grids of 1 or 2 axes) from the task files."""
-    summary = summary_table(out, tasks)
+def write_results(out: Path, sweep: Sweep, tasks: list[dict[str, Any]],
+                  known: dict[str, dict[str, Any]] | None = None) -> pd.DataFrame:
+    """summary.csv/.parquet, maps.csv and plots/<grid>.png (grids of 1 or 2 axes) from the task
+    files (``known``: see :func:`summary_table`)."""
+    summary = summary_table(out, tasks, known)
     atomic_write(out / "summary.csv", lambda tmp: summary.to_csv(tmp, index=False))
     atomic_write(out / "summary.parquet", lambda tmp: summary.to_parquet(tmp, index=False))
     if summary.empty:
@@ -631,9 +721,11 @@ def run_sweep(sweep_path: str | Path, out: str | Path, workers: int | None = Non
 
     ``workers``: 0 = in this process, N >= 1 = local process pool (default: CPU count);
     ``scheduler``: Dask scheduler address (then ``workers`` is ignored). Returns counts
-    (``n_tasks, n_skipped, n_ran, n_ok, n_failed``), ``wall_s`` of the run and the per-task
-    timings ``results`` (id, ok, sim_s, backend_s, task_s, pid, start/end epoch s, error).
+    (``n_tasks, n_skipped, n_ran, n_ok, n_failed``), times [s] (``wall_s``: executor start to
+    last result; ``results_s``: summary, maps and plots; ``total_s``: the whole call) and the
+    per-task timings ``results`` (id, ok, sim_s, backend_s, task_s, pid, start/end epoch s, error).
     """
+    t_call = time.perf_counter()
     sweep = read_sweep(sweep_path)
     tasks = make_tasks(sweep)
     out = prepare_out_dir(out)
@@ -657,18 +749,21 @@ def run_sweep(sweep_path: str | Path, out: str | Path, workers: int | None = Non
         if scheduler:
             results = run_dask(todo, scheduler, warm)
         elif workers == 0:
-            results = run_serial(todo, warm)
+            results = run_serial(todo, warm, out)
         else:
-            results = run_pool(todo, min(workers, max(len(todo), 1)), warm)
+            results = run_pool(todo, min(workers, max(len(todo), 1)), warm, out)
         bar = _progress(len(todo), progress)
-        timings, n_failed, last = [], 0, time.monotonic()
+        timings, n_failed, last, known = [], 0, time.monotonic(), {}
         t0, run["start_epoch"] = time.perf_counter(), time.time()
         try:
             for res in (results if todo else ()):
                 record(out, res)
                 status[res["id"]] = ({"status": "done"} if res["ok"] else {"status": "failed", "error": res["error"]})
                 n_failed += not res["ok"]
-                timings.append({k: res.get(k) for k in ("id", "ok", "sim_s", "backend_s", "task_s", "pid", "start", "end", "error")})
+                if res["ok"] and "summary" in res:  # (a table recovered from a lost chunk is read back)
+                    known[res["id"]] = {"summary": res["summary"], "backend_s": res["backend_s"]}
+                timings.append({k: res.get(k) for k in ("id", "ok", "sim_s", "sim_cpu_s", "backend_s", "task_s", "pid",
+                                                        "chunk", "start", "end", "error")})
                 if on_result:
                     on_result(res)
                 bar.update(1)
@@ -683,11 +778,14 @@ def run_sweep(sweep_path: str | Path, out: str | Path, workers: int | None = Non
             run["wall_s"] = time.perf_counter() - t0
             run["n_ran"], run["n_failed"] = len(timings), n_failed
             write_manifest(out, sweep, tasks, status, run)
-        write_results(out, sweep, tasks)
+        t_results = time.perf_counter()
+        write_results(out, sweep, tasks, known)
+        results_s = time.perf_counter() - t_results
     finally:
         lock.close()
     return {"n_tasks": len(tasks), "n_skipped": len(tasks) - len(todo), "n_ran": len(timings),
             "n_ok": len(timings) - n_failed, "n_failed": n_failed, "wall_s": run["wall_s"],
+            "total_s": time.perf_counter() - t_call, "results_s": results_s,
             "executor": how, "start_epoch": run["start_epoch"], "results": timings, "out": str(out)}
 
 

@@ -29,8 +29,6 @@ from typing import Any, Mapping
 
 import numpy as np
 import pandas as pd
-from scipy.optimize import brentq
-
 from .params import Scene
 
 TWO_PI = 2.0 * math.pi
@@ -40,10 +38,26 @@ AIR_DENSITY = 1.2
 
 # --- phase convention -------------------------------------------------------------------------
 
+def _brentq(*args: Any, **kwargs: Any) -> float:
+    """scipy.optimize.brentq, imported on first use (scipy costs 0.3 s to import, and sweep
+    workers, which import this module through ``stats``, never need it)."""
+    from scipy.optimize import brentq
+    return brentq(*args, **kwargs)
+
+
 def _rising_recontact_ratio() -> float:
-    """Ratio r at which φ0 = π/2 (Eq. 16 with φ0 = π/2): 1 + sqrt(1 - r²) = r (π/2 + arccos r)."""
-    return float(brentq(lambda r: 1.0 + math.sqrt(1.0 - r * r) - r * (math.pi / 2 + math.acos(r)),
-                        0.1, 0.99, xtol=1e-15))
+    """Ratio r at which φ0 = π/2 (Eq. 16 with φ0 = π/2): 1 + sqrt(1 - r²) = r (π/2 + arccos r).
+
+    Bisection on [0.1, 0.99] (the left side minus the right falls strictly there) down to
+    adjacent floats, so importing this module needs no scipy."""
+    def f(r: float) -> float:
+        return 1.0 + math.sqrt(1.0 - r * r) - r * (math.pi / 2 + math.acos(r))
+    lo, hi = 0.1, 0.99
+    while True:
+        mid = 0.5 * (lo + hi)
+        if mid in (lo, hi):
+            return lo if abs(f(lo)) <= abs(f(hi)) else hi
+        lo, hi = (mid, hi) if f(mid) > 0.0 else (lo, mid)
 
 
 def paper_phase(theta: Any) -> Any:
@@ -84,7 +98,7 @@ def phase_limits(ratio: float) -> tuple[float, float]:
     lo, hi = s, phi1
     if g(lo) <= 0.0:                      # r -> 1 (s < ~1e-5): g(s) = 2(sin s - s cos s) underflows
         return s, phi1
-    phi0 = brentq(g, lo, hi, xtol=1e-14, rtol=4 * np.finfo(float).eps)
+    phi0 = _brentq(g, lo, hi, xtol=1e-14, rtol=4 * np.finfo(float).eps)
     return float(phi0), float(phi1)
 
 

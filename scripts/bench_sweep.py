@@ -105,9 +105,18 @@ skip = 20
 
 
 def overhead(work: Path, repeats: int, backend: str, n_tasks: int, n_bounces: int, workers: int = 2) -> dict:
-    """Fraction of (wall × workers) not spent inside ``simulate`` / the backend, tiny tasks."""
+    """Fraction of the sweep's time x workers not spent inside ``simulate``, on tiny tasks.
+
+    ``outside_simulate``: over the whole ``run_sweep`` call (reading the sweep, pool start,
+    tasks, writing every file, summary, maps and plots); ``outside_simulate_cpu``: the same with
+    the CPU time of the ``simulate`` calls (so CPU the main process takes from a worker counts
+    as outside, not as simulation); ``outside_simulate_run``: from the
+    executor start to the last result; ``..._after_start``: the same without each worker's
+    start (spawn, imports, numba load). ``post_s_per_task``: statistics + Parquet encoding in
+    the worker (run_task minus simulate).
+    """
     extra = '[options.bullet]\ndt = 1e-5\n' if backend == "bullet" else ""
-    path = write_sweep(work, f"tiny_{backend}", f"""backends = ["{backend}"]
+    path = write_sweep(work, f"tiny_{backend}_{n_tasks}", f"""backends = ["{backend}"]
 n_seeds = {n_tasks}
 n_bounces = {n_bounces}
 n_particles = 1
@@ -118,23 +127,28 @@ skip = 0
     rows = []
     before = load()
     for r in range(repeats):
-        res = run_sweep(path, work / f"tiny_{backend}_r{r}", workers=workers, progress=False)
+        res = run_sweep(path, work / f"tiny_{backend}_{n_tasks}_r{r}", workers=workers, progress=False)
         assert res["n_ok"] == n_tasks, res
-        cap = res["wall_s"] * workers
-        sim = sum(x["sim_s"] for x in res["results"])
-        back = sum(x["backend_s"] for x in res["results"])
-        task = sum(x["task_s"] for x in res["results"])
-        ok = [x for x in res["results"] if x["ok"]]
+        ok = res["results"]
+        sim = sum(x["sim_s"] for x in ok)
+        sim_cpu = sum(x["sim_cpu_s"] for x in ok)
+        back = sum(x["backend_s"] for x in ok)
+        task = sum(x["task_s"] for x in ok)
         # pool start: run start to each worker's first task start; after it the steady state
-        first = {}
+        first: dict[int, float] = {}
         for x in ok:
             first[x["pid"]] = min(first.get(x["pid"], x["start"]), x["start"])
         startup = sum(v - res["start_epoch"] for v in first.values())
-        rows.append({"wall_s": res["wall_s"], "pool_start_s_per_worker": startup / max(len(first), 1),
-                     "outside_simulate_after_start": 1 - sim / (cap - startup),
-                     "outside_simulate": 1 - sim / cap,
-                     "outside_backend": 1 - back / cap, "outside_run_task": 1 - task / cap,
-                     "median_sim_s": statistics.median(x["sim_s"] for x in res["results"])})
+        run_cap, total_cap = res["wall_s"] * workers, res["total_s"] * workers
+        rows.append({"total_s": res["total_s"], "wall_s": res["wall_s"], "results_s": res["results_s"],
+                     "pool_start_s_per_worker": startup / max(len(first), 1),
+                     "outside_simulate": 1 - sim / total_cap,
+                     "outside_simulate_cpu": 1 - sim_cpu / total_cap,
+                     "outside_simulate_run": 1 - sim / run_cap,
+                     "outside_simulate_after_start": 1 - sim / (run_cap - startup),
+                     "outside_backend": 1 - back / total_cap, "outside_run_task": 1 - task / total_cap,
+                     "median_sim_s": statistics.median(x["sim_s"] for x in ok),
+                     "post_s_per_task": statistics.median(x["task_s"] - x["sim_s"] for x in ok)})
     after = load()
     return {"backend": backend, "n_tasks": n_tasks, "n_bounces": n_bounces, "workers": workers,
             "repeats": rows, **{f"median_{k}": statistics.median(r[k] for r in rows) for k in rows[0]},
@@ -146,6 +160,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--scale-tasks", type=int, default=16)
     ap.add_argument("--scale-bounces", type=int, default=60)
+    ap.add_argument("--tiny-tasks", type=lambda t: [int(v) for v in t.split(",")], default=[64, 256, 1024],
+                    help="sizes of the tiny Bullet sweeps (comma-separated task counts)")
+    ap.add_argument("--tiny-bounces", type=int, default=5, help="events per tiny Bullet task (1 sphere)")
     ap.add_argument("--json", default=None)
     ap.add_argument("--skip-dask", action="store_true")
     ap.add_argument("--parts", default="identical,scaling,overhead")
@@ -159,8 +176,11 @@ def main(argv: list[str] | None = None) -> int:
         if "scaling" in parts:
             report["scaling"] = scaling(work, args.repeats, args.scale_tasks, args.scale_bounces)
         if "overhead" in parts:
-            report["overhead_bullet"] = overhead(work, args.repeats, "bullet", 64, 5)
-            report["overhead_reference"] = overhead(work, args.repeats, "reference", 64, 2000)
+            for n in args.tiny_tasks:
+                report[f"overhead_bullet_{n}x{args.tiny_bounces}"] = overhead(work, args.repeats, "bullet", n,
+                                                                            args.tiny_bounces)
+            report["overhead_bullet_256x50"] = overhead(work, args.repeats, "bullet", 256, 50)
+            report["overhead_reference_256x2000"] = overhead(work, args.repeats, "reference", 256, 2000)
     text = json.dumps(report, indent=1, default=str)
     print(text)
     if args.json:

@@ -329,3 +329,31 @@ def test_event_stepping_batch_and_options(scenes):
         simulate(sc, backend="bullet", stepping="magic")
     with pytest.raises(ValueError, match="drag_coupling"):
         simulate(sc, backend="bullet", stepping="event", drag_coupling="force")
+
+
+def test_reused_client_gives_the_results_of_a_fresh_one(scenes):
+    """A process keeps one idle DIRECT client between worlds (sweep workers run many tasks).
+    After a world with other engine settings, drag coupling, rotation and more spheres, the
+    reused client gives the fresh client's table and engine parameters exactly."""
+    from bullet_salt.backends import bullet as bb
+    while bb._IDLE_CLIENTS:                                   # start from a fresh connection
+        pb.disconnect(physicsClientId=bb._IDLE_CLIENTS.pop()[1])
+    sc = scenes["B"]
+    kw = dict(backend="bullet", n_bounces=6, n_particles=2, seed=4, skip=2)
+    st, u = BulletSettings(), choose_units(sc, DEFAULT_DT, BulletSettings())
+    with BulletWorld(sc, 2, DEFAULT_DT, st, u) as w:
+        fresh_par, cid = w.engine_parameters(), w.cid
+    fresh = simulate(sc, **kw)
+    assert [c for _, c in bb._IDLE_CLIENTS] == [cid]
+    other = BulletSettings(solver_iterations=50, restitution_velocity_threshold=0.2, use_split_impulse=False,
+                           contact_slop=1e-5, warm_starting_factor=0.85, num_sub_steps=2)
+    simulate(scenes["A"], backend="bullet", n_bounces=3, n_particles=5, seed=1, skip=0, dt=2e-5,
+             settings=other, drag_coupling="force", rotation=True)
+    assert [c for _, c in bb._IDLE_CLIENTS] == [cid]          # the same client was reused
+    again = simulate(sc, **kw)
+    pd.testing.assert_frame_equal(again, fresh, check_exact=True)
+    with BulletWorld(sc, 2, DEFAULT_DT, st, u) as w:
+        assert w.cid == cid and w.engine_parameters() == fresh_par
+        with BulletWorld(sc, 1, DEFAULT_DT, st, u) as w2:    # a second live world gets its own client
+            assert w2.cid != cid
+    assert len(bb._IDLE_CLIENTS) == 1

@@ -235,3 +235,22 @@ def test_same_seed_same_table_in_process(backend, n):
     a = simulate(sc, backend=backend, n_bounces=n, n_particles=2, seed=3, skip=2)
     b = simulate(sc, backend=backend, n_bounces=n, n_particles=2, seed=3, skip=2)
     _same_tables(a, b)
+
+
+@pytest.mark.parametrize("backend,kw", [("reference", dict(n_bounces=200, rotation=True)),
+                                        ("bullet", dict(n_bounces=4, skip=1))])
+def test_parquet_round_trip_keeps_values_dtypes_and_attrs(tmp_path, backend, kw):
+    """write_table/read_table (sweep task files use the same encoder): exact values, the event
+    schema's dtypes, extra columns (spin) and the attrs as JSON."""
+    import json
+    import pyarrow.parquet as pq
+    from bullet_salt.cli_simulate import write_table
+    from bullet_salt.events import check_table
+    df = simulate(load_scene(PAPER, "B"), backend=backend, n_particles=2, seed=5, **kw)
+    path = tmp_path / "t.parquet"
+    write_table(df, path)
+    back = read_table(path)
+    check_table(back)
+    pd.testing.assert_frame_equal(back, df, check_exact=True)
+    assert back.attrs == json.loads(json.dumps(df.attrs, default=str))
+    assert pq.read_schema(path).metadata[b"bullet_salt"]          # what sweep.task_meta reads

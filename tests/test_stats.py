@@ -183,3 +183,29 @@ def test_table2_from_events_uses_median_incident_speed():
 def test_rising_particle_caught_by_plate_has_negative_incident_speed():
     df = table([ev(0, 0.0, 0.0, height=1e-3), ev(0, 0.01, 1e-3, vy_in=0.02, vsy=0.05), ev(0, 0.02, 2e-3)])
     assert stats.quantity_values(df)["incident_vy"].tolist() == [-0.02]
+
+
+def test_summarize_quantiles_are_numpys_bit_for_bit():
+    """summarize() sorts once instead of calling np.quantile: same numbers, any length/scale/ties."""
+    rng = np.random.default_rng(7)
+    for n in list(range(1, 40)) + [199, 200, 2001]:
+        for _ in range(10):
+            v = rng.standard_normal(n) * 10.0 ** rng.uniform(-9, 3)
+            if rng.random() < 0.4:
+                v = np.round(v, 1)                       # ties
+            v[rng.random(n) < 0.1] = np.nan              # dropped as non-finite
+            s = stats.summarize(v)
+            f = v[np.isfinite(v)]
+            if not len(f):
+                assert s["n"] == 0 and math.isnan(s["median"])
+                continue
+            q = np.quantile(f, [0.05, 0.5, 0.95])
+            assert (s["q05"], s["median"], s["q95"]) == tuple(float(x) for x in q)
+            assert (s["min"], s["max"], s["mean"], s["n"]) == (f.min(), f.max(), f.mean(), len(f))
+
+
+def test_subset_statistics_is_bounce_statistics_part():
+    df = hand_table()
+    full = stats.bounce_statistics(df)
+    for key in stats.SUBSETS:
+        assert stats.subset_statistics(df, stats.Resolution(), key == "resolved") == full[key]

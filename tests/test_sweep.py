@@ -196,7 +196,8 @@ def test_resume_after_sigkill(tmp_path):
     deadline = time.monotonic() + 60
     try:
         while time.monotonic() < deadline and proc.poll() is None:
-            if len(list((out / "tasks").glob("*.parquet"))) >= 3:
+            # finished tables only (pathlib's glob also matches the hidden temporaries)
+            if len([f for f in (out / "tasks").glob("*.parquet") if not f.name.startswith(".")]) >= 3:
                 break
             time.sleep(0.01)
     finally:
@@ -250,3 +251,69 @@ def test_failing_task_is_recorded_and_others_finish(tmp_path):
     # a rerun retries only the failed task
     res = run_sweep(path, out, workers=0, progress=False)
     assert res["n_skipped"] == 3 and res["n_ran"] == 1 and res["n_failed"] == 1
+
+
+# --- pool chunks ---------------------------------------------------------------------------------
+
+TINY = """backends = ["reference"]
+n_seeds = 40
+n_bounces = 5
+n_particles = 1
+skip = 0
+[vary]
+"particle.restitution" = [0.9]
+"""
+
+
+def test_chunk_size_rule():
+    from bullet_salt.sweep import CHUNK_MAX, CHUNK_TARGET_S, chunk_size
+    assert chunk_size([], 1000, 2) == 1                              # nothing measured yet
+    assert chunk_size([CHUNK_TARGET_S / 10] * 5, 1000, 2) == 10     # about CHUNK_TARGET_S of work
+    assert chunk_size([1e-9] * 5, 10_000, 2) == CHUNK_MAX
+    assert chunk_size([10.0], 1000, 2) == 1                         # long tasks: one per call
+    assert chunk_size([1e-9] * 5, 12, 2) == 3                       # the end still spreads over workers
+    assert chunk_size([1e-9] * 5, 1, 2) == 1
+
+
+def test_pool_chunks_tiny_tasks_and_equals_serial(tmp_path):
+    """40 tasks of ~1 ms: the pool sends them in chunks (fewer calls than tasks) and the workers
+    write the files; the summary equals the serial run's."""
+    path = sweep_file(tmp_path, TINY)
+    serial = run_sweep(path, tmp_path / "serial", workers=0, progress=False)
+    pool = run_sweep(path, tmp_path / "pool", workers=2, progress=False)
+    assert serial["n_ok"] == pool["n_ok"] == 40
+    chunks = [r["chunk"] for r in pool["results"]]
+    assert chunks[0] == 1 and max(chunks) > 1                  # first call alone, then chunks
+    assert os.getpid() not in {r["pid"] for r in pool["results"]}
+    for r in pool["results"]:
+        assert task_file(tmp_path / "pool", r["id"]).is_file()
+    pd.testing.assert_frame_equal(results(pd.read_parquet(tmp_path / "pool" / "summary.parquet")),
+                                  results(pd.read_parquet(tmp_path / "serial" / "summary.parquet")))
+
+
+def crash_on_seed_5(chunk, out):
+    """Pool call for the test below: runs the chunk, but the task of seed 5 kills its worker."""
+    from bullet_salt.sweep import run_task
+    done = []
+    for t in chunk:
+        if t["payload"]["seed"] == 5:
+            os._exit(3)
+        done.append(run_task(t, out))
+    return done
+
+
+def test_dead_worker_fails_its_tasks_keeps_written_ones(tmp_path):
+    from bullet_salt.sweep import is_done, run_pool
+    path = sweep_file(tmp_path, TINY)
+    tasks = make_tasks(read_sweep(path))
+    out = tmp_path / "out"
+    (out / "tasks").mkdir(parents=True)
+    got = list(run_pool(tasks, 2, False, out, call=crash_on_seed_5))
+    assert sorted(r["id"] for r in got) == sorted(t["id"] for t in tasks)   # each task once
+    seed = {t["id"]: t["payload"]["seed"] for t in tasks}
+    by_id = {r["id"]: r for r in got}
+    bad = next(i for i, s in seed.items() if s == 5)
+    assert not by_id[bad]["ok"] and "worker lost" in by_id[bad]["error"]
+    for r in got:                            # ok <=> its table is on disk and reads
+        assert r["ok"] == is_done(out, r["id"])
+    assert any(r["ok"] for r in got)         # tasks finished before the crash are kept

@@ -200,3 +200,12 @@ def test_table2_ratio_is_speed_over_g_tau_and_reynolds_scales():
     assert big["ratio"] == pytest.approx(row["ratio"] * 2 / 4, rel=1e-12)
     assert row["air_density"] == theory.AIR_DENSITY
     assert theory.incident_ratio(-0.0616, sc) == pytest.approx(0.0616 / (35e-6 * 2 * math.pi * 280))
+
+
+def test_rising_recontact_ratio_solves_its_equation():
+    """The import-time bisection (no scipy) against brentq on the same equation."""
+    from scipy.optimize import brentq
+    f = lambda r: 1.0 + math.sqrt(1.0 - r * r) - r * (math.pi / 2 + math.acos(r))  # noqa: E731
+    assert theory.RISING_RECONTACT_RATIO == pytest.approx(brentq(f, 0.1, 0.99, xtol=1e-15), abs=4e-16)
+    phi0, _ = theory.phase_limits(theory.RISING_RECONTACT_RATIO)
+    assert phi0 == pytest.approx(math.pi / 2, abs=1e-7)

@@ -48,6 +48,7 @@ from __future__ import annotations
 
 import heapq
 import math
+import os
 import time as _time
 from dataclasses import asdict, dataclass, fields, replace
 from typing import Any
@@ -202,6 +203,37 @@ def choose_units(scene: Scene, dt: float, settings: BulletSettings) -> Units:
 # ---------------------------------------------------------------------------------------------
 # the engine wrapper: the only place that holds pybullet handles
 
+#: Connected DIRECT clients no world uses, as (process id, client id); at most one is kept.
+_IDLE_CLIENTS: list[tuple[int, int]] = []
+
+
+def _acquire_client() -> int:
+    """A DIRECT client with an empty world: this process's idle one if it has one, else a new one.
+
+    One client per process is reused from world to world (a sweep worker runs many tasks):
+    connecting costs 2-3 ms, a sizeable part of a one-sphere task. ``resetSimulation`` empties
+    the world, and every engine parameter the backend ever changes is set again by each world,
+    so a reused client gives the same results as a fresh one (tests/test_bullet.py).
+    """
+    while _IDLE_CLIENTS:
+        pid, cid = _IDLE_CLIENTS.pop()
+        if pid == os.getpid() and pb.isConnected(physicsClientId=cid):
+            pb.resetSimulation(physicsClientId=cid)
+            return cid
+    cid = pb.connect(pb.DIRECT)
+    pb.resetSimulation(physicsClientId=cid)
+    return cid
+
+
+def _release_client(cid: int) -> None:
+    """Empty the world and keep the client for the next world (or disconnect if one is kept)."""
+    if _IDLE_CLIENTS:
+        pb.disconnect(physicsClientId=cid)
+        return
+    pb.resetSimulation(physicsClientId=cid)
+    _IDLE_CLIENTS.append((os.getpid(), cid))
+
+
 class BulletWorld:
     """A DIRECT-mode Bullet world with one driven plate and ``n`` mass-point spheres.
 
@@ -238,9 +270,8 @@ class BulletWorld:
         else:
             self.damping = 0.0
             self.g_bullet = self.g
-        self.cid = pb.connect(pb.DIRECT)
+        self.cid = _acquire_client()
         c = self.cid
-        pb.resetSimulation(physicsClientId=c)
         pb.setPhysicsEngineParameter(
             fixedTimeStep=self.dt, numSubSteps=s.num_sub_steps, numSolverIterations=s.solver_iterations,
             solverResidualThreshold=s.solver_residual_threshold,
@@ -295,7 +326,7 @@ class BulletWorld:
 
     def close(self) -> None:
         if self.cid is not None:
-            pb.disconnect(physicsClientId=self.cid)
+            _release_client(self.cid)
             self.cid = None
 
     def __enter__(self) -> "BulletWorld":
