@@ -437,12 +437,13 @@ IN_FLIGHT_PER_WORKER = 2
 
 def chunk_size(durations: list[float], n_pending: int, workers: int) -> int:
     """Tasks in the next pool call: 1 until a task has finished, then about CHUNK_TARGET_S of
-    work at the median duration of the last 32 tasks, at most CHUNK_MAX, and small enough near
-    the end that the last chunks still spread over every worker."""
+    work at the 90th percentile of the last 32 task durations (so a sweep that mixes fast
+    reference tasks with slow PyBullet ones keeps one task per call), at most CHUNK_MAX, and
+    small enough near the end that the last chunks still spread over every worker."""
     size = 1
     if durations:
-        med = float(np.median(durations[-32:]))
-        size = max(1, min(CHUNK_MAX, int(CHUNK_TARGET_S / max(med, 1e-6))))
+        slow = float(np.quantile(durations[-32:], 0.9))
+        size = max(1, min(CHUNK_MAX, int(CHUNK_TARGET_S / max(slow, 1e-6))))
     return max(1, min(size, n_pending // (IN_FLIGHT_PER_WORKER * workers)))
 
 

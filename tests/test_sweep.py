@@ -271,6 +271,8 @@ def test_chunk_size_rule():
     assert chunk_size([CHUNK_TARGET_S / 10] * 5, 1000, 2) == 10     # about CHUNK_TARGET_S of work
     assert chunk_size([1e-9] * 5, 10_000, 2) == CHUNK_MAX
     assert chunk_size([10.0], 1000, 2) == 1                         # long tasks: one per call
+    assert chunk_size([1e-3, 1e-3, 1e-3, 5.0] * 8, 1000, 2) == 1    # mixed fast/slow tasks: no chunks
+    assert chunk_size([1e-3] * 31 + [5.0], 1000, 2) == CHUNK_MAX    # one slow outlier does not matter
     assert chunk_size([1e-9] * 5, 12, 2) == 3                       # the end still spreads over workers
     assert chunk_size([1e-9] * 5, 1, 2) == 1
 
