@@ -6,4 +6,4 @@ from .simulate import simulate
 
 __all__ = ["Plate", "Particle", "Fluid", "Scene", "load_scene", "simulate", "EVENT_COLUMNS",
            "EVENT_SCHEMA", "check_table"]
-__version__ = "0.1.0"
+__version__ = "0.2.0"

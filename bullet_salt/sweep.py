@@ -296,8 +296,12 @@ def _fixed(path: Path, where: str, table: Any) -> dict[str, Any]:
 # --- tasks ---------------------------------------------------------------------------------------
 
 def task_id(payload: dict[str, Any]) -> str:
-    """Stable content hash (16 hex digits) of a task payload (canonical JSON, sorted keys)."""
-    text = json.dumps({"format": TASK_FORMAT, **payload}, sort_keys=True, separators=(",", ":"))
+    """Stable content hash (16 hex digits) of a task payload (canonical JSON, sorted keys) and
+    of the bullet-salt version, so a release whose backends compute differently never reuses
+    an older release's tables."""
+    from . import __version__
+    text = json.dumps({"format": TASK_FORMAT, "version": __version__, **payload}, sort_keys=True,
+                      separators=(",", ":"))
     return hashlib.sha256(text.encode()).hexdigest()[:16]
 
 

@@ -228,6 +228,28 @@ def test_batch_equals_one_by_one(scenes):
             assert np.abs(part[c] - one[c]).max() < 1e-7 * aw
 
 
+def test_batch_with_spread_start_times_equals_one_by_one(scenes):
+    """Seeded starts spread over one plate period. At 100 Hz (Γ = 11) a particle flown back
+    from its start to the batch's earliest start would cross the plate (0.5 mm of fall in
+    10 ms), which once made these runs fail. Each sphere now enters the world at its own time
+    step, so its run in the batch is the one it has alone."""
+    from bullet_salt.simulate import random_starts
+    sc = scenes["A"].replace(**{"plate.frequency": 100.0})
+    ay = 11.0 * sc.gravity / sc.plate.omega ** 2
+    sc = sc.replace(**{"plate.ax": ay, "plate.ay": ay})
+    st = random_starts(sc, 4, seed=0)
+    assert st.t.max() - st.t.min() > 0.5 * sc.plate.period
+    batch = simulate(sc, backend="bullet", n_bounces=3, n_particles=4, initial_state=st)
+    aw = sc.plate.speed_amplitude
+    for i in range(4):
+        one = simulate(sc, backend="bullet", n_bounces=3, initial_state=st.iloc[[i]])
+        part = batch[batch.particle == i].reset_index(drop=True)
+        assert len(part) == len(one) == 3
+        assert np.abs(part.t - one.t).max() < 1e-9
+        for c in ("vx_out", "vy_out"):
+            assert np.abs(part[c] - one[c]).max() < 1e-7 * aw
+
+
 # --- energy ---------------------------------------------------------------------------------
 
 def test_still_plate_elastic_gains_no_energy(scenes):
@@ -357,3 +379,15 @@ def test_reused_client_gives_the_results_of_a_fresh_one(scenes):
         with BulletWorld(sc, 1, DEFAULT_DT, st, u) as w2:    # a second live world gets its own client
             assert w2.cid != cid
     assert len(bb._IDLE_CLIENTS) == 1
+
+
+def test_length_unit_rule(scenes):
+    """L = min(max(ax, ay), D), D for a still plate, or the user's length_unit."""
+    st = BulletSettings()
+    a = scenes["A"]                                                  # ax = 35 µm < D = 500 µm
+    assert choose_units(a, DEFAULT_DT, st).length == a.plate.ay
+    big = a.replace(**{"plate.ax": 0.02, "plate.ay": 0.01})        # plate stroke >> D
+    assert choose_units(big, DEFAULT_DT, st).length == a.particle.diameter
+    still = a.replace(**{"plate.ax": 0.0, "plate.ay": 0.0})
+    assert choose_units(still, DEFAULT_DT, st).length == a.particle.diameter
+    assert choose_units(a, DEFAULT_DT, BulletSettings(length_unit=1e-3)).length == 1e-3

@@ -171,7 +171,10 @@ def test_energy_never_grows_on_still_plate_with_rotation(e):
     et_in = 0.5 * m * imp.vx_in ** 2 + 0.5 * inertia * imp.spin_in ** 2
     et_out = 0.5 * m * imp.vx_out ** 2 + 0.5 * inertia * imp.spin_out ** 2
     assert (et_out <= et_in * (1 + 1e-9)).all()
-    assert et_out.iloc[-1] < et_out.iloc[0]          # the initial slip was removed
+    # the initial slip is removed (here at the first impact: 94 % of the tangential + spin
+    # energy goes); rolling then keeps the rest unchanged, to round-off
+    assert et_out.iloc[-1] < 0.1 * et_in.iloc[0]
+    assert et_out.iloc[-1] == pytest.approx(et_out.iloc[1], rel=1e-6)
     dvn = imp.vy_out - e * np.abs(imp.vy_in)
     assert (dvn <= (1 + e) * 9.81 * DT / 2 * 1.01).all()
     if e < 1:

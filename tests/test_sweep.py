@@ -117,6 +117,22 @@ def test_task_ids_are_content_hashes(tmp_path):
     assert len(t1) == 2 and sorted(map(len, (t["points"] for t in t1))) == [1, 2]
     assert not {t["id"] for t in t1} & {t["id"] for t in t3}
     assert task_id(t1[0]["payload"]) == t1[0]["id"]
+    # another bullet-salt version computes another id (its backends may compute differently)
+    import bullet_salt
+    old = bullet_salt.__version__
+    try:
+        bullet_salt.__version__ = old + ".post1"
+        assert task_id(t1[0]["payload"]) != t1[0]["id"]
+    finally:
+        bullet_salt.__version__ = old
+
+
+def test_package_version_is_the_distribution_version():
+    """Task ids hash bullet_salt.__version__: it must be the one pyproject.toml installs."""
+    import tomllib
+    import bullet_salt
+    meta = tomllib.loads((ROOT / "pyproject.toml").read_text())
+    assert bullet_salt.__version__ == meta["project"]["version"]
 
 
 # --- running ---------------------------------------------------------------------------------------

@@ -14,7 +14,8 @@ as angular damping (or a torque with ``drag_coupling="force"``), spin = Bullet's
 (:data:`SPIN_AXIS`), watched spheres kept at identity pose so manifold points do not turn with
 them; columns ``spin_in``, ``spin_out`` as the reference's (docs/bullet.md, "Rotating sphere").
 
-Units. Inside Bullet lengths are in units of ``L`` (default max(ax, ay), or D for a still plate),
+Units. Inside Bullet lengths are in units of ``L`` (default the smaller of max(ax, ay) and the
+sphere diameter D; D for a still plate; see :func:`choose_units`),
 time in units of the step (``T = dt`` by default, so Bullet's step is 1) and mass in units of the
 particle mass. Users see SI only.
 
@@ -105,13 +106,13 @@ class BulletSettings:
     num_sub_steps: int = 0                   # one solver step per stepSimulation call
     plate_margin: float = 0.0                # box collision margin (box-sphere contact is exact)
     plate_mass_ratio: float = 1e12           # plate mass / particle mass (impulses move it by 1e-12)
-    plate_half_extent: float = 2e4           # plate half width in x [L] (Bullet misses box contacts beyond ~1e5)
+    plate_half_extent: float = 2e4           # plate half width in x and y [L] (Bullet misses box contacts beyond ~1e5)
     recenter_distance: float = 1e4           # spheres farther out in x are shifted back by 2^13 L multiples
     plate_velocity_lag: float = 0.5          # plate velocity given to the solver is v_s(t_n - lag dt) - g dt
     watch_margin: float = 0.1                # contact checks start when a flight nears y = ay + 0.1 L ...
     watch_lead_steps: int = 3                # ... minus 3 steps
     sphere_spacing: float = 3.0              # centre spacing in Bullet y, in diameters (AABBs never overlap)
-    length_unit: float | None = None         # L [m]; None: max(ax, ay), or D for a still plate
+    length_unit: float | None = None         # L [m]; None: min(max(ax, ay), D), or D for a still plate
     time_unit: float | None = None           # T [s]; None: dt
     mass_unit: float | None = None           # M [kg]; None: particle mass
 
@@ -192,10 +193,20 @@ class Units:
 
 
 def choose_units(scene: Scene, dt: float, settings: BulletSettings) -> Units:
-    """The backend's internal units for ``scene`` (see :class:`BulletSettings`)."""
+    """The backend's internal units for ``scene`` (see :class:`BulletSettings`).
+
+    Default length unit L = min(max(ax, ay), D) (D for a still plate). The plate box and its
+    margins are sized in L, and Bullet's sphere-box contact is its generic GJK/EPA one (the
+    analytic sphere-box algorithm is compiled out: USE_BUGGY_SPHERE_BOX_ALGORITHM), whose error
+    grows with the box size relative to the sphere. With L = max(ax, ay) alone, a 0.5 mm sphere
+    on a 27 mm, 10 Hz plate (r = 0.009 L) got contact distances off by 0.16 r and reversed
+    normals (hard case freq_10hz). Capping L at D keeps r >= L/2, the range the paper's
+    particles (r = 0.7-7 L) are validated in.
+    """
     p = scene.plate
     amp = max(p.ax, p.ay)
-    length = settings.length_unit or (amp if amp > 0 else scene.particle.diameter)
+    d = scene.particle.diameter
+    length = settings.length_unit or (min(amp, d) if amp > 0 else d)
     return Units(length=float(length), time=float(settings.time_unit or dt),
                  mass=float(settings.mass_unit or scene.particle.mass))
 
@@ -288,7 +299,11 @@ class BulletWorld:
         pb.setGravity(0.0, 0.0, -self.g_bullet, physicsClientId=c)
         # plate: heavy dynamic box, top face at z = 0 in its own frame offset
         self.plate_half_thickness = 1.0
-        n_half_y = 0.5 * (n - 1) * s.sphere_spacing * 2 * self.radius + 10 * self.radius + 1.0
+        # square plate, wider only if the lanes need it: the GJK sphere-box contact depends on
+        # the box size at round-off level, so a batch-independent box keeps each sphere's run
+        # the one it has alone (to 1e-13 s; a box sized to the batch gave 1e-10..1e-7 s)
+        n_half_y = max(s.plate_half_extent,
+                       0.5 * (n - 1) * s.sphere_spacing * 2 * self.radius + 10 * self.radius + 1.0)
         box = pb.createCollisionShape(pb.GEOM_BOX, halfExtents=[s.plate_half_extent, n_half_y,
                                                                 self.plate_half_thickness],
                                       physicsClientId=c)
@@ -601,31 +616,44 @@ def _run_world(world: BulletWorld, scene: Scene, starts: pd.DataFrame, n_bounces
     watch_level = ay + st.watch_margin
     watch_lead = st.watch_lead_steps
 
-    # --- start states: exact flight to the common grid start n0 (positions at t_n0,
-    #     velocities at t_n0 - dt/2)
+    # --- start states. Sphere i enters the world at its own grid step a_i = floor(t_i / dt),
+    #     moved back along its exact flight by less than dt (positions at t_a, velocities at
+    #     t_a - dt/2); the batch steps from the earliest a_i and later spheres wait parked
+    #     high above the plate, so each sphere's run is the one it has alone.
     t_si = starts["t"].to_numpy(dtype=float)
-    n0 = int(math.floor(t_si.min() / dt_si))
-    t0 = n0 * dt                       # [T]
+    enter = [int(math.floor(ti / dt_si)) for ti in t_si]
+    n0 = min(enter)
     watch_from = [n0] * n
+    entries: list[tuple[int, int, tuple]] = []       # (step, sphere, set_sphere arguments)
     for i, row in enumerate(starts.itertuples(index=False)):
         ti = row.t / T
         x, y, vx, vy = row.x / L, row.y / L, row.vx / V, row.vy / V
-        s_back = t0 - ti               # <= 0
+        s_back = enter[i] * dt - ti    # in (-dt, 0]
         xb, yb, vxb, vyb = flight_state(s_back, x, y, vx, vy, g, k)
         # check the backward flight stays above the plate
         for j in range(1, 33):
             s = s_back * j / 32
             yy = flight_state(s, x, y, vx, vy, g, k)[1]
             if yy < ay * math.sin(w * (ti + s) + ph) - 1e-9 * max(ay, 1.0):
-                raise ValueError(f"initial_state row {i}: the batch starts at t = {t0 * T!r} s and "
-                                 f"the particle's flight back to it crosses the plate; give all "
-                                 f"particles starts at the same time or above the plate stroke")
+                raise ValueError(f"initial_state row {i}: the particle's flight back to the time "
+                                 f"step before its start ({enter[i] * dt_si!r} s) crosses the plate")
         vxh, vyh = flight_velocity(-0.5 * dt, vxb, vyb, g, k)
-        # spin at t_n0 - dt/2: exact decay e^{-k_r s} over the flight s = s_back - dt/2 (<= 0)
+        # spin at t_a - dt/2: exact decay e^{-k_r s} over the flight s = s_back - dt/2 (<= 0)
         spin_h = 0.0 if spins is None else spins[i] * T * math.exp(-world.kr * (s_back - 0.5 * dt))
-        world.set_sphere(i, xb, yb, vxh, vyh, spin_h)
+        entries.append((enter[i], i, (xb, yb, vxh, vyh, spin_h)))
         s_w = _time_to_level(yb, vyb, watch_level, g, k)
-        watch_from[i] = n0 + max(0, int(s_w / dt) - watch_lead)
+        watch_from[i] = enter[i] + max(0, int(s_w / dt) - watch_lead)
+    # parked spheres fall freely until they enter: start them high enough never to reach the plate
+    wait = (max(enter) - n0) * dt
+    park = watch_level + 1.0 + 0.5 * g * wait * wait
+    entries.sort()
+    for a, i, state in entries:
+        if a == n0:
+            world.set_sphere(i, *state)
+        else:
+            world.set_sphere(i, 0.0, park, 0.0, 0.0)
+    entries = [e for e in entries if e[0] > n0]
+    n_entered = 0
 
     end_step = None if t_end is None else int(math.ceil(t_end / dt_si))
     cap = max_steps if max_steps is not None else int(math.ceil(100.0 / dt_si))
@@ -708,6 +736,9 @@ def _run_world(world: BulletWorld, scene: Scene, starts: pd.DataFrame, n_bounces
     step_n = n0 - 1
     t_loop = _time.perf_counter()
     for step_n in range(n0, last_step if reason else n0):
+        while n_entered < len(entries) and entries[n_entered][0] == step_n:
+            world.set_sphere(entries[n_entered][1], *entries[n_entered][2])
+            n_entered += 1
         t = step_n * dt
         th = w * t + ph
         sn, cs = sin(th), cos(th)
