@@ -39,8 +39,15 @@ EVENT_SCHEMA: dict[str, tuple[str, str, str]] = {
     "rise": ("float64", "m", "height - y"),
     "distance": ("float64", "m", "x at the next event - x here"),
     "mean_vx": ("float64", "m/s", "distance / flight_time"),
-    "backward": ("bool", "-", "distance < 0"),
+    "backward": ("bool", "-", "distance < -DISTANCE_TIE (10 pm)"),
 }
+#: Bounces with |distance| <= this are neither backward nor forward [m]: a floor for round-off,
+#: far below any camera. PyBullet's x carries round-off of about 5e-9 of its length unit L:
+#: under a purely normal vibration (ax = 0) its distances reach 1.6e-13 m at 280 Hz and
+#: 1.3e-12 m at 100 Hz instead of 0, which counted half of all bounces as backward. 10 pm covers
+#: L up to about 2 mm and leaves the exact reference's tables of paper particles A and B
+#: nearly untouched: 8 and 51 of 80 000 flights, none of them resolved bounces.
+DISTANCE_TIE = 1e-11
 EVENT_COLUMNS: tuple[str, ...] = tuple(EVENT_SCHEMA)
 FLIGHT_COLUMNS = ("flight_time", "height", "rise", "distance", "mean_vx")
 KINDS = ("impact", "release")
@@ -98,7 +105,7 @@ def build_table(data: dict[str, np.ndarray], attrs: dict[str, Any]) -> pd.DataFr
         "rise": height - y,
         "distance": distance,
         "mean_vx": mean_vx,
-        "backward": np.nan_to_num(distance, nan=0.0) < 0.0,
+        "backward": np.nan_to_num(distance, nan=0.0) < -DISTANCE_TIE,
     })
     df.attrs.update(attrs)
     return df

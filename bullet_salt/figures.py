@@ -19,6 +19,7 @@ import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
+from .events import DISTANCE_TIE
 from .physics import flight
 from .stats import Resolution
 from .theory import phase_cdf
@@ -154,7 +155,7 @@ def trajectory_segments(rows: Sequence[Mapping[str, Any]], gravity: float, kdrag
             s = np.linspace(0.0, a["flight_time"], n_points)
             pts = [flight(si, a["x"], a["y"], a["vx_out"], a["vy_out"], gravity, kdrag) for si in s]
             xs, ys = np.array([p[0] for p in pts]), np.array([p[1] for p in pts])
-        segs.append({"x": xs, "y": ys, "backward": bool(b["x"] - a["x"] < 0), "contact": bool(a["contact"])})
+        segs.append({"x": xs, "y": ys, "backward": bool(b["x"] - a["x"] < -DISTANCE_TIE), "contact": bool(a["contact"])})
     return segs
 
 

@@ -32,6 +32,7 @@ from typing import Any, Iterable, Sequence
 import numpy as np
 import pandas as pd
 
+from .events import DISTANCE_TIE
 from .theory import paper_phase
 
 FLIGHT_QUANTITIES = ("height", "rise", "distance", "flight_time", "mean_vx", "rebound_vx")
@@ -142,9 +143,12 @@ def _linear_quantiles(sorted_v: np.ndarray, qs: Sequence[float]) -> list[float]:
 
 
 def ratios(df: pd.DataFrame, resolution: Resolution = Resolution(), resolved: bool = True) -> dict[str, float]:
-    """Table 3: N_back/N_total over bounces (distance < 0) and N_down/N_total over collisions.
+    """Table 3: N_back/N_total over bounces (distance < -DISTANCE_TIE) and N_down/N_total over
+    collisions.
 
-    Also ``forward_fraction`` and the counts. NaN when the denominator is 0.
+    Also ``forward_fraction`` (distance > DISTANCE_TIE) and the counts. NaN when the
+    denominator is 0. (:data:`bullet_salt.events.DISTANCE_TIE` = 10 pm: smaller displacements
+    are ties, not backward or forward bounces.)
     """
     return _ratios(df, *_subset_masks(df, resolution, resolved))
 
@@ -152,11 +156,11 @@ def ratios(df: pd.DataFrame, resolution: Resolution = Resolution(), resolved: bo
 def _ratios(df: pd.DataFrame, fm: np.ndarray, im: np.ndarray) -> dict[str, float]:
     nb, ni = int(fm.sum()), int(im.sum())
     dist = df["distance"].to_numpy(dtype=float)[fm]
-    back = int((dist < 0).sum())
+    back = int((dist < -DISTANCE_TIE).sum())
     down = int(df["plate_down"].to_numpy(dtype=bool)[im].sum())
     return {"n_bounces": nb, "n_backward": back, "backward_fraction": back / nb if nb else math.nan,
             "n_impacts": ni, "n_down": down, "down_fraction": down / ni if ni else math.nan,
-            "forward_fraction": float((dist > 0).sum()) / nb if nb else math.nan}
+            "forward_fraction": float((dist > DISTANCE_TIE).sum()) / nb if nb else math.nan}
 
 
 def subset_statistics(df: pd.DataFrame, resolution: Resolution = Resolution(),

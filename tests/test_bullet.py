@@ -391,3 +391,17 @@ def test_length_unit_rule(scenes):
     still = a.replace(**{"plate.ax": 0.0, "plate.ay": 0.0})
     assert choose_units(still, DEFAULT_DT, st).length == a.particle.diameter
     assert choose_units(a, DEFAULT_DT, BulletSettings(length_unit=1e-3)).length == 1e-3
+
+
+def test_normal_vibration_gives_no_backward_bounces(scenes):
+    """ax = 0: the mass point never moves in x. PyBullet's x round-off (|distance| ~ 1e-13 m)
+    must not count as backward or forward bounces (events.DISTANCE_TIE = 10 pm)."""
+    from bullet_salt.events import DISTANCE_TIE
+    from bullet_salt.stats import ratios
+    sc = scenes["A"].replace(**{"plate.ax": 0.0})
+    df = simulate(sc, backend="bullet", n_bounces=40, n_particles=2, seed=3, skip=5)
+    d = df.distance.dropna().abs()
+    assert 0 < d.max() < 0.1 * DISTANCE_TIE             # round-off, not motion
+    assert not df.backward.any()
+    r = ratios(df, resolved=False)
+    assert r["n_bounces"] > 20 and r["n_backward"] == 0 and r["forward_fraction"] == 0.0

@@ -209,3 +209,12 @@ def test_subset_statistics_is_bounce_statistics_part():
     full = stats.bounce_statistics(df)
     for key in stats.SUBSETS:
         assert stats.subset_statistics(df, stats.Resolution(), key == "resolved") == full[key]
+
+
+def test_sub_nanometre_distances_are_ties():
+    """|distance| <= events.DISTANCE_TIE (10 pm) is neither backward nor forward."""
+    df = table([ev(0, 0.0, 0.0, height=1e-3), ev(0, 0.01, -0.5e-11, height=1e-3),
+                ev(0, 0.02, 0.0, height=1e-3), ev(0, 0.03, -2e-11)])
+    assert df.backward.tolist() == [False, False, True, False]
+    r = stats.ratios(df, stats.Resolution(), resolved=False)
+    assert (r["n_bounces"], r["n_backward"]) == (3, 1) and r["forward_fraction"] == pytest.approx(0.0)
