@@ -210,22 +210,28 @@ def test_seed_gives_identical_tables(scenes):
     assert not np.array_equal(a.t.to_numpy(), c.t.to_numpy())
 
 
+def assert_batch_equals_singles(sc, st: pd.DataFrame, n_bounces: int = 3) -> None:
+    """One world of len(st) spheres against as many single runs, over the first impacts.
+    Measured: 1e-13 s and 5e-12 m/s (the shared 1e12-mass plate couples the spheres at 1e-12);
+    the limits, 1e-11 s and 1e-9 Aω, leave 30-100x of margin."""
+    batch = simulate(sc, backend="bullet", n_bounces=n_bounces, n_particles=len(st), initial_state=st)
+    aw = sc.plate.speed_amplitude
+    for i in range(len(st)):
+        one = simulate(sc, backend="bullet", n_bounces=n_bounces, initial_state=st.iloc[[i]])
+        part = batch[batch.particle == i].reset_index(drop=True)
+        assert len(part) == len(one) == n_bounces
+        assert np.abs(part.t - one.t).max() < 1e-11
+        for c in ("vx_out", "vy_out"):
+            assert np.abs(part[c] - one[c]).max() < 1e-9 * aw
+
+
 def test_batch_equals_one_by_one(scenes):
-    """Same start time, different heights and x velocities: one world of 4 spheres against 4
-    single runs. The shared plate (mass ratio 1e12) couples them at the 1e-12 level only."""
+    """Same start time, different heights and x velocities."""
     sc = scenes["A"]
     st = pd.DataFrame({"t": [2e-3] * 4, "x": [0.0, 1e-3, -2e-3, 0.0],
                        "y": sc.plate.ay + np.array([0.2e-3, 0.5e-3, 0.8e-3, 0.35e-3]),
                        "vx": [0.0, 0.01, -0.02, 0.03], "vy": [0.0, 0.0, 0.05, -0.02]})
-    batch = simulate(sc, backend="bullet", n_bounces=3, n_particles=4, initial_state=st)
-    aw = sc.plate.speed_amplitude
-    for i in range(4):
-        one = simulate(sc, backend="bullet", n_bounces=3, initial_state=st.iloc[[i]])
-        part = batch[batch.particle == i].reset_index(drop=True)
-        assert len(part) == len(one) == 3
-        assert np.abs(part.t - one.t).max() < 1e-9
-        for c in ("vx_out", "vy_out"):
-            assert np.abs(part[c] - one[c]).max() < 1e-7 * aw
+    assert_batch_equals_singles(sc, st)
 
 
 def test_batch_with_spread_start_times_equals_one_by_one(scenes):
@@ -239,15 +245,7 @@ def test_batch_with_spread_start_times_equals_one_by_one(scenes):
     sc = sc.replace(**{"plate.ax": ay, "plate.ay": ay})
     st = random_starts(sc, 4, seed=0)
     assert st.t.max() - st.t.min() > 0.5 * sc.plate.period
-    batch = simulate(sc, backend="bullet", n_bounces=3, n_particles=4, initial_state=st)
-    aw = sc.plate.speed_amplitude
-    for i in range(4):
-        one = simulate(sc, backend="bullet", n_bounces=3, initial_state=st.iloc[[i]])
-        part = batch[batch.particle == i].reset_index(drop=True)
-        assert len(part) == len(one) == 3
-        assert np.abs(part.t - one.t).max() < 1e-9
-        for c in ("vx_out", "vy_out"):
-            assert np.abs(part[c] - one[c]).max() < 1e-7 * aw
+    assert_batch_equals_singles(sc, st)
 
 
 # --- energy ---------------------------------------------------------------------------------
