@@ -169,6 +169,15 @@ def test_serial_run_writes_tables_summary_manifest_plots(serial_smoke):
         assert (out / "plots" / f"{grid}.png").stat().st_size > 10_000
 
 
+def test_run_timings_account_for_the_call(serial_smoke):
+    """The times scripts/bench_sweep.py builds its overhead figures from are consistent."""
+    _, res, _ = serial_smoke
+    assert res["total_s"] >= res["wall_s"] + res["results_s"] > 0
+    for r in res["results"]:
+        assert 0 < r["sim_cpu_s"] <= r["sim_s"] * 1.05 + 1e-3     # CPU of this process only
+        assert r["sim_s"] <= r["task_s"]
+
+
 def test_pool_equals_serial(serial_smoke, tmp_path):
     _, _, serial = serial_smoke
     res = run_sweep(SMOKE, tmp_path, workers=2, progress=False)
