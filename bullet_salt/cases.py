@@ -15,7 +15,6 @@ from __future__ import annotations
 
 import math
 import time
-import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable
@@ -25,7 +24,7 @@ import pandas as pd
 from scipy.optimize import brentq
 
 from .events import check_table
-from .params import Fluid, Particle, Plate, Scene
+from .params import Fluid, Particle, Plate, Scene, read_toml
 from .physics import drag_integrals, flight, impact_law
 from .simulate import simulate
 
@@ -195,12 +194,7 @@ def _case(path: Path, name: str, raw: Any) -> HardCase:
 def load_cases(path: str | Path = CASES_FILE) -> dict[str, HardCase]:
     """Read the hard-case file; every problem raises ValueError naming the case and key."""
     path = Path(path)
-    try:
-        data = tomllib.loads(path.read_text(encoding="utf-8"))
-    except OSError as exc:
-        raise ValueError(f"{path}: cannot read ({exc.strerror or exc})") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise ValueError(f"{path}: not valid TOML ({exc})") from None
+    data = read_toml(path, "hard-case file")
     cases = _table(f"{path.name}: cases", data.get("cases"))
     return {name: _case(path, name, raw) for name, raw in cases.items()}
 

@@ -200,17 +200,24 @@ def _section(path: Path, where: str, table: Any, spec: dict[str, bool]) -> dict[
     return out
 
 
-def read_scene_file(path: str | Path) -> dict[str, Any]:
-    """Parse and check a scene TOML file; return its raw tables (for tools that need them)."""
+def read_toml(path: str | Path, what: str = "file") -> dict[str, Any]:
+    """A TOML file's tables; an unreadable file or bad TOML is a ValueError naming the path
+    (``what``: "scene file", "sweep file", ... in the message)."""
     path = Path(path)
     try:
         text = path.read_text(encoding="utf-8")
     except OSError as exc:
-        raise ValueError(f"{path}: cannot read scene file ({exc.strerror or exc})") from None
+        raise ValueError(f"{path}: cannot read {what} ({exc.strerror or exc})") from None
     try:
-        data = tomllib.loads(text)
+        return tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise ValueError(f"{path}: not valid TOML ({exc})") from None
+
+
+def read_scene_file(path: str | Path) -> dict[str, Any]:
+    """Parse and check a scene TOML file; return its raw tables (for tools that need them)."""
+    path = Path(path)
+    data = read_toml(path, "scene file")
     allowed = {"plate", "fluid", "scene", "particles"} | _NOTE_KEYS
     for key in data:
         if key not in allowed:

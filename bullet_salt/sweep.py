@@ -24,7 +24,6 @@ import json
 import math
 import os
 import time
-import tomllib
 import traceback
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -34,7 +33,7 @@ import numpy as np
 import pandas as pd
 
 from .cli import UsageError, atomic_write, prepare_out_dir
-from .params import Scene, load_scene
+from .params import Scene, load_scene, read_toml
 from .stats import Resolution, flatten, subset_statistics
 
 #: Version of the task payload; part of every task id.
@@ -199,12 +198,7 @@ def read_sweep(path: str | Path) -> Sweep:
     """Read and check a sweep TOML file; every problem is a ValueError naming the file and key."""
     from .simulate import BACKENDS
     path = Path(path)
-    try:
-        data = tomllib.loads(path.read_text(encoding="utf-8"))
-    except OSError as exc:
-        raise ValueError(f"{path}: cannot read sweep file ({exc.strerror or exc})") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise ValueError(f"{path}: not valid TOML ({exc})") from None
+    data = read_toml(path, "sweep file")
     for key in data:
         if key not in _TOP_KEYS:
             raise _err(path, key, f"is unknown (allowed: {', '.join(sorted(_TOP_KEYS))})")
