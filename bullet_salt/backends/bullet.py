@@ -654,6 +654,7 @@ def _run_world(world: BulletWorld, scene: Scene, starts: pd.DataFrame, n_bounces
             world.set_sphere(i, 0.0, park, 0.0, 0.0)
     entries = [e for e in entries if e[0] > n0]
     n_entered = 0
+    next_entry = entries[0][0] if entries else -1     # one int compare per step in the loop
 
     end_step = None if t_end is None else int(math.ceil(t_end / dt_si))
     cap = max_steps if max_steps is not None else int(math.ceil(100.0 / dt_si))
@@ -736,9 +737,11 @@ def _run_world(world: BulletWorld, scene: Scene, starts: pd.DataFrame, n_bounces
     step_n = n0 - 1
     t_loop = _time.perf_counter()
     for step_n in range(n0, last_step if reason else n0):
-        while n_entered < len(entries) and entries[n_entered][0] == step_n:
-            world.set_sphere(entries[n_entered][1], *entries[n_entered][2])
-            n_entered += 1
+        if step_n == next_entry:
+            while n_entered < len(entries) and entries[n_entered][0] == step_n:
+                world.set_sphere(entries[n_entered][1], *entries[n_entered][2])
+                n_entered += 1
+            next_entry = entries[n_entered][0] if n_entered < len(entries) else -1
         t = step_n * dt
         th = w * t + ph
         sn, cs = sin(th), cos(th)
