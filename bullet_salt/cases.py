@@ -447,13 +447,18 @@ def _impact_law_tangential(run: CaseRun, tol: float | None):
     return _max(err), tol, f"max |vx_out - Eqs. 11-12| / Aω over {len(rows)} impacts"
 
 
+def _impact_columns_equal(run: CaseRun, tol: float | None, got: str, want: str):
+    """max |got - want| / Aω over the impact rows (two event-table columns)."""
+    rows = _imp(run.df)
+    _require(rows, "impact")
+    err = (rows[got] - rows[want]).abs() / _aw(run.scene)
+    return _max(err), tol, f"max |{got} - {want}| / Aω over {len(rows)} impacts"
+
+
 def _mu_zero_keeps_vx(run: CaseRun, tol: float | None):
     if run.scene.particle.friction != 0.0:
         raise CheckFailed("mu_zero_keeps_vx needs μ = 0")
-    rows = _imp(run.df)
-    _require(rows, "impact")
-    err = (rows.vx_out - rows.vx_in).abs() / _aw(run.scene)
-    return _max(err), tol, f"max |vx_out - vx_in| / Aω over {len(rows)} impacts"
+    return _impact_columns_equal(run, tol, "vx_out", "vx_in")
 
 
 def _slip_stopped(run: CaseRun, tol: float | None):
@@ -482,10 +487,7 @@ def _vx_constant_in_flight(run: CaseRun, tol: float | None):
 def _locks(run: CaseRun, tol: float | None):
     if run.scene.particle.restitution != 0.0:
         raise CheckFailed("locks needs e = 0")
-    rows = _imp(run.df)
-    _require(rows, "impact")
-    err = (rows.vy_out - rows.vsy).abs() / _aw(run.scene)
-    return _max(err), tol, f"max |vy_out - vsy| / Aω over {len(rows)} impacts"
+    return _impact_columns_equal(run, tol, "vy_out", "vsy")
 
 
 def _release_at_zero_normal_force(run: CaseRun, tol: float | None):
