@@ -32,6 +32,7 @@ from typing import Any, Callable, Sequence
 import numpy as np
 import pandas as pd
 
+from .errors import InputError
 from .params import Scene, load_scene
 
 #: resolved-bounce quantities compared by KS distance
@@ -226,7 +227,7 @@ def impact_grid(scene: Scene, setting: Setting, n_phases: int,
                     try:
                         r = single_impact(scene, phase, w, sl, backend=setting.backend, dt=dt,
                                           lead_steps=lead, **opts)
-                    except ValueError:
+                    except InputError:      # this lead starts below the plate
                         continue
                     rows.append({**r, "lead_steps": lead})
                     break
@@ -413,10 +414,10 @@ def write_outputs(out: Path, table: pd.DataFrame, meta: dict[str, Any]) -> None:
 
 
 def parse_particles(text: str) -> list[str]:
-    """"A,B,C" -> ["A", "B", "C"] (ValueError on an empty list or duplicates)."""
+    """"A,B,C" -> ["A", "B", "C"] (InputError on an empty list or duplicates)."""
     names = [s.strip() for s in text.split(",") if s.strip()]
     if not names or len(set(names)) != len(names):
-        raise ValueError(f"--particles must be a comma-separated list of distinct names, got {text!r}")
+        raise InputError(f"--particles must be a comma-separated list of distinct names, got {text!r}")
     return names
 
 
@@ -457,7 +458,7 @@ def _fill(args: argparse.Namespace) -> argparse.Namespace:
     if args.particles is None:
         args.particles = "A" if args.quick else "A,B,C"
     if args.seed < 0:
-        raise ValueError(f"--seed must be >= 0, got {args.seed}")
+        raise InputError(f"--seed must be >= 0, got {args.seed}")
     return args
 
 

@@ -45,6 +45,7 @@ import pandas as pd
 from scipy.optimize import minimize
 
 from . import stats, theory
+from .errors import InputError
 from .params import Scene, load_scene, read_scene_file, scene_particles
 from .simulate import simulate
 
@@ -96,11 +97,11 @@ class Target:
 
     def __post_init__(self) -> None:
         if self.statistic not in STATISTICS:
-            raise ValueError(f"Target {self.name}: unknown statistic {self.statistic!r}")
+            raise InputError(f"Target {self.name}: unknown statistic {self.statistic!r}")
         if self.kind not in KINDS:
-            raise ValueError(f"Target {self.name}: unknown kind {self.kind!r}")
+            raise InputError(f"Target {self.name}: unknown kind {self.kind!r}")
         if not math.isfinite(self.value):
-            raise ValueError(f"Target {self.name}: value must be finite")
+            raise InputError(f"Target {self.name}: value must be finite")
 
     @property
     def floor_sigma(self) -> float:
@@ -397,9 +398,9 @@ def fit(scene: Scene, targets: Sequence[Target], names: Sequence[str] = PARAMETE
     names = list(names)
     for n in names:
         if n not in PARAMETERS:
-            raise ValueError(f"cannot fit {n!r} (choose from {', '.join(PARAMETERS)})")
+            raise InputError(f"cannot fit {n!r} (choose from {', '.join(PARAMETERS)})")
     if not any(t.fit for t in targets):
-        raise ValueError("no fitted targets")
+        raise InputError("no fitted targets")
     t0 = time.perf_counter()
     bounds = param_bounds(scene)
     base = scene_params(scene)
@@ -545,29 +546,29 @@ def resolution_check(scene: Scene, targets: Sequence[Target], settings: FitSetti
 def read_measured(path: str | Path) -> pd.DataFrame:
     """Read a camera CSV (one row per observed bounce; columns: any subset of :data:`CSV_COLUMNS`).
 
-    Blank cells are allowed (each column is used on its own). Raises ValueError naming the problem.
+    Blank cells are allowed (each column is used on its own). Raises InputError naming the problem.
     """
     path = Path(path)
     try:
         df = pd.read_csv(path, comment="#")
     except FileNotFoundError:
-        raise ValueError(f"{path}: no such file") from None
+        raise InputError(f"{path}: no such file") from None
     except (OSError, pd.errors.ParserError, pd.errors.EmptyDataError, UnicodeDecodeError) as exc:
-        raise ValueError(f"{path}: cannot read CSV ({str(exc).splitlines()[0] if str(exc) else exc})") from None
+        raise InputError(f"{path}: cannot read CSV ({str(exc).splitlines()[0] if str(exc) else exc})") from None
     known = [c for c in df.columns if c in CSV_COLUMNS]
     if not known:
-        raise ValueError(f"{path}: no known column (expected any of {', '.join(CSV_COLUMNS)})")
+        raise InputError(f"{path}: no known column (expected any of {', '.join(CSV_COLUMNS)})")
     out = {}
     for c in known:
         v = pd.to_numeric(df[c], errors="coerce")
         bad = v.isna() & df[c].notna() & (df[c].astype(str).str.strip() != "")
         if bad.any():
             i = int(np.flatnonzero(bad.to_numpy())[0])
-            raise ValueError(f"{path}: column {c} row {i + 1}: not a number ({df[c].iloc[i]!r})")
+            raise InputError(f"{path}: column {c} row {i + 1}: not a number ({df[c].iloc[i]!r})")
         if np.isinf(v).any():
-            raise ValueError(f"{path}: column {c} has infinite values")
+            raise InputError(f"{path}: column {c} has infinite values")
         if int(v.notna().sum()) < MIN_MEASURED:
-            raise ValueError(f"{path}: column {c} has {int(v.notna().sum())} values, need >= {MIN_MEASURED}")
+            raise InputError(f"{path}: column {c} has {int(v.notna().sum())} values, need >= {MIN_MEASURED}")
         out[c] = v
     return pd.DataFrame(out)
 
@@ -717,7 +718,7 @@ def _parse_fit(text: str) -> list[str]:
     names = [s.strip() for s in text.split(",") if s.strip()]
     bad = [n for n in names if n not in alias]
     if bad or not names:
-        raise ValueError(f"--fit takes a comma list of e, mu, tau; got {text!r}")
+        raise InputError(f"--fit takes a comma list of e, mu, tau; got {text!r}")
     return [alias[n] for n in dict.fromkeys(names)]
 
 
@@ -727,15 +728,15 @@ def apply_result(scene_path: Path, result_json: Path) -> list[str]:
         data = json.loads(Path(result_json).read_text(encoding="utf-8"))
         table, meta = data["table1"], data["meta"]
     except (OSError, ValueError, KeyError, TypeError) as exc:
-        raise ValueError(f"{result_json}: not a calibrate table1.json ({exc})") from None
+        raise InputError(f"{result_json}: not a calibrate table1.json ({exc})") from None
     if meta.get("quick"):
-        raise ValueError(f"{result_json}: a --quick result cannot be written into a scene")
+        raise InputError(f"{result_json}: a --quick result cannot be written into a scene")
     write_scene(scene_path, _fitted_particles(scene_path, table, meta))
     return [r["particle"] for r in table]
 
 
 def run_calibrate(args: argparse.Namespace) -> int:
-    from .cli import UsageError, prepare_out_dir
+    from .cli import prepare_out_dir
     t0 = time.perf_counter()
     scene_path = Path(args.scene)
     read_scene_file(scene_path)
@@ -751,13 +752,13 @@ def run_calibrate(args: argparse.Namespace) -> int:
     if args.samples is not None:
         settings = replace(settings, n_samples=args.samples)
     if args.write_scene and args.quick:
-        raise UsageError("--write-scene needs a full calibration (drop --quick)")
+        raise InputError("--write-scene needs a full calibration (drop --quick)")
     if args.out is None:
-        raise UsageError("--out DIR is required")
+        raise InputError("--out DIR is required")
     fit_names = _parse_fit(args.fit) if args.fit else None
     if args.measured:
         if not args.particle:
-            raise UsageError("--measured needs --particle NAME (the scene particle whose e, mu are fitted)")
+            raise InputError("--measured needs --particle NAME (the scene particle whose e, mu are fitted)")
         measured = read_measured(args.measured)
         fit_names = fit_names or ["e", "mu"]
         jobs = [(args.particle, measured_targets(measured, args.particle))]
@@ -767,14 +768,14 @@ def run_calibrate(args: argparse.Namespace) -> int:
         parts = [args.particle] if args.particle else [p for p in PAPER_DIAMETERS if p in names_in_file]
         for p in parts:
             if p not in PAPER_DIAMETERS:
-                raise UsageError(f"paper targets exist for particles A, B, C only, got {p!r}")
+                raise InputError(f"paper targets exist for particles A, B, C only, got {p!r}")
         if not parts:
-            raise UsageError(f"{scene_path}: no particle A, B or C to calibrate against the paper")
+            raise InputError(f"{scene_path}: no particle A, B or C to calibrate against the paper")
         jobs = [(p, targets_for(p)) for p in parts]
         mode = "paper targets"
     for p, _ in jobs:
         if p not in names_in_file:
-            raise UsageError(f"{scene_path}: no particle {p!r} (file has: {', '.join(names_in_file)})")
+            raise InputError(f"{scene_path}: no particle {p!r} (file has: {', '.join(names_in_file)})")
     scenes = {p: load_scene(scene_path, p) for p, _ in jobs}  # every input checked before any output
     out = prepare_out_dir(args.out)
     log = (lambda s: None) if args.quiet else (lambda s: print(s, file=sys.stderr, flush=True))

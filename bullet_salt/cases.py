@@ -23,6 +23,7 @@ import numpy as np
 import pandas as pd
 from scipy.optimize import brentq
 
+from .errors import InputError
 from .events import check_table
 from .params import Fluid, Particle, Plate, Scene, read_toml
 from .physics import drag_integrals, flight, impact_law
@@ -104,17 +105,17 @@ class CheckResult:
 
 def _number(where: str, value: Any, integer: bool = False) -> float | int:
     if isinstance(value, bool) or not isinstance(value, (int, float)):
-        raise ValueError(f"{where} must be a number, got {value!r}")
+        raise InputError(f"{where} must be a number, got {value!r}")
     if not math.isfinite(value):
-        raise ValueError(f"{where} must be finite, got {value!r}")
+        raise InputError(f"{where} must be finite, got {value!r}")
     if integer and (not isinstance(value, int) or value < 0):
-        raise ValueError(f"{where} must be an integer >= 0, got {value!r}")
+        raise InputError(f"{where} must be an integer >= 0, got {value!r}")
     return value
 
 
 def _table(where: str, value: Any) -> dict[str, Any]:
     if not isinstance(value, dict):
-        raise ValueError(f"{where} must be a table")
+        raise InputError(f"{where} must be a table")
     return value
 
 
@@ -124,13 +125,13 @@ def _plan(where: str, name: str, base: dict[str, Any], raw: Any) -> BackendPlan:
     raw = _table(where, {} if raw is None else raw)
     unknown = set(raw) - _PLAN_KEYS
     if unknown:
-        raise ValueError(f"{where}: unknown keys {sorted(unknown)} (allowed: {sorted(_PLAN_KEYS)})")
+        raise InputError(f"{where}: unknown keys {sorted(unknown)} (allowed: {sorted(_PLAN_KEYS)})")
     enabled = raw.get("enabled", True)
     if not isinstance(enabled, bool):
-        raise ValueError(f"{where}.enabled must be true or false")
+        raise InputError(f"{where}.enabled must be true or false")
     reason = raw.get("reason", "")
     if not enabled and not reason:
-        raise ValueError(f"{where}: a disabled backend needs a 'reason'")
+        raise InputError(f"{where}: a disabled backend needs a 'reason'")
     merged = {**base, **{k: raw[k] for k in ("n_bounces", "t_end", "skip") if k in raw}}
     n_bounces = int(_number(f"{where}.n_bounces", merged.get("n_bounces", 200), integer=True))
     t_end = merged.get("t_end")
@@ -142,7 +143,7 @@ def _plan(where: str, name: str, base: dict[str, Any], raw: Any) -> BackendPlan:
     max_wall = float(_number(f"{where}.max_wall_s", raw.get("max_wall_s", 120.0)))
     known = _table(f"{where}.known_failures", raw.get("known_failures", {}))
     if not all(isinstance(v, str) and v for v in known.values()):
-        raise ValueError(f"{where}.known_failures: each entry needs a reason string")
+        raise InputError(f"{where}.known_failures: each entry needs a reason string")
     return BackendPlan(name, enabled, str(reason), n_bounces, t_end, skip, options, tol, max_wall,
                        dict(known))
 
@@ -152,30 +153,30 @@ def _case(path: Path, name: str, raw: Any) -> HardCase:
     raw = _table(where, raw)
     unknown = set(raw) - _CASE_KEYS
     if unknown:
-        raise ValueError(f"{where}: unknown keys {sorted(unknown)}")
+        raise InputError(f"{where}: unknown keys {sorted(unknown)}")
     for key in ("plate", "particle", "checks", "start"):
         if key not in raw:
-            raise ValueError(f"{where}: missing key '{key}'")
+            raise InputError(f"{where}: missing key '{key}'")
     try:
         scene = Scene(Plate(**_table(f"{where}.plate", raw["plate"])),
                       Particle(**_table(f"{where}.particle", raw["particle"])),
                       Fluid(**_table(f"{where}.fluid", raw.get("fluid", {}))),
                       **_table(f"{where}.scene", raw.get("scene", {})))
     except TypeError as exc:  # unknown or missing dataclass field
-        raise ValueError(f"{where}: {exc}") from None
-    except ValueError as exc:
-        raise ValueError(f"{where}: {exc}") from None
+        raise InputError(f"{where}: {exc}") from None
+    except InputError as exc:
+        raise InputError(f"{where}: {exc}") from None
     start = _table(f"{where}.start", raw["start"])
     if set(start) - _START_KEYS:
-        raise ValueError(f"{where}.start: unknown keys {sorted(set(start) - _START_KEYS)}")
+        raise InputError(f"{where}.start: unknown keys {sorted(set(start) - _START_KEYS)}")
     for k, v in start.items():
         _number(f"{where}.start.{k}", v, integer=(k == "seed"))
     checks = raw["checks"]
     if not isinstance(checks, list) or not checks or not all(isinstance(c, str) for c in checks):
-        raise ValueError(f"{where}.checks must be a non-empty list of check names")
+        raise InputError(f"{where}.checks must be a non-empty list of check names")
     for c in checks:
         if c not in CHECKS:
-            raise ValueError(f"{where}: unknown check {c!r} (known: {', '.join(sorted(CHECKS))})")
+            raise InputError(f"{where}: unknown check {c!r} (known: {', '.join(sorted(CHECKS))})")
     base = {k: raw[k] for k in ("n_bounces", "t_end", "skip") if k in raw}
     plans = {b: _plan(f"{where}.{b}", b, base, raw.get(b)) for b in BACKEND_NAMES}
     for b, plan in plans.items():
@@ -183,16 +184,16 @@ def _case(path: Path, name: str, raw: Any) -> HardCase:
             continue
         for c in checks:
             if CHECKS[c].unit and c not in plan.tol:
-                raise ValueError(f"{where}.{b}: check {c!r} needs a tolerance tol.{c} [{CHECKS[c].unit}]")
+                raise InputError(f"{where}.{b}: check {c!r} needs a tolerance tol.{c} [{CHECKS[c].unit}]")
         extra = (set(plan.tol) | set(plan.known_failures)) - set(checks)
         if extra:
-            raise ValueError(f"{where}.{b}: tol/known_failures name checks not listed: {sorted(extra)}")
+            raise InputError(f"{where}.{b}: tol/known_failures name checks not listed: {sorted(extra)}")
     return HardCase(name, str(raw.get("description", "")), str(raw.get("physics", "")), scene,
                     dict(start), tuple(checks), plans)
 
 
 def load_cases(path: str | Path = CASES_FILE) -> dict[str, HardCase]:
-    """Read the hard-case file; every problem raises ValueError naming the case and key."""
+    """Read the hard-case file; every problem raises InputError naming the case and key."""
     path = Path(path)
     data = read_toml(path, "hard-case file")
     cases = _table(f"{path.name}: cases", data.get("cases"))
@@ -222,10 +223,10 @@ def initial_state(case: HardCase) -> tuple[dict[str, list[float]] | None, int]:
 
 
 def run_case(case: HardCase, backend: str) -> CaseRun:
-    """Run ``case`` on ``backend`` with its plan; raises ValueError if the backend is disabled."""
+    """Run ``case`` on ``backend`` with its plan; raises InputError if the backend is disabled."""
     plan = case.plans[backend]
     if not plan.enabled:
-        raise ValueError(f"case {case.name}: backend {backend} disabled ({plan.reason})")
+        raise InputError(f"case {case.name}: backend {backend} disabled ({plan.reason})")
     state, seed = initial_state(case)
     t0 = time.perf_counter()
     df = simulate(case.scene, backend=backend, n_bounces=plan.n_bounces, t_end=plan.t_end,
@@ -346,7 +347,7 @@ def _still_world_steps(scene: Scene, y0: float, vx0: float, n_steps: int, dt: fl
     import pybullet as pb
     from .backends.bullet import BulletSettings, BulletWorld, choose_units, flight_velocity
     if scene.plate.ax != 0.0 or scene.plate.ay != 0.0:
-        raise ValueError("the Bullet probes need a still plate (ax = ay = 0)")
+        raise InputError("the Bullet probes need a still plate (ax = ay = 0)")
     st = BulletSettings()
     u = choose_units(scene, dt, st)
     L, V = u.length, u.velocity

@@ -1,8 +1,11 @@
 """Command line: ``bullet-salt SUBCOMMAND``.
 
-Every bad input (unreadable or invalid scene file, bad option value, unwritable output) ends
-with a one-line message on stderr and exit code 2, never a traceback, and never leaves a
-partial output file (outputs are written to a temporary name and renamed).
+Exit codes. Bad input (an :class:`bullet_salt.errors.InputError`: unreadable or invalid scene
+file, bad option value, unwritable output; or an argparse usage error) ends with a one-line
+message on stderr and exit code 2, never a traceback, and never leaves a partial output file
+(outputs are written to a temporary name and renamed). Any other exception is a bug in
+bullet-salt: exit code 1 with its traceback and a line asking the user to report it.
+Interrupted: 130. (``sweep`` also exits 1 when some task failed.)
 
 Subcommands live in their own modules and register themselves here through
 ``add_parser(subparsers)`` returning nothing; each sets ``func`` (args -> exit code).
@@ -14,8 +17,11 @@ import importlib
 import os
 import sys
 import tempfile
+import traceback
 from pathlib import Path
 from typing import Callable
+
+from .errors import InputError
 
 DEFAULT_SCENE = Path(__file__).resolve().parent.parent / "models" / "paper.toml"
 
@@ -23,9 +29,9 @@ DEFAULT_SCENE = Path(__file__).resolve().parent.parent / "models" / "paper.toml"
 SUBCOMMAND_MODULES = ("bullet_salt.cli_simulate", "bullet_salt.report", "bullet_salt.calibrate",
                       "bullet_salt.bench", "bullet_salt.sweep", "bullet_salt.rotation")
 
-
-class UsageError(ValueError):
-    """Bad input from the user: reported as one line, exit code 2."""
+#: Printed after the traceback of an unexpected exception (exit code 1).
+BUG_LINE = ("bullet-salt: internal error: this is a bug in bullet-salt, not a problem with your "
+            "input; please report it with the traceback above and the command you ran")
 
 
 class _Parser(argparse.ArgumentParser):
@@ -43,16 +49,16 @@ def default_scene() -> Path:
 def atomic_write(path: str | Path, write: Callable[[Path], None]) -> None:
     """Call ``write(tmp)`` on a temporary file next to ``path``, then rename it into place.
 
-    Raises ``UsageError`` if the folder cannot be written; nothing is left behind on failure.
+    Raises ``InputError`` if the folder cannot be written; nothing is left behind on failure.
     """
     path = Path(path)
     folder = path.parent if str(path.parent) else Path(".")
     if not folder.is_dir():
-        raise UsageError(f"output folder {folder} does not exist")
+        raise InputError(f"output folder {folder} does not exist")
     try:
         fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp" + path.suffix, dir=folder)
     except OSError as exc:
-        raise UsageError(f"cannot write to {folder}: {exc.strerror or exc}") from None
+        raise InputError(f"cannot write to {folder}: {exc.strerror or exc}") from None
     os.close(fd)
     umask = os.umask(0)
     os.umask(umask)
@@ -61,21 +67,21 @@ def atomic_write(path: str | Path, write: Callable[[Path], None]) -> None:
         os.chmod(tmp, 0o666 & ~umask)  # mkstemp makes 0600; give the file ordinary permissions
         os.replace(tmp, path)
     except OSError as exc:
-        raise UsageError(f"cannot write {path}: {exc.strerror or exc}") from None
+        raise InputError(f"cannot write {path}: {exc.strerror or exc}") from None
     finally:
         if os.path.exists(tmp):
             os.unlink(tmp)
 
 
 def prepare_out_dir(path: str | Path) -> Path:
-    """Create an output folder (and parents) or raise ``UsageError`` saying why not."""
+    """Create an output folder (and parents) or raise ``InputError`` saying why not."""
     path = Path(path)
     try:
         path.mkdir(parents=True, exist_ok=True)
         probe = tempfile.NamedTemporaryFile(dir=path, prefix=".probe", delete=True)
         probe.close()
     except OSError as exc:
-        raise UsageError(f"cannot write to output folder {path}: {exc.strerror or exc}") from None
+        raise InputError(f"cannot write to output folder {path}: {exc.strerror or exc}") from None
     return path
 
 
@@ -105,13 +111,17 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     try:
         return int(args.func(args) or 0)
-    except (UsageError, ValueError, FileNotFoundError, PermissionError) as exc:
+    except InputError as exc:
         msg = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
         print(f"bullet-salt: error: {msg}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print("bullet-salt: interrupted", file=sys.stderr)
         return 130
+    except Exception:
+        traceback.print_exc()
+        print(BUG_LINE, file=sys.stderr)
+        return 1
 
 
 if __name__ == "__main__":

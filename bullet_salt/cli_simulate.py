@@ -5,7 +5,8 @@ import argparse
 import json
 from pathlib import Path
 
-from .cli import UsageError, atomic_write, default_scene
+from .cli import atomic_write, default_scene
+from .errors import InputError
 
 
 def encode_table(df, attrs: dict | None = None) -> bytes:
@@ -37,7 +38,7 @@ def write_table(df, path: str | Path) -> None:
     path = Path(path)
     suffix = path.suffix.lower()
     if suffix not in (".parquet", ".csv"):
-        raise UsageError(f"--out must end in .parquet or .csv, got {path.name!r}")
+        raise InputError(f"--out must end in .parquet or .csv, got {path.name!r}")
 
     def write(tmp: Path) -> None:
         if suffix == ".csv":
@@ -115,14 +116,14 @@ def run_simulate(args: argparse.Namespace) -> int:
     from .simulate import simulate
     out = Path(args.out)
     if out.suffix.lower() not in (".parquet", ".csv"):
-        raise UsageError(f"--out must end in .parquet or .csv, got {out.name!r}")
+        raise InputError(f"--out must end in .parquet or .csv, got {out.name!r}")
     if not (out.parent if str(out.parent) else Path(".")).is_dir():
-        raise UsageError(f"output folder {out.parent} does not exist")
+        raise InputError(f"output folder {out.parent} does not exist")
     scene = load_scene(args.scene, args.particle)
     options = {}
     if args.dt is not None:
         if args.backend != "bullet":
-            raise UsageError("--dt applies to the bullet backend only")
+            raise InputError("--dt applies to the bullet backend only")
         options["dt"] = args.dt
     df = simulate(scene, backend=args.backend, n_bounces=args.bounces, t_end=args.t_end,
                   n_particles=args.particles, seed=args.seed, skip=args.skip, **options)

@@ -1,7 +1,7 @@
 """Scene parameters: frozen dataclasses in SI units, validated on construction.
 
-Every bad value raises ``ValueError`` naming the field, the value and the allowed
-range, so the command line can turn it into a one-line message.
+Every bad value raises :class:`bullet_salt.errors.InputError` (a ``ValueError``) naming the
+field, the value and the allowed range, so the command line can turn it into a one-line message.
 """
 from __future__ import annotations
 
@@ -11,24 +11,7 @@ from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
 from typing import Any
 
-
-def _check(owner: str, name: str, value: Any, lo: float | None = None, hi: float | None = None,
-           lo_open: bool = False, hi_open: bool = False) -> float:
-    """Return ``value`` as float or raise ValueError naming ``owner.name`` and the range."""
-    if isinstance(value, bool) or not isinstance(value, (int, float)):
-        raise ValueError(f"{owner}.{name} must be a number, got {value!r}")
-    v = float(value)
-    lo_s = "-inf" if lo is None else repr(lo)
-    hi_s = "inf" if hi is None else repr(hi)
-    rng = f"{'(' if lo_open or lo is None else '['}{lo_s}, {hi_s}{')' if hi_open or hi is None else ']'}"
-    bad = not math.isfinite(v)
-    if lo is not None and (v < lo or (lo_open and v == lo)):
-        bad = True
-    if hi is not None and (v > hi or (hi_open and v == hi)):
-        bad = True
-    if bad:
-        raise ValueError(f"{owner}.{name} = {value!r} is outside the allowed range {rng}")
-    return v
+from .errors import InputError, flag, number
 
 
 @dataclass(frozen=True)
@@ -44,11 +27,11 @@ class Plate:
     phase: float = 0.0
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "ax", _check("Plate", "ax", self.ax, 0.0, 1.0))
-        object.__setattr__(self, "ay", _check("Plate", "ay", self.ay, 0.0, 1.0))
+        object.__setattr__(self, "ax", number("Plate.ax", self.ax, 0.0, 1.0))
+        object.__setattr__(self, "ay", number("Plate.ay", self.ay, 0.0, 1.0))
         object.__setattr__(self, "frequency",
-                           _check("Plate", "frequency", self.frequency, 0.0, 1e6, lo_open=True))
-        object.__setattr__(self, "phase", _check("Plate", "phase", self.phase, -1e3, 1e3))
+                           number("Plate.frequency", self.frequency, 0.0, 1e6, lo_open=True))
+        object.__setattr__(self, "phase", number("Plate.phase", self.phase, -1e3, 1e3))
 
     @property
     def omega(self) -> float:
@@ -83,12 +66,12 @@ class Particle:
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "diameter",
-                           _check("Particle", "diameter", self.diameter, 0.0, 1.0, lo_open=True))
+                           number("Particle.diameter", self.diameter, 0.0, 1.0, lo_open=True))
         object.__setattr__(self, "density",
-                           _check("Particle", "density", self.density, 0.0, 1e5, lo_open=True))
+                           number("Particle.density", self.density, 0.0, 1e5, lo_open=True))
         object.__setattr__(self, "restitution",
-                           _check("Particle", "restitution", self.restitution, 0.0, 1.0))
-        object.__setattr__(self, "friction", _check("Particle", "friction", self.friction, 0.0, 1e3))
+                           number("Particle.restitution", self.restitution, 0.0, 1.0))
+        object.__setattr__(self, "friction", number("Particle.friction", self.friction, 0.0, 1e3))
 
     @property
     def mass(self) -> float:
@@ -103,7 +86,7 @@ class Fluid:
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "viscosity",
-                           _check("Fluid", "viscosity", self.viscosity, 0.0, 1e3, lo_open=True))
+                           number("Fluid.viscosity", self.viscosity, 0.0, 1e3, lo_open=True))
 
 
 @dataclass(frozen=True)
@@ -118,11 +101,10 @@ class Scene:
     def __post_init__(self) -> None:
         for name, cls in (("plate", Plate), ("particle", Particle), ("fluid", Fluid)):
             if not isinstance(getattr(self, name), cls):
-                raise ValueError(f"Scene.{name} must be a {cls.__name__}, got {getattr(self, name)!r}")
+                raise InputError(f"Scene.{name} must be a {cls.__name__}, got {getattr(self, name)!r}")
         object.__setattr__(self, "gravity",
-                           _check("Scene", "gravity", self.gravity, 0.0, 1e4, lo_open=True))
-        if not isinstance(self.drag, bool):
-            raise ValueError(f"Scene.drag must be true or false, got {self.drag!r}")
+                           number("Scene.gravity", self.gravity, 0.0, 1e4, lo_open=True))
+        object.__setattr__(self, "drag", flag("Scene.drag", self.drag))
 
     @property
     def tau(self) -> float:
@@ -145,18 +127,18 @@ class Scene:
             if "." in key:
                 part, attr = key.split(".", 1)
                 if part not in ("plate", "particle", "fluid"):
-                    raise ValueError(f"unknown scene parameter {key!r}")
+                    raise InputError(f"unknown scene parameter {key!r}")
                 sub.setdefault(part, {})[attr] = value
             elif key in parts:
                 parts[key] = value
             else:
-                raise ValueError(f"unknown scene parameter {key!r}")
+                raise InputError(f"unknown scene parameter {key!r}")
         for part, attrs in sub.items():
             obj = parts[part]
             known = {f.name for f in fields(obj)}
             for attr in attrs:
                 if attr not in known:
-                    raise ValueError(f"unknown scene parameter {part}.{attr!r}")
+                    raise InputError(f"unknown scene parameter {part}.{attr!r}")
             parts[part] = type(obj)(**{**asdict(obj), **attrs})
         return Scene(**parts)
 
@@ -183,35 +165,35 @@ _NOTE_KEYS = {"source", "note", "notes", "provenance", "description", "name", "c
 
 def _section(path: Path, where: str, table: Any, spec: dict[str, bool]) -> dict[str, Any]:
     if not isinstance(table, dict):
-        raise ValueError(f"{path}: [{where}] must be a table")
+        raise InputError(f"{path}: [{where}] must be a table")
     out = {}
     for key, value in table.items():
         if key in _NOTE_KEYS:
             continue
         if key not in spec:
-            raise ValueError(f"{path}: unknown key '{where}.{key}' (allowed: {', '.join(sorted(spec))})")
+            raise InputError(f"{path}: unknown key '{where}.{key}' (allowed: {', '.join(sorted(spec))})")
         if where != "scene" or key != "drag":
             if isinstance(value, bool) or not isinstance(value, (int, float)):
-                raise ValueError(f"{path}: key '{where}.{key}' must be a number, got {value!r}")
+                raise InputError(f"{path}: key '{where}.{key}' must be a number, got {value!r}")
         out[key] = value
     for key, required in spec.items():
         if required and key not in out:
-            raise ValueError(f"{path}: missing key '{where}.{key}'")
+            raise InputError(f"{path}: missing key '{where}.{key}'")
     return out
 
 
 def read_toml(path: str | Path, what: str = "file") -> dict[str, Any]:
-    """A TOML file's tables; an unreadable file or bad TOML is a ValueError naming the path
+    """A TOML file's tables; an unreadable file or bad TOML is an InputError naming the path
     (``what``: "scene file", "sweep file", ... in the message)."""
     path = Path(path)
     try:
         text = path.read_text(encoding="utf-8")
     except OSError as exc:
-        raise ValueError(f"{path}: cannot read {what} ({exc.strerror or exc})") from None
+        raise InputError(f"{path}: cannot read {what} ({exc.strerror or exc})") from None
     try:
         return tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
-        raise ValueError(f"{path}: not valid TOML ({exc})") from None
+        raise InputError(f"{path}: not valid TOML ({exc})") from None
 
 
 def read_scene_file(path: str | Path) -> dict[str, Any]:
@@ -221,25 +203,25 @@ def read_scene_file(path: str | Path) -> dict[str, Any]:
     allowed = {"plate", "fluid", "scene", "particles"} | _NOTE_KEYS
     for key in data:
         if key not in allowed:
-            raise ValueError(f"{path}: unknown top-level key '{key}' (allowed: plate, fluid, scene, particles)")
+            raise InputError(f"{path}: unknown top-level key '{key}' (allowed: plate, fluid, scene, particles)")
     if "plate" not in data:
-        raise ValueError(f"{path}: missing table [plate]")
+        raise InputError(f"{path}: missing table [plate]")
     if "particles" not in data or not isinstance(data["particles"], dict) or not data["particles"]:
-        raise ValueError(f"{path}: missing table [particles.NAME] (at least one particle)")
+        raise InputError(f"{path}: missing table [particles.NAME] (at least one particle)")
     return data
 
 
 def load_scene(path: str | Path, particle: str = "A") -> Scene:
     """Read a scene TOML file (``[plate]``, optional ``[fluid]``, ``[scene]``, ``[particles.NAME]``).
 
-    Missing or unknown keys, wrong types and out-of-range values raise ``ValueError`` whose
+    Missing or unknown keys, wrong types and out-of-range values raise ``InputError`` whose
     message names the file, the key and the problem.
     """
     path = Path(path)
     data = read_scene_file(path)
     particles = data["particles"]
     if particle not in particles:
-        raise ValueError(f"{path}: no particle '{particle}' (file has: {', '.join(particles)})")
+        raise InputError(f"{path}: no particle '{particle}' (file has: {', '.join(particles)})")
     tables = {
         "plate": _section(path, "plate", data["plate"], _PLATE_KEYS),
         "particle": _section(path, f"particles.{particle}", particles[particle], _PARTICLE_KEYS),
@@ -249,14 +231,14 @@ def load_scene(path: str | Path, particle: str = "A") -> Scene:
     try:
         return Scene(plate=Plate(**tables["plate"]), particle=Particle(**tables["particle"]),
                      fluid=Fluid(**tables["fluid"]), **tables["scene"])
-    except ValueError as exc:
+    except InputError as exc:
         msg = str(exc)
         for cls, where in (("Plate.", "plate."), ("Particle.", f"particles.{particle}."),
                            ("Fluid.", "fluid."), ("Scene.", "scene.")):
             if msg.startswith(cls):
                 msg = "key '" + where + msg[len(cls):].replace(" ", "' ", 1)
                 break
-        raise ValueError(f"{path}: {msg}") from None
+        raise InputError(f"{path}: {msg}") from None
 
 
 def scene_particles(path: str | Path) -> list[str]:

@@ -300,7 +300,7 @@ def run_tasks(tasks: Sequence[tuple[str, Callable, tuple]], workers: int, t0: fl
 # ------------------------------------------------------------------------------ the study
 
 def load_particles(scene_path: str | Path) -> dict[str, Any]:
-    """Every particle's Scene of a scene file (raises ValueError naming the file if it is bad)."""
+    """Every particle's Scene of a scene file (raises InputError naming the file if it is bad)."""
     from .params import load_scene, scene_particles
     return {name: load_scene(scene_path, name) for name in scene_particles(scene_path)}
 
@@ -835,11 +835,12 @@ def headline_lines(study: Mapping[str, Any]) -> list[str]:
 
 
 def _prepare(args: argparse.Namespace) -> tuple[Path, Path]:
-    from .cli import UsageError, prepare_out_dir
+    from .cli import prepare_out_dir
+    from .errors import InputError
     scene = Path(args.scene)
-    load_particles(scene)                       # bad scene: ValueError before anything is written
+    load_particles(scene)                       # bad scene: InputError before anything is written
     if args.workers < 1:
-        raise UsageError(f"--workers must be >= 1, got {args.workers}")
+        raise InputError(f"--workers must be >= 1, got {args.workers}")
     return scene, prepare_out_dir(args.out)
 
 

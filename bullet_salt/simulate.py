@@ -13,6 +13,7 @@ from typing import Any, Mapping
 import numpy as np
 import pandas as pd
 
+from .errors import InputError
 from .params import Scene
 
 #: backend name -> module implementing ``run``
@@ -55,22 +56,22 @@ def check_starts(scene: Scene, initial_state: Any, n_particles: int | None) -> p
     elif isinstance(initial_state, Mapping):
         df = pd.DataFrame({k: np.atleast_1d(np.asarray(v, dtype=float)) for k, v in initial_state.items()})
     else:
-        raise ValueError("initial_state must be a mapping or DataFrame with columns t, x, y, vx, vy")
+        raise InputError("initial_state must be a mapping or DataFrame with columns t, x, y, vx, vy")
     missing = [c for c in START_COLUMNS if c not in df.columns]
     if missing:
-        raise ValueError(f"initial_state lacks {missing} (needs t, x, y, vx, vy per particle)")
+        raise InputError(f"initial_state lacks {missing} (needs t, x, y, vx, vy per particle)")
     extra = [c for c in OPTIONAL_START_COLUMNS if c in df.columns]
     df = df[list(START_COLUMNS) + extra].astype(float).reset_index(drop=True)
     if n_particles is not None and n_particles != 1 and len(df) != n_particles:
-        raise ValueError(f"initial_state has {len(df)} rows but n_particles = {n_particles}")
+        raise InputError(f"initial_state has {len(df)} rows but n_particles = {n_particles}")
     if not np.isfinite(df.to_numpy()).all():
-        raise ValueError("initial_state has NaN or infinite values")
+        raise InputError("initial_state has NaN or infinite values")
     p = scene.plate
     ys = p.ay * np.sin(p.omega * df["t"].to_numpy() + p.phase)
     below = df["y"].to_numpy() < ys - 1e-12 * max(p.ay, 1e-6)
     if below.any():
         i = int(np.flatnonzero(below)[0])
-        raise ValueError(f"initial_state row {i}: y = {df['y'][i]!r} m is below the plate surface "
+        raise InputError(f"initial_state row {i}: y = {df['y'][i]!r} m is below the plate surface "
                          f"{ys[i]!r} m at t = {df['t'][i]!r} s")
     return df
 
@@ -88,19 +89,19 @@ def simulate(scene: Scene, backend: str = "reference", n_bounces: int = 200,
     PyBullet ``dt``).
     """
     if not isinstance(scene, Scene):
-        raise ValueError(f"scene must be a Scene, got {type(scene).__name__}")
+        raise InputError(f"scene must be a Scene, got {type(scene).__name__}")
     if backend not in BACKENDS:
-        raise ValueError(f"backend must be one of {sorted(BACKENDS)}, got {backend!r}")
+        raise InputError(f"backend must be one of {sorted(BACKENDS)}, got {backend!r}")
     if isinstance(n_bounces, bool) or not isinstance(n_bounces, (int, np.integer)) or n_bounces < 1:
-        raise ValueError(f"n_bounces must be an integer >= 1, got {n_bounces!r}")
+        raise InputError(f"n_bounces must be an integer >= 1, got {n_bounces!r}")
     if t_end is not None:
         if isinstance(t_end, bool) or not isinstance(t_end, (int, float)) or not math.isfinite(t_end) or t_end <= 0:
-            raise ValueError(f"t_end must be a finite time > 0 s, got {t_end!r}")
+            raise InputError(f"t_end must be a finite time > 0 s, got {t_end!r}")
         t_end = float(t_end)
     if isinstance(n_particles, bool) or not isinstance(n_particles, (int, np.integer)) or n_particles < 1:
-        raise ValueError(f"n_particles must be an integer >= 1, got {n_particles!r}")
+        raise InputError(f"n_particles must be an integer >= 1, got {n_particles!r}")
     if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
-        raise ValueError(f"seed must be an integer >= 0, got {seed!r}")
+        raise InputError(f"seed must be an integer >= 0, got {seed!r}")
     if initial_state is None:
         starts = random_starts(scene, int(n_particles), int(seed))
         skip = DEFAULT_SKIP if skip is None else skip
@@ -108,7 +109,7 @@ def simulate(scene: Scene, backend: str = "reference", n_bounces: int = 200,
         starts = check_starts(scene, initial_state, int(n_particles))
         skip = 0 if skip is None else skip
     if isinstance(skip, bool) or not isinstance(skip, (int, np.integer)) or skip < 0:
-        raise ValueError(f"skip must be an integer >= 0, got {skip!r}")
+        raise InputError(f"skip must be an integer >= 0, got {skip!r}")
     module = importlib.import_module(BACKENDS[backend])
     df = module.run(scene, starts, int(n_bounces), t_end, int(skip), **backend_options)
     df.attrs.update({

@@ -32,6 +32,7 @@ from typing import Any, Iterable, Sequence
 import numpy as np
 import pandas as pd
 
+from .errors import InputError, number
 from .events import DISTANCE_TIE
 from .theory import paper_phase
 
@@ -55,10 +56,7 @@ class Resolution:
 
     def __post_init__(self) -> None:
         for name in ("min_flight_time", "min_rise"):
-            v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, (int, float)) or not (v >= 0.0) or math.isinf(v):
-                raise ValueError(f"Resolution.{name} must be a finite number >= 0, got {v!r}")
-            object.__setattr__(self, name, float(v))
+            object.__setattr__(self, name, number(f"Resolution.{name}", getattr(self, name), 0.0))
 
 
 # --- selections -------------------------------------------------------------------------------
@@ -313,9 +311,9 @@ def attractors(tables: pd.DataFrame | Sequence[pd.DataFrame], resolution: Resolu
     Label -1 collects samples without any flight (locked onto the plate).
     """
     if feature not in ("flight_time", "rise"):
-        raise ValueError(f"feature must be 'flight_time' or 'rise' (positive), got {feature!r}")
+        raise InputError(f"feature must be 'flight_time' or 'rise' (positive), got {feature!r}")
     if statistic not in ("mean", "median"):
-        raise ValueError(f"statistic must be 'mean' or 'median', got {statistic!r}")
+        raise InputError(f"statistic must be 'mean' or 'median', got {statistic!r}")
     reduce = np.mean if statistic == "mean" else np.median
     samples = split_samples(tables, n_events, block)
     feats = np.array([reduce(quantity_values(s, resolution, False)[feature])

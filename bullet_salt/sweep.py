@@ -32,7 +32,8 @@ from typing import Any, Callable, Iterable, Iterator
 import numpy as np
 import pandas as pd
 
-from .cli import UsageError, atomic_write, prepare_out_dir
+from .cli import atomic_write, prepare_out_dir
+from .errors import InputError
 from .params import Scene, load_scene, read_toml
 from .stats import Resolution, flatten, subset_statistics
 
@@ -77,8 +78,8 @@ class Sweep:
 
 # --- reading and expanding a sweep file ---------------------------------------------------------
 
-def _err(path: Path, key: str, msg: str) -> ValueError:
-    return ValueError(f"{path}: key '{key}' {msg}")
+def _err(path: Path, key: str, msg: str) -> InputError:
+    return InputError(f"{path}: key '{key}' {msg}")
 
 
 def _number(path: Path, key: str, v: Any) -> float:
@@ -156,12 +157,12 @@ def apply_point(base: Scene, point: dict[str, Any]) -> Scene:
     if "plate.gamma" in point:
         gamma = float(point["plate.gamma"])
         if not (gamma >= 0 and math.isfinite(gamma)):
-            raise ValueError(f"plate.gamma must be a finite number >= 0, got {gamma!r}")
+            raise InputError(f"plate.gamma must be a finite number >= 0, got {gamma!r}")
         scene = scene.replace(**{"plate.ay": gamma * scene.gravity / scene.plate.omega ** 2})
     if "plate.ax_over_ay" in point:
         r = float(point["plate.ax_over_ay"])
         if not (r >= 0 and math.isfinite(r)):
-            raise ValueError(f"plate.ax_over_ay must be a finite number >= 0, got {r!r}")
+            raise InputError(f"plate.ax_over_ay must be a finite number >= 0, got {r!r}")
         scene = scene.replace(**{"plate.ax": r * scene.plate.ay})
     return scene
 
@@ -195,7 +196,7 @@ def _backend_options(path: Path, backends: tuple[str, ...], options: Any) -> dic
 
 
 def read_sweep(path: str | Path) -> Sweep:
-    """Read and check a sweep TOML file; every problem is a ValueError naming the file and key."""
+    """Read and check a sweep TOML file; every problem is an InputError naming the file and key."""
     from .simulate import BACKENDS
     path = Path(path)
     data = read_toml(path, "sweep file")
@@ -264,8 +265,8 @@ def read_sweep(path: str | Path) -> Sweep:
             p = {**fixed, **point}
             try:
                 apply_point(base, p)
-            except ValueError as exc:
-                raise ValueError(f"{path}: grid '{name}' point {point}: {exc}") from None
+            except InputError as exc:
+                raise InputError(f"{path}: grid '{name}' point {point}: {exc}") from None
             full.append(p)
         grids[name] = full
     return Sweep(path=path, base=base, grids=grids, axes=axes, backends=tuple(backends),
@@ -501,11 +502,11 @@ def run_dask(tasks: list[dict[str, Any]], address: str, warm: bool) -> Iterator[
     try:
         from distributed import Client, as_completed
     except ModuleNotFoundError:
-        raise UsageError("--scheduler needs dask distributed: pip install 'bullet-salt[dask]'") from None
+        raise InputError("--scheduler needs dask distributed: pip install 'bullet-salt[dask]'") from None
     try:
         client = Client(address, timeout=30)
     except (OSError, TimeoutError) as exc:
-        raise UsageError(f"cannot connect to the Dask scheduler at {address}: {exc}") from None
+        raise InputError(f"cannot connect to the Dask scheduler at {address}: {exc}") from None
     try:
         if warm:
             client.run(warm_worker)
@@ -568,7 +569,7 @@ def _lock(out: Path):
         fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
     except OSError:
         fh.close()
-        raise UsageError(f"another sweep is running in {out}") from None
+        raise InputError(f"another sweep is running in {out}") from None
     return fh
 
 
@@ -740,7 +741,7 @@ def run_sweep(sweep_path: str | Path, out: str | Path, workers: int | None = Non
                                    "error": json.loads(error_file(out, t["id"]).read_text())["error"]}
         workers = _cpu_count() if workers is None else workers
         if workers < 0:
-            raise UsageError(f"--workers must be >= 0, got {workers}")
+            raise InputError(f"--workers must be >= 0, got {workers}")
         warm = any(t["payload"]["backend"] == "reference" for t in todo)
         how = f"dask:{scheduler}" if scheduler else ("serial" if workers == 0 else f"pool:{workers}")
         run = {"started": time.strftime("%Y-%m-%dT%H:%M:%S"), "executor": how, "n_to_run": len(todo)}

@@ -29,6 +29,7 @@ from typing import Any, Mapping
 
 import numpy as np
 import pandas as pd
+from .errors import InputError
 from .params import Scene
 
 TWO_PI = 2.0 * math.pi
@@ -75,7 +76,7 @@ def plate_phase(phi: Any) -> Any:
 def _check_ratio(ratio: float) -> float:
     r = float(ratio)
     if not (r > 0.0) or math.isnan(r):
-        raise ValueError(f"ratio = |v_py1|/(A_y ω) must be > 0, got {ratio!r}")
+        raise InputError(f"ratio = |v_py1|/(A_y ω) must be > 0, got {ratio!r}")
     return r
 
 

@@ -183,6 +183,34 @@ def test_good_run_writes_the_table(tmp_path, capsys):
     assert len(pd.read_csv(out)) == 7
 
 
+# ---------------------------------------------------------------- exit codes: input vs bug
+
+def test_a_plain_value_error_inside_a_backend_is_a_bug_not_bad_input(tmp_path, capsys, monkeypatch):
+    """Only input validation (InputError) gives exit 2; a ValueError raised while a backend
+    runs is a bug: exit 1, the traceback, and a line asking to report it."""
+    from bullet_salt.backends import reference
+
+    def broken(*args, **kwargs):
+        raise ValueError("negative sqrt in the kernel (a bug)")
+
+    monkeypatch.setattr(reference, "run", broken)
+    out = tmp_path / "ev.parquet"
+    rc, err = run_main(capsys, ["simulate", "--scene", str(PAPER), "--bounces", "5", "--out", str(out)])
+    assert rc == 1
+    assert "Traceback (most recent call last)" in err and "negative sqrt in the kernel" in err
+    assert "please report it" in err.strip().splitlines()[-1]
+    assert not out.exists()
+
+
+def test_input_error_is_a_value_error_with_one_line_and_exit_2(capsys):
+    from bullet_salt.errors import InputError
+    assert issubclass(InputError, ValueError)
+    with pytest.raises(InputError):
+        load_scene(PAPER, "no-such-particle")
+    rc, err = run_main(capsys, ["simulate", "--scene", str(PAPER), "--particle", "Q"])
+    assert rc == 2 and "no particle 'Q'" in one_error_line(err)
+
+
 # ---------------------------------------------------------------- real processes
 
 def run_exe(args: list[str], cwd: Path) -> subprocess.CompletedProcess:

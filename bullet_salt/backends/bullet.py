@@ -58,6 +58,7 @@ import numpy as np
 import pandas as pd
 import pybullet as pb
 
+from ..errors import InputError
 from ..events import build_table
 from ..params import Scene
 
@@ -122,22 +123,22 @@ class BulletSettings:
             if f.name in ("length_unit", "time_unit", "mass_unit"):
                 if v is not None and (isinstance(v, bool) or not isinstance(v, (int, float))
                                       or not math.isfinite(v) or v <= 0):
-                    raise ValueError(f"BulletSettings.{f.name} must be a positive number or None, got {v!r}")
+                    raise InputError(f"BulletSettings.{f.name} must be a positive number or None, got {v!r}")
             elif f.type in ("bool",):
                 if not isinstance(v, bool):
-                    raise ValueError(f"BulletSettings.{f.name} must be true or false, got {v!r}")
+                    raise InputError(f"BulletSettings.{f.name} must be true or false, got {v!r}")
             elif f.type == "int":
                 if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 0:
-                    raise ValueError(f"BulletSettings.{f.name} must be an integer >= 0, got {v!r}")
+                    raise InputError(f"BulletSettings.{f.name} must be an integer >= 0, got {v!r}")
             else:
                 if isinstance(v, bool) or not isinstance(v, (int, float)) or math.isnan(v):
-                    raise ValueError(f"BulletSettings.{f.name} must be a number, got {v!r}")
+                    raise InputError(f"BulletSettings.{f.name} must be a number, got {v!r}")
         if self.solver_iterations < 1:
-            raise ValueError(f"BulletSettings.solver_iterations must be >= 1, got {self.solver_iterations}")
+            raise InputError(f"BulletSettings.solver_iterations must be >= 1, got {self.solver_iterations}")
         if self.plate_mass_ratio < 1e3:
-            raise ValueError("BulletSettings.plate_mass_ratio must be >= 1e3 (the plate must not recoil)")
+            raise InputError("BulletSettings.plate_mass_ratio must be >= 1e3 (the plate must not recoil)")
         if self.sphere_spacing < 1.5:
-            raise ValueError("BulletSettings.sphere_spacing must be >= 1.5 diameters")
+            raise InputError("BulletSettings.sphere_spacing must be >= 1.5 diameters")
 
     def to_dict(self) -> dict[str, Any]:
         """Plain dict (recorded in ``df.attrs["solver"]``)."""
@@ -470,26 +471,26 @@ def run(scene: Scene, starts: pd.DataFrame, n_bounces: int, t_end: float | None,
     """
     from .reference import SPIN_CONVENTION, check_rotation, initial_spins
     if isinstance(dt, bool) or not isinstance(dt, (int, float)) or not math.isfinite(dt) or dt <= 0:
-        raise ValueError(f"dt must be a time step > 0 s, got {dt!r}")
+        raise InputError(f"dt must be a time step > 0 s, got {dt!r}")
     dt = float(dt)
     if dt > 0.05 * scene.plate.period:
-        raise ValueError(f"dt = {dt!r} s is too large: it must be <= 1/20 of the plate period "
+        raise InputError(f"dt = {dt!r} s is too large: it must be <= 1/20 of the plate period "
                          f"({0.05 * scene.plate.period:.3g} s)")
     if drag_coupling not in DRAG_COUPLINGS:
-        raise ValueError(f"drag_coupling must be one of {DRAG_COUPLINGS}, got {drag_coupling!r}")
+        raise InputError(f"drag_coupling must be one of {DRAG_COUPLINGS}, got {drag_coupling!r}")
     if stepping not in STEPPINGS:
-        raise ValueError(f"stepping must be one of {STEPPINGS}, got {stepping!r}")
+        raise InputError(f"stepping must be one of {STEPPINGS}, got {stepping!r}")
     if stepping == "event" and drag_coupling != "exact":
-        raise ValueError("stepping='event' flies the exact drag law: drag_coupling must be 'exact'")
+        raise InputError("stepping='event' flies the exact drag law: drag_coupling must be 'exact'")
     c = check_rotation(rotation, inertia_factor)
     spins = initial_spins(starts, len(starts), initial_spin)
     if not rotation and np.any(spins != 0.0):
-        raise ValueError("an initial spin needs rotation=True (the mass point never rotates)")
+        raise InputError("an initial spin needs rotation=True (the mass point never rotates)")
     if rotation and stepping != "fixed":
-        raise ValueError("rotation=True needs stepping='fixed' (event stepping is mass-point only)")
+        raise InputError("rotation=True needs stepping='fixed' (event stepping is mass-point only)")
     settings = BulletSettings() if settings is None else settings
     if not isinstance(settings, BulletSettings):
-        raise ValueError("settings must be a BulletSettings")
+        raise InputError("settings must be a BulletSettings")
     units = choose_units(scene, dt, settings)
     n = len(starts)
     p, q = scene.plate, scene.particle
@@ -539,7 +540,7 @@ def free_flight(scene: Scene, x: float, y: float, vx: float, vy: float, n_steps:
     """
     settings = BulletSettings() if settings is None else settings
     if drag_coupling not in DRAG_COUPLINGS:
-        raise ValueError(f"drag_coupling must be one of {DRAG_COUPLINGS}, got {drag_coupling!r}")
+        raise InputError(f"drag_coupling must be one of {DRAG_COUPLINGS}, got {drag_coupling!r}")
     u = choose_units(scene, dt, settings)
     L, T, V = u.length, u.time, u.velocity
     out = {c: np.empty(n_steps + 1) for c in ("t", "x", "y", "vx", "vy")}
@@ -635,7 +636,7 @@ def _run_world(world: BulletWorld, scene: Scene, starts: pd.DataFrame, n_bounces
             s = s_back * j / 32
             yy = flight_state(s, x, y, vx, vy, g, k)[1]
             if yy < ay * math.sin(w * (ti + s) + ph) - 1e-9 * max(ay, 1.0):
-                raise ValueError(f"initial_state row {i}: the particle's flight back to the time "
+                raise InputError(f"initial_state row {i}: the particle's flight back to the time "
                                  f"step before its start ({enter[i] * dt_si!r} s) crosses the plate")
         vxh, vyh = flight_velocity(-0.5 * dt, vxb, vyb, g, k)
         # spin at t_a - dt/2: exact decay e^{-k_r s} over the flight s = s_back - dt/2 (<= 0)

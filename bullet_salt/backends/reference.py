@@ -45,6 +45,7 @@ import time as _time
 import numpy as np
 from numba import njit
 
+from ..errors import InputError
 from ..events import build_table
 from ..physics import drag_integrals, impact_law
 from ..params import Scene
@@ -741,10 +742,10 @@ def params_vector(scene: Scene, lock_velocity: float | None = None,
 def check_rotation(rotation: bool, inertia_factor: float) -> float:
     """Validate the rotation options; returns the inertia factor c to use (inf: mass point)."""
     if not isinstance(rotation, (bool, np.bool_)):
-        raise ValueError(f"rotation must be true or false, got {rotation!r}")
+        raise InputError(f"rotation must be true or false, got {rotation!r}")
     if (isinstance(inertia_factor, bool) or not isinstance(inertia_factor, (int, float))
             or math.isnan(inertia_factor) or inertia_factor <= 0):
-        raise ValueError(f"inertia_factor must be a number > 0 (I = c m r², inf: mass point), "
+        raise InputError(f"inertia_factor must be a number > 0 (I = c m r², inf: mass point), "
                          f"got {inertia_factor!r}")
     return float(inertia_factor) if rotation else math.inf
 
@@ -759,7 +760,7 @@ def initial_spins(starts, n: int, initial_spin) -> np.ndarray:
     else:
         spin = np.broadcast_to(np.asarray(initial_spin, dtype=float), (n,)).copy()
     if not np.isfinite(spin).all():
-        raise ValueError("initial spin must be finite (rad/s)")
+        raise InputError("initial spin must be finite (rad/s)")
     return spin
 
 
@@ -776,13 +777,13 @@ def run(scene: Scene, starts, n_bounces: int, t_end: float | None, skip: int,
     ``initial_spin`` [rad/s]: scalar or per particle (a ``spin`` column of the starts wins).
     """
     if lock_velocity is not None and (not math.isfinite(lock_velocity) or lock_velocity < 0):
-        raise ValueError(f"lock_velocity must be a finite speed >= 0 m/s, got {lock_velocity!r}")
+        raise InputError(f"lock_velocity must be a finite speed >= 0 m/s, got {lock_velocity!r}")
     c = check_rotation(rotation, inertia_factor)
     P = params_vector(scene, lock_velocity, c)
     radius = 0.5 * scene.particle.diameter
     spins = initial_spins(starts, len(starts), initial_spin)
     if not rotation and np.any(spins != 0.0):
-        raise ValueError("an initial spin needs rotation=True (the mass point never rotates)")
+        raise InputError("an initial spin needs rotation=True (the mass point never rotates)")
     te = -1.0 if t_end is None else float(t_end)
     cols: list[np.ndarray] = []
     pids: list[np.ndarray] = []

@@ -1,0 +1,75 @@
+"""Bad input: the one exception that says so, and the checks of single values that raise it.
+
+:class:`InputError` is raised by every validation of user input: scene parameters, scene /
+sweep / hard-case files, ``simulate`` arguments, backend options and command-line values. It is
+a ``ValueError``, so ``except ValueError`` and ``pytest.raises(ValueError)`` keep working. The
+command line turns it (and only it, plus argparse's usage errors) into one line on stderr and
+exit code 2; any other exception is a bug and exits 1 with its traceback.
+
+The checks below are the only number validators of the package: each returns the value in its
+canonical type or raises :class:`InputError` whose message starts with ``where`` (the field,
+key or option name), gives the value and the allowed range.
+"""
+from __future__ import annotations
+
+import math
+from typing import Any, Iterable
+
+import numpy as np
+
+
+class InputError(ValueError):
+    """Invalid user input; the message is one line that names the input and the problem."""
+
+
+def _is_real(value: Any) -> bool:
+    return not isinstance(value, (bool, np.bool_)) and isinstance(value, (int, float, np.integer, np.floating))
+
+
+def _range_text(lo: float | None, hi: float | None, lo_open: bool, hi_open: bool) -> str:
+    lo_s = "-inf" if lo is None else repr(lo)
+    hi_s = "inf" if hi is None else repr(hi)
+    return (f"{'(' if lo_open or lo is None else '['}{lo_s}, {hi_s}"
+            f"{')' if hi_open or hi is None else ']'}")
+
+
+def number(where: str, value: Any, lo: float | None = None, hi: float | None = None, *,
+           lo_open: bool = False, hi_open: bool = False) -> float:
+    """``value`` as a finite float in [lo, hi] (ends excluded with ``lo_open`` / ``hi_open``;
+    None: unbounded), else :class:`InputError` naming ``where``, the value and the range."""
+    if not _is_real(value):
+        raise InputError(f"{where} must be a number, got {value!r}")
+    v = float(value)
+    bad = not math.isfinite(v)
+    if lo is not None and (v < lo or (lo_open and v == lo)):
+        bad = True
+    if hi is not None and (v > hi or (hi_open and v == hi)):
+        bad = True
+    if bad:
+        raise InputError(f"{where} = {value!r} is outside the allowed range "
+                         f"{_range_text(lo, hi, lo_open, hi_open)}")
+    return v
+
+
+def integer(where: str, value: Any, lo: int | None = None) -> int:
+    """``value`` as an int >= ``lo`` (bools and floats are refused), else :class:`InputError`."""
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, np.integer)) \
+            or (lo is not None and value < lo):
+        bound = "" if lo is None else f" >= {lo}"
+        raise InputError(f"{where} must be an integer{bound}, got {value!r}")
+    return int(value)
+
+
+def flag(where: str, value: Any) -> bool:
+    """``value`` as a bool (True/False only), else :class:`InputError`."""
+    if not isinstance(value, (bool, np.bool_)):
+        raise InputError(f"{where} must be true or false, got {value!r}")
+    return bool(value)
+
+
+def choice(where: str, value: Any, choices: Iterable[Any]) -> Any:
+    """``value`` if it is one of ``choices``, else :class:`InputError` listing them."""
+    options = tuple(choices)
+    if value not in options:
+        raise InputError(f"{where} must be one of {options}, got {value!r}")
+    return value
