@@ -23,6 +23,7 @@ import numpy as np
 import pandas as pd
 from scipy.optimize import brentq
 
+from . import errors
 from .errors import InputError
 from .events import check_table
 from .params import Fluid, Particle, Plate, Scene, read_toml
@@ -104,13 +105,7 @@ class CheckResult:
 # ---------------------------------------------------------------------------- loading
 
 def _number(where: str, value: Any, integer: bool = False) -> float | int:
-    if isinstance(value, bool) or not isinstance(value, (int, float)):
-        raise InputError(f"{where} must be a number, got {value!r}")
-    if not math.isfinite(value):
-        raise InputError(f"{where} must be finite, got {value!r}")
-    if integer and (not isinstance(value, int) or value < 0):
-        raise InputError(f"{where} must be an integer >= 0, got {value!r}")
-    return value
+    return errors.integer(where, value, 0) if integer else errors.number(where, value)
 
 
 def _table(where: str, value: Any) -> dict[str, Any]:

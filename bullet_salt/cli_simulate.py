@@ -6,6 +6,7 @@ import json
 from pathlib import Path
 
 from .cli import atomic_write, default_scene
+from . import errors
 from .errors import InputError
 
 
@@ -68,16 +69,20 @@ def read_table(path: str | Path):
 
 
 def _number(kind: type, lo: float, strict: bool):
-    """argparse type: a finite ``kind`` (int or float) >= lo (> lo if ``strict``)."""
+    """argparse type: a finite ``kind`` (int or float) >= lo (> lo if ``strict``), checked by
+    :mod:`bullet_salt.errors` (argparse then prints the one-line usage error)."""
     def parse(text: str):
         try:
             v = kind(text)
         except ValueError:
             raise argparse.ArgumentTypeError(f"expected {'an integer' if kind is int else 'a number'}, "
                                              f"got {text!r}") from None
-        if not (v > lo if strict else v >= lo) or v == float("inf"):
-            raise argparse.ArgumentTypeError(f"must be a finite number {'>' if strict else '>='} {lo:g}, got {text}")
-        return v
+        try:
+            if kind is int:
+                return errors.integer("value", v, int(lo) + int(strict))
+            return errors.number("value", v, lo, lo_open=strict)
+        except InputError as exc:
+            raise argparse.ArgumentTypeError(str(exc)) from None
     return parse
 
 

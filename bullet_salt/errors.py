@@ -34,13 +34,14 @@ def _range_text(lo: float | None, hi: float | None, lo_open: bool, hi_open: bool
 
 
 def number(where: str, value: Any, lo: float | None = None, hi: float | None = None, *,
-           lo_open: bool = False, hi_open: bool = False) -> float:
+           lo_open: bool = False, hi_open: bool = False, finite: bool = True) -> float:
     """``value`` as a finite float in [lo, hi] (ends excluded with ``lo_open`` / ``hi_open``;
-    None: unbounded), else :class:`InputError` naming ``where``, the value and the range."""
+    None: unbounded; ``finite=False`` also admits ±inf, never NaN), else :class:`InputError`
+    naming ``where``, the value and the range."""
     if not _is_real(value):
         raise InputError(f"{where} must be a number, got {value!r}")
     v = float(value)
-    bad = not math.isfinite(v)
+    bad = math.isnan(v) or (finite and math.isinf(v))
     if lo is not None and (v < lo or (lo_open and v == lo)):
         bad = True
     if hi is not None and (v > hi or (hi_open and v == hi)):

@@ -7,13 +7,12 @@ builds the initial states and records the run in ``DataFrame.attrs``.
 from __future__ import annotations
 
 import importlib
-import math
 from typing import Any, Mapping
 
 import numpy as np
 import pandas as pd
 
-from .errors import InputError
+from .errors import InputError, integer, number
 from .params import Scene
 
 #: backend name -> module implementing ``run``
@@ -92,24 +91,18 @@ def simulate(scene: Scene, backend: str = "reference", n_bounces: int = 200,
         raise InputError(f"scene must be a Scene, got {type(scene).__name__}")
     if backend not in BACKENDS:
         raise InputError(f"backend must be one of {sorted(BACKENDS)}, got {backend!r}")
-    if isinstance(n_bounces, bool) or not isinstance(n_bounces, (int, np.integer)) or n_bounces < 1:
-        raise InputError(f"n_bounces must be an integer >= 1, got {n_bounces!r}")
+    n_bounces = integer("n_bounces", n_bounces, 1)
     if t_end is not None:
-        if isinstance(t_end, bool) or not isinstance(t_end, (int, float)) or not math.isfinite(t_end) or t_end <= 0:
-            raise InputError(f"t_end must be a finite time > 0 s, got {t_end!r}")
-        t_end = float(t_end)
-    if isinstance(n_particles, bool) or not isinstance(n_particles, (int, np.integer)) or n_particles < 1:
-        raise InputError(f"n_particles must be an integer >= 1, got {n_particles!r}")
-    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
-        raise InputError(f"seed must be an integer >= 0, got {seed!r}")
+        t_end = number("t_end [s]", t_end, 0.0, lo_open=True)
+    n_particles = integer("n_particles", n_particles, 1)
+    seed = integer("seed", seed, 0)
     if initial_state is None:
         starts = random_starts(scene, int(n_particles), int(seed))
         skip = DEFAULT_SKIP if skip is None else skip
     else:
         starts = check_starts(scene, initial_state, int(n_particles))
         skip = 0 if skip is None else skip
-    if isinstance(skip, bool) or not isinstance(skip, (int, np.integer)) or skip < 0:
-        raise InputError(f"skip must be an integer >= 0, got {skip!r}")
+    skip = integer("skip", skip, 0)
     module = importlib.import_module(BACKENDS[backend])
     df = module.run(scene, starts, int(n_bounces), t_end, int(skip), **backend_options)
     df.attrs.update({

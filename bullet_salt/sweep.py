@@ -33,6 +33,7 @@ import numpy as np
 import pandas as pd
 
 from .cli import atomic_write, prepare_out_dir
+from . import errors
 from .errors import InputError
 from .params import Scene, load_scene, read_toml
 from .stats import Resolution, flatten, subset_statistics
@@ -83,15 +84,11 @@ def _err(path: Path, key: str, msg: str) -> InputError:
 
 
 def _number(path: Path, key: str, v: Any) -> float:
-    if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
-        raise _err(path, key, f"must be a finite number, got {v!r}")
-    return float(v)
+    return errors.number(f"{path}: key '{key}'", v)
 
 
 def _int(path: Path, key: str, v: Any, lo: int) -> int:
-    if isinstance(v, bool) or not isinstance(v, int) or v < lo:
-        raise _err(path, key, f"must be an integer >= {lo}, got {v!r}")
-    return v
+    return errors.integer(f"{path}: key '{key}'", v, lo)
 
 
 def parse_values(path: Path, key: str, spec: Any) -> list[Any]:

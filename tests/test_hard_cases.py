@@ -178,7 +178,7 @@ reason = "not needed here"
     (("restitution = 0.5", "restitution = 1.5"), "Particle.restitution = 1.5"),
     (("restitution = 0.5", "restitution = nan"), "Particle.restitution = nan"),
     (("restitution = 0.5,", ""), "restitution"),
-    (("tol = { impact_law_normal = 1e-12 }", "tol = { impact_law_normal = inf }"), "must be finite"),
+    (("tol = { impact_law_normal = 1e-12 }", "tol = { impact_law_normal = inf }"), "= inf is outside"),
 ])
 def test_loader_rejects_bad_files(tmp_path, edit, match):
     f = tmp_path / "cases.toml"

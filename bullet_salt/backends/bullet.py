@@ -58,6 +58,7 @@ import numpy as np
 import pandas as pd
 import pybullet as pb
 
+from .. import errors
 from ..errors import InputError
 from ..events import build_table
 from ..params import Scene
@@ -119,20 +120,16 @@ class BulletSettings:
 
     def __post_init__(self) -> None:
         for f in fields(self):
-            v = getattr(self, f.name)
+            where, v = f"BulletSettings.{f.name}", getattr(self, f.name)
             if f.name in ("length_unit", "time_unit", "mass_unit"):
-                if v is not None and (isinstance(v, bool) or not isinstance(v, (int, float))
-                                      or not math.isfinite(v) or v <= 0):
-                    raise InputError(f"BulletSettings.{f.name} must be a positive number or None, got {v!r}")
-            elif f.type in ("bool",):
-                if not isinstance(v, bool):
-                    raise InputError(f"BulletSettings.{f.name} must be true or false, got {v!r}")
+                if v is not None:
+                    errors.number(where, v, 0.0, lo_open=True)
+            elif f.type == "bool":
+                errors.flag(where, v)
             elif f.type == "int":
-                if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 0:
-                    raise InputError(f"BulletSettings.{f.name} must be an integer >= 0, got {v!r}")
+                errors.integer(where, v, 0)
             else:
-                if isinstance(v, bool) or not isinstance(v, (int, float)) or math.isnan(v):
-                    raise InputError(f"BulletSettings.{f.name} must be a number, got {v!r}")
+                errors.number(where, v, finite=False)
         if self.solver_iterations < 1:
             raise InputError(f"BulletSettings.solver_iterations must be >= 1, got {self.solver_iterations}")
         if self.plate_mass_ratio < 1e3:
