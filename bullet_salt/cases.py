@@ -339,7 +339,6 @@ def _still_world_steps(scene: Scene, y0: float, vx0: float, n_steps: int, dt: fl
 
     Yields per step (t_n [s], x [m], y_bottom [m], vx [m/s], vy [m/s], in_contact) with
     velocities carried to t_n by the exact flight law (the backend's staggered reading)."""
-    import pybullet as pb
     from .backends.bullet import BulletSettings, BulletWorld, choose_units, flight_velocity
     if scene.plate.ax != 0.0 or scene.plate.ay != 0.0:
         raise InputError("the Bullet probes need a still plate (ax = ay = 0)")
@@ -349,18 +348,15 @@ def _still_world_steps(scene: Scene, y0: float, vx0: float, n_steps: int, dt: fl
     with BulletWorld(scene, 1, dt, st, u) as w:
         g, k, h = w.g, w.k, 0.5 * w.dt
         dz = w.g_bullet * w.dt - g * w.dt
+        drive_plate, step, _ = w.hot_calls()
         vxh, vyh = flight_velocity(-h, vx0 / V, 0.0, g, k)
         w.set_sphere(0, 0.0, y0 / L, vxh, vyh)
-        pose = (0.0, 0.0, -w.plate_half_thickness)
         for n in range(1, n_steps + 1):
-            pb.resetBasePositionAndOrientation(w.plate, pose, (0, 0, 0, 1), physicsClientId=w.cid)
-            pb.resetBaseVelocity(w.plate, (0.0, 0.0, dz), (0, 0, 0), physicsClientId=w.cid)
-            pb.stepSimulation(physicsClientId=w.cid)
+            drive_plate(0.0, 0.0, 0.0, dz)
+            step()
             x, yb, vx, vy = w.sphere_state(0)
             vx, vy = flight_velocity(h, vx, vy, g, k)
-            touching = any(c[9] > 0.0 and c[8] <= 0.0 for c in
-                           pb.getContactPoints(w.plate, w.spheres[0], physicsClientId=w.cid))
-            yield n * dt, x * L, yb * L, vx * V, vy * V, touching
+            yield n * dt, x * L, yb * L, vx * V, vy * V, w.touching(0)
 
 
 def bullet_slide(scene: Scene, v0: float, times: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:

@@ -51,8 +51,9 @@ import heapq
 import math
 import os
 import time as _time
-from dataclasses import asdict, dataclass, fields, replace
-from typing import Any
+from dataclasses import asdict, dataclass, fields
+from functools import partial
+from typing import Any, Callable
 
 import numpy as np
 import pandas as pd
@@ -212,6 +213,11 @@ def choose_units(scene: Scene, dt: float, settings: BulletSettings) -> Units:
 # ---------------------------------------------------------------------------------------------
 # the engine wrapper: the only place that holds pybullet handles
 
+#: identity orientation and zero vector (pose and velocity resets)
+QUAT, ZERO3 = (0.0, 0.0, 0.0, 1.0), (0.0, 0.0, 0.0)
+#: height [L] at which a sphere waits out of reach of the plate (event stepping)
+PARK_HEIGHT = 1e6
+
 #: Connected DIRECT clients no world uses, as (process id, client id); at most one is kept.
 _IDLE_CLIENTS: list[tuple[int, int]] = []
 
@@ -348,7 +354,7 @@ class BulletWorld:
     def __exit__(self, *exc) -> None:
         self.close()
 
-    # per-sphere access (used at events and at start only)
+    # --- sphere placement and reading (at starts and events) ------------------------------------
     def set_sphere(self, i: int, x: float, y_bottom: float, vx: float, vz: float,
                    spin: float = 0.0) -> None:
         """Place sphere i; ``spin`` [1/T] is the paper's clockwise-positive ω (:data:`SPIN_AXIS`)."""
@@ -356,6 +362,26 @@ class BulletWorld:
         pb.resetBasePositionAndOrientation(b, [x, self.y_lane[i], y_bottom + self.radius], [0, 0, 0, 1],
                                            physicsClientId=self.cid)
         pb.resetBaseVelocity(b, [vx, 0.0, vz], [0.0, SPIN_AXIS * spin, 0.0], physicsClientId=self.cid)
+
+    def park_sphere(self, i: int, collide: bool = True) -> None:
+        """Move sphere i far above the plate (velocity kept); with ``collide`` run Bullet's
+        collision detection so that the plate-sphere pair and its manifold are dropped now."""
+        pb.resetBasePositionAndOrientation(self.spheres[i], (0.0, self.y_lane[i], PARK_HEIGHT),
+                                           QUAT, self.cid)
+        if collide:
+            pb.performCollisionDetection(self.cid)
+
+    def sphere_state(self, i: int) -> tuple[float, float, float, float]:
+        """(x, bottom height, vx, vz) of sphere i now (internal units)."""
+        b = self.spheres[i]
+        pos = pb.getBasePositionAndOrientation(b, physicsClientId=self.cid)[0]
+        vel = pb.getBaseVelocity(b, physicsClientId=self.cid)[0]
+        return pos[0], pos[2] - self.radius, vel[0], vel[2]
+
+    def sphere_velocity(self, i: int) -> tuple[float, float]:
+        """(vx, vz) of sphere i now [L/T]."""
+        vel = pb.getBaseVelocity(self.spheres[i], self.cid)[0]
+        return vel[0], vel[2]
 
     def sphere_spin(self, i: int) -> float:
         """Spin of sphere i now [1/T], clockwise positive in the paper's x-y plane."""
@@ -370,36 +396,107 @@ class BulletWorld:
                                            physicsClientId=self.cid)
         pb.resetBaseVelocity(b, lin, ang, physicsClientId=self.cid)
 
-    def sphere_state(self, i: int) -> tuple[float, float, float, float]:
-        """(x, bottom height, vx, vz) of sphere i now (internal units)."""
-        b = self.spheres[i]
-        pos = pb.getBasePositionAndOrientation(b, physicsClientId=self.cid)[0]
-        vel = pb.getBaseVelocity(b, physicsClientId=self.cid)[0]
-        return pos[0], pos[2] - self.radius, vel[0], vel[2]
+    def upright(self, spheres) -> None:
+        """Reset the orientation of ``spheres`` (indices) to identity, velocities kept.
+
+        A sphere's pose carries no physics (isotropic shape and inertia), but a contact point
+        stored in the manifold rotates with the body: a point added one step before the impact
+        (inside the breaking threshold) then survives next to the new one, takes part of the
+        impulse and, tilted by ω dt, adds a spurious normal torque (measured: up to 0.09 Aω spin
+        error, particle B). Keeping the watched rotating spheres at identity orientation makes
+        manifold points behave as for the mass point. (The pose reset zeroes the velocity and
+        the applied forces: the velocity is read and set again; drag is applied after.)"""
+        cid, get_vel, get_pos = self.cid, pb.getBaseVelocity, pb.getBasePositionAndOrientation
+        reset_pose, reset_vel = pb.resetBasePositionAndOrientation, pb.resetBaseVelocity
+        for i in spheres:
+            b = self.spheres[i]
+            lin, ang = get_vel(b, cid)
+            reset_pose(b, get_pos(b, cid)[0], QUAT, cid)
+            reset_vel(b, lin, ang, cid)
+
+    def apply_force_drag(self) -> None:
+        """``drag_coupling="force"``: apply the Stokes force -k m v (and, rotating, the torque
+        -k_r I ω) to every sphere for the next step (Bullet clears applied forces each step)."""
+        cid, mk, ikr = self.cid, self.mass * self.k, self.inertia * self.kr
+        get_vel, apply_force = pb.getBaseVelocity, pb.applyExternalForce
+        for b in self.spheres:
+            vel, ang = get_vel(b, cid)
+            if self.rotating:
+                # a spinning body's LINK_FRAME turns: world frame, applied at the centre
+                apply_force(b, -1, (-mk * vel[0], 0.0, -mk * vel[2]),
+                            pb.getBasePositionAndOrientation(b, cid)[0], pb.WORLD_FRAME, cid)
+                pb.applyExternalTorque(b, -1, (-ikr * ang[0], -ikr * ang[1], -ikr * ang[2]),
+                                       pb.WORLD_FRAME, cid)
+            else:
+                apply_force(b, -1, (-mk * vel[0], 0.0, -mk * vel[2]), ZERO3, pb.LINK_FRAME, cid)
+
+    # --- contacts ---------------------------------------------------------------------------
+    def velocity_change(self, cp: tuple) -> tuple[float, float]:
+        """(Δvx, Δvz) [L/T] the contact point ``cp`` (one ``getContactPoints`` row) gave its
+        sphere in the last step: the normal impulse along -normalOnB (normalOnB points from the
+        sphere to the plate) plus both friction impulses, divided by the sphere mass."""
+        m, dt = self.mass, self.dt
+        nrm = cp[7]
+        jn = cp[9] * dt / m
+        jx = -jn * nrm[0]
+        jz = -jn * nrm[2]
+        d1, d2 = cp[11], cp[13]
+        jx -= (cp[10] * d1[0] + cp[12] * d2[0]) * dt / m
+        jz -= (cp[10] * d1[2] + cp[12] * d2[2]) * dt / m
+        return jx, jz
+
+    def solved_contact(self) -> tuple | None:
+        """The first contact point solved in the last step (touching, positive normal impulse),
+        or None (event stepping: the world holds one sphere)."""
+        cpt = self.settings.contact_processing_threshold
+        for cp in pb.getContactPoints(self.plate, -1, -2, -2, self.cid):
+            if cp[9] > 0.0 and cp[8] <= cpt:
+                return cp
+        return None
+
+    def collide(self) -> None:
+        """Run Bullet's collision detection now (updates pairs and manifolds without stepping)."""
+        pb.performCollisionDetection(self.cid)
+
+    def touching(self, i: int) -> bool:
+        """Whether sphere i had a touching contact with a positive normal impulse in the last step."""
+        return any(c[9] > 0.0 and c[8] <= 0.0 for c in
+                   pb.getContactPoints(self.plate, self.spheres[i], physicsClientId=self.cid))
+
+    # --- the stepping loop's calls ------------------------------------------------------------
+    def hot_calls(self) -> tuple[Callable, Callable, Callable]:
+        """``(drive_plate, step, solved_contacts)`` bound for a stepping loop (one call each per
+        step, no attribute lookups):
+
+        - ``drive_plate(x, z, vx, vz)``: plate top at (x, z) and the velocity (vx, vz) the
+          contact solver should see [L, L/T] (pose and velocity reset every step);
+        - ``step()``: one ``stepSimulation``;
+        - ``solved_contacts()``: {sphere index: contact point} of the contacts solved in the
+          last step, touching (distance <= ``contact_processing_threshold``; unsolved points
+          keep a stale impulse) with a positive normal impulse.
+        """
+        cid, plate, hz, index = self.cid, self.plate, self.plate_half_thickness, self.index
+        cpt = self.settings.contact_processing_threshold
+
+        def drive_plate(x, z, vx, vz, _pose=pb.resetBasePositionAndOrientation,
+                        _vel=pb.resetBaseVelocity, _q=QUAT, _z=ZERO3):
+            _pose(plate, (x, 0.0, z - hz), _q, cid)
+            _vel(plate, (vx, 0.0, vz), _z, cid)
+
+        def solved_contacts(_get=pb.getContactPoints):
+            now = {}
+            for cp in _get(plate, -1, -2, -2, cid):
+                if cp[9] > 0.0 and cp[8] <= cpt:
+                    now[index[cp[2]]] = cp
+            return now
+
+        return drive_plate, partial(pb.stepSimulation, cid), solved_contacts
 
     def dynamics_info(self, body: int) -> tuple:
         return pb.getDynamicsInfo(body, -1, physicsClientId=self.cid)
 
     def engine_parameters(self) -> dict:
         return pb.getPhysicsEngineParameters(physicsClientId=self.cid)
-
-    def hot_calls(self):
-        """Bound pybullet callables for the stepping loop (avoid attribute lookups per step)."""
-        c = self.cid
-        plate = self.plate
-
-        def set_plate(pos, vel, _r=pb.resetBasePositionAndOrientation, _v=pb.resetBaseVelocity,
-                      _o=(0.0, 0.0, 0.0, 1.0), _z=(0.0, 0.0, 0.0)):
-            _r(plate, pos, _o, physicsClientId=c)
-            _v(plate, vel, _z, physicsClientId=c)
-
-        def step(_s=pb.stepSimulation):
-            _s(physicsClientId=c)
-
-        def contacts(_g=pb.getContactPoints):
-            return _g(bodyA=plate, physicsClientId=c)
-
-        return set_plate, step, contacts
 
 
 # ---------------------------------------------------------------------------------------------
@@ -490,7 +587,6 @@ def run(scene: Scene, starts: pd.DataFrame, n_bounces: int, t_end: float | None,
         raise InputError("settings must be a BulletSettings")
     units = choose_units(scene, dt, settings)
     n = len(starts)
-    p, q = scene.plate, scene.particle
     t_wall = _time.perf_counter()
     world = BulletWorld(scene, n if stepping == "fixed" else 1, dt, settings, units, drag_coupling, c)
     try:
@@ -539,28 +635,25 @@ def free_flight(scene: Scene, x: float, y: float, vx: float, vy: float, n_steps:
     if drag_coupling not in DRAG_COUPLINGS:
         raise InputError(f"drag_coupling must be one of {DRAG_COUPLINGS}, got {drag_coupling!r}")
     u = choose_units(scene, dt, settings)
-    L, T, V = u.length, u.time, u.velocity
+    L, V = u.length, u.velocity
     out = {c: np.empty(n_steps + 1) for c in ("t", "x", "y", "vx", "vy")}
     with BulletWorld(scene, 1, dt, settings, u, drag_coupling) as wd:
         g, k, h = wd.g, wd.k, 0.5 * wd.dt
-        # the plate is parked far below and falls freely; the sphere never reaches it
-        pb.resetBasePositionAndOrientation(wd.plate, [0, 0, y / L - 1e4 * (1 + wd.radius)],
-                                           [0, 0, 0, 1], physicsClientId=wd.cid)
+        drive_plate, step, _ = wd.hot_calls()
+        # the plate is parked far below at rest and falls freely; the sphere never reaches it
+        drive_plate(0.0, y / L - 1e4 * (1 + wd.radius), 0.0, 0.0)
         vxh, vyh = flight_velocity(-h, vx / V, vy / V, g, k)
         wd.set_sphere(0, x / L, y / L, vxh, vyh)
-        b, c = wd.spheres[0], wd.cid
-        mk = wd.mass * k
+        force_drag = drag_coupling == "force" and k > 0
         for nstep in range(n_steps + 1):
             xs, ys, vxs, vys = wd.sphere_state(0)
             vxs, vys = flight_velocity(h, vxs, vys, g, k)
             out["t"][nstep] = nstep * dt
             out["x"][nstep], out["y"][nstep] = xs * L, ys * L
             out["vx"][nstep], out["vy"][nstep] = vxs * V, vys * V
-            if drag_coupling == "force" and k > 0:
-                vel = pb.getBaseVelocity(b, physicsClientId=c)[0]
-                pb.applyExternalForce(b, -1, (-mk * vel[0], 0.0, -mk * vel[2]), (0.0, 0.0, 0.0),
-                                      pb.LINK_FRAME, physicsClientId=c)
-            pb.stepSimulation(physicsClientId=c)
+            if force_drag:
+                wd.apply_force_drag()
+            step()
     return out
 
 
@@ -583,46 +676,27 @@ def _time_to_level(y: float, vy: float, level: float, g: float, k: float) -> flo
     return s + 2.0 * f / (v0 + math.sqrt(v0 * v0 + 2.0 * g * f))
 
 
-def _run_world(world: BulletWorld, scene: Scene, starts: pd.DataFrame, n_bounces: int,
-               t_end: float | None, skip: int, dt_si: float, max_steps: int | None,
-               spins: np.ndarray | None = None):
-    """The stepping loop. Returns (data dict in SI, ended_by list, counters).
+def _entry_states(world: BulletWorld, scene: Scene, starts: pd.DataFrame, dt_si: float,
+                  spins: np.ndarray | None) -> tuple[int, list[tuple[int, int, tuple]], list[int]]:
+    """Where and when each sphere enters the world, in internal units.
 
-    ``spins``: initial spin per start [rad/s] (rotating sphere only; rows then carry
-    spin_in, spin_out [1/T] at positions 13, 14).
-
-    Contact points are read only on steps where some sphere may touch the plate: a sphere in
-    flight is "watched" from a few steps before its exact flight (from the Bullet state read at
-    its last event) descends to the top of the plate stroke plus a margin.
-    """
-    u = world.units
-    p = scene.plate
-    n = world.n
+    Sphere i enters at its own grid step a_i = floor(t_i / dt), moved back along its exact
+    flight by less than dt (positions at t_a, velocities at t_a - dt/2); the batch steps from
+    the earliest a_i (returned as ``n0``) and later spheres wait parked high above the plate,
+    so each sphere's run is the one it has alone. Returns (n0, entries sorted by step as
+    (step, sphere, :meth:`BulletWorld.set_sphere` arguments), the first step at which each
+    sphere must be watched). Places every sphere (at its start or parked)."""
+    u, p = world.units, scene.plate
     L, T, V = u.length, u.time, u.velocity
-    dt = world.dt                      # [T]
-    g, k = world.g, world.k
-    ax, ay = p.ax / L, p.ay / L
-    w = p.omega * T
-    ph = p.phase
+    dt, g, k = world.dt, world.g, world.k
+    ay, w, ph = p.ay / L, p.omega * T, p.phase
     st = world.settings
-    lag = st.plate_velocity_lag
-    force_drag = world.drag_coupling == "force" and k > 0
-    rotating = world.rotating
-    ikr = world.inertia * world.kr     # rotational Stokes torque per unit ω [M L² / T]
-    apply_torque = pb.applyExternalTorque
-    get_pos = pb.getBasePositionAndOrientation
     watch_level = ay + st.watch_margin
-    watch_lead = st.watch_lead_steps
-
-    # --- start states. Sphere i enters the world at its own grid step a_i = floor(t_i / dt),
-    #     moved back along its exact flight by less than dt (positions at t_a, velocities at
-    #     t_a - dt/2); the batch steps from the earliest a_i and later spheres wait parked
-    #     high above the plate, so each sphere's run is the one it has alone.
     t_si = starts["t"].to_numpy(dtype=float)
     enter = [int(math.floor(ti / dt_si)) for ti in t_si]
     n0 = min(enter)
-    watch_from = [n0] * n
-    entries: list[tuple[int, int, tuple]] = []       # (step, sphere, set_sphere arguments)
+    watch_from = [n0] * world.n
+    entries: list[tuple[int, int, tuple]] = []
     for i, row in enumerate(starts.itertuples(index=False)):
         ti = row.t / T
         x, y, vx, vy = row.x / L, row.y / L, row.vx / V, row.vy / V
@@ -640,7 +714,7 @@ def _run_world(world: BulletWorld, scene: Scene, starts: pd.DataFrame, n_bounces
         spin_h = 0.0 if spins is None else spins[i] * T * math.exp(-world.kr * (s_back - 0.5 * dt))
         entries.append((enter[i], i, (xb, yb, vxh, vyh, spin_h)))
         s_w = _time_to_level(yb, vyb, watch_level, g, k)
-        watch_from[i] = enter[i] + max(0, int(s_w / dt) - watch_lead)
+        watch_from[i] = enter[i] + max(0, int(s_w / dt) - st.watch_lead_steps)
     # parked spheres fall freely until they enter: start them high enough never to reach the plate
     wait = (max(enter) - n0) * dt
     park = watch_level + 1.0 + 0.5 * g * wait * wait
@@ -650,77 +724,73 @@ def _run_world(world: BulletWorld, scene: Scene, starts: pd.DataFrame, n_bounces
             world.set_sphere(i, *state)
         else:
             world.set_sphere(i, 0.0, park, 0.0, 0.0)
-    entries = [e for e in entries if e[0] > n0]
-    n_entered = 0
-    next_entry = entries[0][0] if entries else -1     # one int compare per step in the loop
+    return n0, [e for e in entries if e[0] > n0], watch_from
 
-    end_step = None if t_end is None else int(math.ceil(t_end / dt_si))
-    cap = max_steps if max_steps is not None else int(math.ceil(100.0 / dt_si))
-    last_step = n0 + cap if end_step is None else min(end_step, n0 + cap)
 
-    # per-sphere bookkeeping
-    FLIGHT, PENDING, CONTACT = 0, 1, 2
-    mode = [FLIGHT] * n
-    rows: list[list[list[float]]] = [[] for _ in range(n)]   # recorded rows (internal units)
-    nev = [0] * n
-    done = [False] * n
-    n_done = 0
-    last_impact_row: list[list[float] | None] = [None] * n
-    x_offset = [0.0] * n               # accumulated recentering shifts [L]
-    recenter = st.recenter_distance
-    counters = {"unbracketed": 0, "steps": 0, "contact_queries": 0, "loop_s": 0.0}
-    index = world.index
-    spheres = world.spheres
-    half = 0.5 * dt
-    cl, sl = math.cos(w * lag * dt), math.sin(w * lag * dt)
-    axw, ayw = ax * w, ay * w
-    dz = world.g_bullet * dt - g * dt   # plate: solver sees v - g_b dt; target v_s(t - lag dt) - g dt
-    hz = world.plate_half_thickness
-    sin, cos = math.sin, math.cos
-    cid = world.cid
-    plate = world.plate
-    apply_force = pb.applyExternalForce
-    get_vel = pb.getBaseVelocity
-    reset_pose = pb.resetBasePositionAndOrientation
-    reset_vel = pb.resetBaseVelocity
-    step_sim = pb.stepSimulation
-    get_contacts = pb.getContactPoints
-    quat = (0.0, 0.0, 0.0, 1.0)
-    zero3 = (0.0, 0.0, 0.0)
-    mk = world.mass * k
-    cpt = st.contact_processing_threshold
-    heap = sorted((watch_from[i], 0, 0, i) for i in range(n))
-    heapq.heapify(heap)
-    watched: set[int] = set()
+#: sphere modes of the fixed-stepping loop: in flight, impact recorded (is the next step a
+#: contact too?), resting or sliding on the plate
+FLIGHT, PENDING, CONTACT = 0, 1, 2
 
-    def record(i: int, row: list[float]) -> None:
-        nonlocal n_done
-        if nev[i] >= skip and not done[i]:
-            rows[i].append(row)
-            if len(rows[i]) >= n_bounces + 1:
+
+class _FixedRun:
+    """The fixed-stepping loop (``stepping="fixed"``): every step on the grid t_n = n dt.
+
+    Contact points are read only on steps where some sphere may touch the plate: a sphere in
+    flight is "watched" from a few steps before its exact flight (from the Bullet state read at
+    its last event) descends to the top of the plate stroke plus a margin. The per-sphere
+    bookkeeping lives here; :meth:`run` is the step loop, and each event is one method
+    (:meth:`impact`, :meth:`contact_begins`, :meth:`leave`). Rows are lists in internal units
+    (layout: :func:`_to_si`); rotating spheres carry spin_in, spin_out [1/T] at 13, 14.
+    """
+
+    def __init__(self, world: BulletWorld, scene: Scene, n_bounces: int, skip: int):
+        u, p, n = world.units, scene.plate, world.n
+        self.world, self.scene, self.n = world, scene, n
+        self.n_bounces, self.skip = n_bounces, skip
+        self.dt, self.g, self.k = world.dt, world.g, world.k
+        self.ax, self.ay = p.ax / u.length, p.ay / u.length
+        self.w, self.ph = p.omega * u.time, p.phase
+        self.watch_level = self.ay + world.settings.watch_margin
+        self.mode = [FLIGHT] * n
+        self.rows: list[list[list[float]]] = [[] for _ in range(n)]
+        self.nev = [0] * n
+        self.done = [False] * n
+        self.n_done = 0
+        self.last_impact_row: list[list[float] | None] = [None] * n
+        self.x_offset = [0.0] * n               # accumulated recentering shifts [L]
+        self.heap: list[tuple[int, int, int, int]] = []   # (step, generation, kind, sphere)
+        self.gen = [0] * n                      # schedule generation per sphere (stale heap entries skipped)
+        self.watched: set[int] = set()
+        self.counters = {"unbracketed": 0, "steps": 0, "contact_queries": 0, "loop_s": 0.0}
+
+    # --- bookkeeping ------------------------------------------------------------------------
+    def record(self, i: int, row: list[float]) -> None:
+        """Count sphere i's event; keep its row unless in the skipped transient or complete."""
+        if self.nev[i] >= self.skip and not self.done[i]:
+            self.rows[i].append(row)
+            if len(self.rows[i]) >= self.n_bounces + 1:
                 # the (n_bounces+1)-th row only closed the previous one's flight
-                rows[i].pop()
-                done[i] = True
-                n_done += 1
-        nev[i] += 1
+                self.rows[i].pop()
+                self.done[i] = True
+                self.n_done += 1
+        self.nev[i] += 1
 
-    gen = [0] * n                      # schedule generation per sphere (stale heap entries skipped)
-
-    def schedule(i: int, step_now: int) -> None:
+    def schedule(self, i: int, step_now: int) -> None:
         """Sphere i is in flight after step ``step_now``: decide when it must be watched.
 
         Above the watch level: unwatch until a lower bound of its descent time minus the lead.
         Below it but rising past it: stay watched, re-decide once it should be above.
         Otherwise stay watched until its next event."""
-        x, yb, vx, vz = world.sphere_state(i)
-        vz1 = flight_velocity(half, vx, vz, g, k)[1]      # velocity at the next grid time
-        gen[i] += 1
+        g, k, dt, watch_level = self.g, self.k, self.dt, self.watch_level
+        x, yb, vx, vz = self.world.sphere_state(i)
+        vz1 = flight_velocity(0.5 * dt, vx, vz, g, k)[1]      # velocity at the next grid time
+        self.gen[i] += 1
         if yb > watch_level:
             s_w = _time_to_level(yb, vz1, watch_level, g, k)
-            nxt = step_now + 1 + int(s_w / dt) - watch_lead
+            nxt = step_now + 1 + int(s_w / dt) - self.world.settings.watch_lead_steps
             if nxt > step_now + 1:
-                watched.discard(i)
-                heapq.heappush(heap, (nxt, gen[i], 0, i))
+                self.watched.discard(i)
+                heapq.heappush(self.heap, (nxt, self.gen[i], 0, i))
             return
         if vz1 > 0.0:
             ua = _apex(vz1, g, k)
@@ -728,146 +798,168 @@ def _run_world(world: BulletWorld, scene: Scene, starts: pd.DataFrame, n_bounces
                 d = watch_level - yb
                 disc = vz1 * vz1 - 2.0 * g * d
                 s_up = 2.0 * d / (vz1 + math.sqrt(disc)) if disc > 0.0 else ua
-                heapq.heappush(heap, (step_now + 2 + int(s_up / dt), gen[i], 1, i))
+                heapq.heappush(self.heap, (step_now + 2 + int(s_up / dt), self.gen[i], 1, i))
 
-    in_contact_prev: set[int] = set()
-    reason = 1 if n_done < n else 0
-    step_n = n0 - 1
-    t_loop = _time.perf_counter()
-    for step_n in range(n0, last_step if reason else n0):
-        if step_n == next_entry:
-            while n_entered < len(entries) and entries[n_entered][0] == step_n:
-                world.set_sphere(entries[n_entered][1], *entries[n_entered][2])
-                n_entered += 1
-            next_entry = entries[n_entered][0] if n_entered < len(entries) else -1
-        t = step_n * dt
-        th = w * t + ph
-        sn, cs = sin(th), cos(th)
-        cs_l = cs * cl + sn * sl       # cos(th - w lag dt)
-        reset_pose(plate, (ax * sn, 0.0, ay * sn - hz), quat, cid)
-        reset_vel(plate, (axw * cs_l, 0.0, ayw * cs_l + dz), zero3, cid)
-        if rotating:
-            # a sphere's pose carries no physics (isotropic shape and inertia), but a contact
-            # point stored in the manifold rotates with the body: a point added one step before
-            # the impact (inside the breaking threshold) then survives next to the new one,
-            # takes part of the impulse and, tilted by ω dt, adds a spurious normal torque
-            # (measured: up to 0.09 Aω spin error, particle B). Keeping the watched spheres at
-            # identity orientation makes manifold points behave as for the mass point (the
-            # pose reset zeroes the velocity and the applied forces: velocity read and set again,
-            # drag force/torque applied after).
-            for i in watched:
-                b = spheres[i]
-                lin, ang = get_vel(b, cid)
-                reset_pose(b, get_pos(b, cid)[0], quat, cid)
-                reset_vel(b, lin, ang, cid)
-        if force_drag:
-            for b in spheres:
-                vel, ang = get_vel(b, cid)
-                if rotating:
-                    # a spinning body's LINK_FRAME turns: world frame, applied at the centre
-                    apply_force(b, -1, (-mk * vel[0], 0.0, -mk * vel[2]), get_pos(b, cid)[0],
-                                pb.WORLD_FRAME, cid)
-                    apply_torque(b, -1, (-ikr * ang[0], -ikr * ang[1], -ikr * ang[2]),
-                                 pb.WORLD_FRAME, cid)
-                else:
-                    apply_force(b, -1, (-mk * vel[0], 0.0, -mk * vel[2]), zero3, pb.LINK_FRAME, cid)
-        step_sim(cid)
-        while heap and heap[0][0] <= step_n:
-            _, gi, kind, i = heapq.heappop(heap)
-            if gi != gen[i]:
+    # --- events -----------------------------------------------------------------------------
+    def impact(self, i: int, cp: tuple, t: float) -> None:
+        """A new contact of sphere i at the step starting at t: its impact row, then the sphere
+        is recentred in x if it has gone far (the plate is uniform in x)."""
+        world, dt, g, k = self.world, self.dt, self.g, self.k
+        ax, ay, w, ph = self.ax, self.ay, self.w, self.ph
+        x_now, zb, vx1b, vz1b = world.sphere_state(i)
+        jx, jz = world.velocity_change(cp)
+        vxm, vzm = vx1b - jx, vz1b - jz        # pre-solve velocity = incoming flight at t + dt/2
+        pos_b = cp[6]                           # contact point on the sphere at t
+        x_n, y_n = pos_b[0], pos_b[2]
+        tc, ok = _gap_root(t, dt, x_n, y_n, vxm, vzm, g, k, ax, ay, w, ph)
+        if not ok:
+            self.counters["unbracketed"] += 1
+        s_in = tc - (t + 0.5 * dt)
+        vx_n, vy_n = flight_velocity(-0.5 * dt, vxm, vzm, g, k)
+        xc, yc, vxi, vyi = flight_state(tc - t, x_n, y_n, vx_n, vy_n, g, k)
+        vxo, vyo = flight_velocity(s_in, vx1b, vz1b, g, k)
+        thc = w * tc + ph
+        sc, cc = math.sin(thc), math.cos(thc)
+        row = [0.0, tc, thc, xc + self.x_offset[i], ay * sc if ok else yc, vxi, vyi, vxo, vyo,
+               ax * w * cc, ay * w * cc, 0.0, math.nan]
+        if world.rotating:
+            # pre-solve spin = post-solve spin minus the impulse's torque (r_c × J)_y / I, with the
+            # lever r_c = r n (n = normalOnB points from the sphere to the plate); both carried
+            # from t + dt/2 back to t_c by the exact flight decay e^{-k_r s_in}
+            r, m, nrm = world.radius, world.mass, cp[7]
+            sp1 = world.sphere_spin(i)
+            dsp = SPIN_AXIS * m * r * (nrm[2] * jx - nrm[0] * jz) / world.inertia
+            decay = math.exp(-world.kr * s_in)
+            row += [(sp1 - dsp) * decay, sp1 * decay]
+        self.record(i, row)
+        self.last_impact_row[i] = row
+        if abs(x_now) > world.settings.recenter_distance:
+            shift = round(x_now / 8192.0) * 8192.0
+            world.shift_sphere(i, shift)
+            self.x_offset[i] += shift
+        self.mode[i] = PENDING
+        self.gen[i] += 1
+
+    def contact_begins(self, i: int) -> None:
+        """Sphere i is in contact at the step after its impact: the impact row gets
+        ``contact=True`` and the sphere stays on the plate until a step without impulse."""
+        row = self.last_impact_row[i]
+        if row is not None:
+            row[11] = 1.0
+        self.mode[i] = CONTACT
+
+    def leave(self, i: int, step_n: int, t: float, th: float, sn: float, cs: float) -> None:
+        """Sphere i has no contact in the step starting at t (phase th = ωt + φ): after a
+        contact interval this is its release, placed at t with the velocity carried from
+        t + dt/2 to t and y = y_s(t); then it is in flight."""
+        if self.mode[i] == CONTACT:
+            world, dt, g, k = self.world, self.dt, self.g, self.k
+            ax, ay, w = self.ax, self.ay, self.w
+            x, yb, vx, vz = world.sphere_state(i)
+            vx0, vz0 = flight_velocity(-0.5 * dt, vx, vz, g, k)
+            x0 = x - dt * vx
+            row = [1.0, t, th, x0 + self.x_offset[i], ay * sn, vx0, ay * w * cs, vx0,
+                   ay * w * cs, ax * w * cs, ay * w * cs, 0.0, math.nan]
+            if world.rotating:
+                sp0 = world.sphere_spin(i) * math.exp(world.kr * (0.5 * dt))
+                row += [sp0, sp0]
+            self.record(i, row)
+        self.mode[i] = FLIGHT
+        self.schedule(i, step_n)
+
+    def contacts(self, now: dict[int, tuple], before: set[int], step_n: int, t: float,
+                 th: float, sn: float, cs: float) -> set[int]:
+        """Turn one step's solved contacts ``now`` ({sphere: contact point}) and the spheres in
+        contact at the step before into events; returns the spheres in contact now."""
+        mode = self.mode
+        for i, cp in now.items():
+            if mode[i] == FLIGHT:
+                self.impact(i, cp, t)
+            elif mode[i] == PENDING:
+                self.contact_begins(i)
+        for i in before:
+            if i not in now:
+                self.leave(i, step_n, t, th, sn, cs)
+        return set(now)
+
+    # --- the loop ---------------------------------------------------------------------------
+    def run(self, starts: pd.DataFrame, t_end: float | None, dt_si: float, max_steps: int | None,
+            spins: np.ndarray | None) -> tuple[list, list[str], dict[str, Any]]:
+        """Step until every sphere has its rows, t_end or the step cap; returns (rows,
+        ended_by, counters)."""
+        world, n = self.world, self.n
+        n0, entries, watch_from = _entry_states(world, self.scene, starts, dt_si, spins)
+        n_entered = 0
+        next_entry = entries[0][0] if entries else -1     # one int compare per step in the loop
+        end_step = None if t_end is None else int(math.ceil(t_end / dt_si))
+        cap = max_steps if max_steps is not None else int(math.ceil(100.0 / dt_si))
+        last_step = n0 + cap if end_step is None else min(end_step, n0 + cap)
+
+        dt, w, ph, ax, ay = self.dt, self.w, self.ph, self.ax, self.ay
+        lag = world.settings.plate_velocity_lag
+        cl, sl = math.cos(w * lag * dt), math.sin(w * lag * dt)
+        axw, ayw = ax * w, ay * w
+        dz = world.g_bullet * dt - world.g * dt   # solver sees v - g_b dt; target v_s(t - lag dt) - g dt
+        force_drag = world.drag_coupling == "force" and world.k > 0
+        rotating = world.rotating
+        sin, cos = math.sin, math.cos
+        drive_plate, step, solved_contacts = world.hot_calls()
+        heap, gen, mode, watched = self.heap, self.gen, self.mode, self.watched
+        heap.extend(sorted((watch_from[i], 0, 0, i) for i in range(n)))
+        heapq.heapify(heap)
+        counters = self.counters
+        in_contact_prev: set[int] = set()
+        reason = 1 if self.n_done < n else 0
+        step_n = n0 - 1
+        t_loop = _time.perf_counter()
+        for step_n in range(n0, last_step if reason else n0):
+            if step_n == next_entry:
+                while n_entered < len(entries) and entries[n_entered][0] == step_n:
+                    world.set_sphere(entries[n_entered][1], *entries[n_entered][2])
+                    n_entered += 1
+                next_entry = entries[n_entered][0] if n_entered < len(entries) else -1
+            t = step_n * dt
+            th = w * t + ph
+            sn, cs = sin(th), cos(th)
+            cs_l = cs * cl + sn * sl       # cos(th - w lag dt)
+            drive_plate(ax * sn, ay * sn, axw * cs_l, ayw * cs_l + dz)
+            if rotating:
+                world.upright(watched)
+            if force_drag:
+                world.apply_force_drag()
+            step()
+            while heap and heap[0][0] <= step_n:
+                _, gi, kind, i = heapq.heappop(heap)
+                if gi != gen[i]:
+                    continue
+                if kind == 0:
+                    watched.add(i)
+                elif mode[i] == FLIGHT:
+                    self.schedule(i, step_n)
+            if not watched:
                 continue
-            if kind == 0:
-                watched.add(i)
-            elif mode[i] == FLIGHT:
-                schedule(i, step_n)
-        if not watched:
-            continue
-        counters["contact_queries"] += 1
-        now: dict[int, tuple] = {}
-        for cp in get_contacts(plate, -1, -2, -2, cid):
-            # solved this step: touching (unsolved points keep a stale impulse) with impulse > 0
-            if cp[9] > 0.0 and cp[8] <= cpt:
-                now[index[cp[2]]] = cp
-        if now or in_contact_prev:
-            for i, cp in now.items():
-                m = mode[i]
-                if m == FLIGHT:
-                    xc = _impact(world, i, cp, t, dt, g, k, ax, ay, w, ph, x_offset[i], record,
-                                 last_impact_row, counters)
-                    if abs(xc) > recenter:
-                        shift = round(xc / 8192.0) * 8192.0
-                        world.shift_sphere(i, shift)
-                        x_offset[i] += shift
-                    mode[i] = PENDING
-                    gen[i] += 1
-                elif m == PENDING:
-                    row = last_impact_row[i]
-                    if row is not None:
-                        row[11] = 1.0
-                    mode[i] = CONTACT
-            for i in in_contact_prev:
-                if i not in now:
-                    if mode[i] == CONTACT:
-                        x, yb, vx, vz = world.sphere_state(i)
-                        vx0, vz0 = flight_velocity(-half, vx, vz, g, k)
-                        x0 = x - dt * vx
-                        row = [1.0, t, th, x0 + x_offset[i], ay * sn, vx0, ayw * cs, vx0,
-                               ayw * cs, axw * cs, ayw * cs, 0.0, math.nan]
-                        if rotating:
-                            sp0 = world.sphere_spin(i) * math.exp(world.kr * half)
-                            row += [sp0, sp0]
-                        record(i, row)
-                    mode[i] = FLIGHT
-                    schedule(i, step_n)
-            in_contact_prev = set(now)
-            if n_done == n:
-                reason = 0
-                break
-    counters["loop_s"] = _time.perf_counter() - t_loop
-    counters["steps"] = step_n + 1 - n0
-    ends = [END_NAMES[0] if done[i] else END_NAMES[reason] for i in range(n)]
-    return _to_si(rows, world, scene, T, L, V), ends, counters
+            counters["contact_queries"] += 1
+            now = solved_contacts()
+            if now or in_contact_prev:
+                in_contact_prev = self.contacts(now, in_contact_prev, step_n, t, th, sn, cs)
+                if self.n_done == n:
+                    reason = 0
+                    break
+        counters["loop_s"] = _time.perf_counter() - t_loop
+        counters["steps"] = step_n + 1 - n0
+        ends = [END_NAMES[0] if self.done[i] else END_NAMES[reason] for i in range(n)]
+        return self.rows, ends, counters
 
 
-def _impact(world, i, cp, t, dt, g, k, ax, ay, w, ph, x_off, record, last_impact_row, counters):
-    """Turn a new contact of sphere i at the step starting at t into an impact row; returns
-    the sphere's current x in Bullet (for recentering)."""
-    x_now, zb, vx1b, vz1b = world.sphere_state(i)
-    m = world.mass
-    # impulse on the sphere: normal force along -normalOnB (normalOnB points from B to A)
-    nrm = cp[7]
-    jn = cp[9] * dt / m
-    jx = -jn * nrm[0]
-    jz = -jn * nrm[2]
-    d1, d2 = cp[11], cp[13]
-    jx -= (cp[10] * d1[0] + cp[12] * d2[0]) * dt / m
-    jz -= (cp[10] * d1[2] + cp[12] * d2[2]) * dt / m
-    vxm, vzm = vx1b - jx, vz1b - jz        # pre-solve velocity = incoming flight at t + dt/2
-    pos_b = cp[6]                           # contact point on the sphere at t
-    x_n, y_n = pos_b[0], pos_b[2]
-    tc, ok = _gap_root(t, dt, x_n, y_n, vxm, vzm, g, k, ax, ay, w, ph)
-    if not ok:
-        counters["unbracketed"] += 1
-    s_in = tc - (t + 0.5 * dt)
-    vx_n, vy_n = flight_velocity(-0.5 * dt, vxm, vzm, g, k)
-    xc, yc, vxi, vyi = flight_state(tc - t, x_n, y_n, vx_n, vy_n, g, k)
-    vxo, vyo = flight_velocity(s_in, vx1b, vz1b, g, k)
-    thc = w * tc + ph
-    sc, cc = math.sin(thc), math.cos(thc)
-    row = [0.0, tc, thc, xc + x_off, ay * sc if ok else yc, vxi, vyi, vxo, vyo, ax * w * cc, ay * w * cc, 0.0,
-           math.nan]
-    if world.rotating:
-        # pre-solve spin = post-solve spin minus the impulse's torque (r_c × J)_y / I, with the
-        # lever r_c = r n (n = normalOnB points from the sphere to the plate); both carried
-        # from t + dt/2 back to t_c by the exact flight decay e^{-k_r s_in}
-        r = world.radius
-        sp1 = world.sphere_spin(i)
-        dsp = SPIN_AXIS * m * r * (nrm[2] * jx - nrm[0] * jz) / world.inertia
-        decay = math.exp(-world.kr * s_in)
-        row += [(sp1 - dsp) * decay, sp1 * decay]
-    record(i, row)
-    last_impact_row[i] = row
-    return x_now
+def _run_world(world: BulletWorld, scene: Scene, starts: pd.DataFrame, n_bounces: int,
+               t_end: float | None, skip: int, dt_si: float, max_steps: int | None,
+               spins: np.ndarray | None = None):
+    """The fixed-stepping loop (:class:`_FixedRun`). Returns (data dict in SI, ended_by list,
+    counters). ``spins``: initial spin per start [rad/s] (rotating sphere only)."""
+    rows, ends, counters = _FixedRun(world, scene, n_bounces, skip).run(starts, t_end, dt_si,
+                                                                       max_steps, spins)
+    u = world.units
+    return _to_si(rows, world, scene, u.time, u.length, u.velocity), ends, counters
 
 
 def _to_si(rows, world, scene, T, L, V):
@@ -875,8 +967,6 @@ def _to_si(rows, world, scene, T, L, V):
     p = scene.plate
     g, k = world.g, world.k
     ay = p.ay / L
-    w = p.omega * T
-    ph = p.phase
     cols = {c: [] for c in ("particle", "kind_code", "t", "phase", "x", "y", "vx_in", "vy_in",
                             "vx_out", "vy_out", "vsx", "vsy", "contact", "height")}
     for i, rr in enumerate(rows):
@@ -966,176 +1056,183 @@ def _release_phases(g: float, k: float, ay: float, omega: float) -> tuple[float,
     return (a - alpha) % (2.0 * math.pi), (-a - alpha) % (2.0 * math.pi)
 
 
-def _run_event(world: BulletWorld, scene: Scene, starts: pd.DataFrame, n_bounces: int,
-               t_end: float | None, skip: int, dt_si: float, max_steps: int | None):
-    """The event-stepping loop (``stepping="event"``); returns what :func:`_run_world` returns.
+#: simulated seconds per sphere without t_end (event stepping)
+EVENT_T_CAP = 100.0
+
+
+class _EventRun:
+    """The event-stepping loop (``stepping="event"``), one sphere after another in a
+    single-sphere world (each on its own clock).
 
     Flights are exact (closed form, the same law Bullet integrates with the exact drag
     coupling); the contact instant t_c is the exact first root of the gap. At t_c one Bullet
-    step resolves the impact: the sphere is placed touching the plate (penetration
-    ``EVENT_PENETRATION``), with a stored velocity that Bullet's gravity and damping turn into
-    the exact incoming velocity, and the plate is given its exact state at t_c. Bullet's
-    solver (restitution, friction) produces the rebound, read back as vx_out, vy_out. If the
-    next exact flight would be shorter than dt, the impact row gets ``contact=True`` and the
-    sphere stays in Bullet, stepped at dt (plate driven as in fixed stepping) until a step
-    without impulse at which the plate pulls away (exact normal force < 0): the release,
-    placed at the exact instant N fell through 0 (not before the contact began); the next
-    contact is searched from where N rises through 0 again. The spheres of a
-    batch run one after another in one single-sphere world (each on its own clock).
+    step resolves the impact (:meth:`impact_step`): the sphere is placed touching the plate
+    (penetration ``EVENT_PENETRATION``), with a stored velocity that Bullet's gravity and
+    damping turn into the exact incoming velocity, and the plate is given its exact state at
+    t_c. Bullet's solver (restitution, friction) produces the rebound, read back as vx_out,
+    vy_out. If the next exact flight would be shorter than dt, the impact row gets
+    ``contact=True`` and the sphere stays in Bullet, stepped at dt (plate driven as in fixed
+    stepping) until a step without impulse at which the plate pulls away (exact normal force
+    < 0) (:meth:`contact_interval`): the release, placed at the exact instant N fell through 0
+    (not before the contact began); the next contact is searched from where N rises through
+    0 again.
     """
-    from .reference import params_vector
-    u = world.units
-    p = scene.plate
-    L, T, V = u.length, u.time, u.velocity
-    P = params_vector(scene)
-    omega, ph = p.omega, p.phase
-    g_si, k_si = scene.gravity, scene.kdrag
-    dt = world.dt                      # [T] (1 with the default units)
-    g, k = world.g, world.k
-    ax, ay = p.ax / L, p.ay / L
-    w = omega * T
-    st = world.settings
-    lag = st.plate_velocity_lag
-    dz = world.g_bullet * dt - g * dt
-    gbdt = world.g_bullet * dt
-    hz = world.plate_half_thickness
-    cid, plate, sph = world.cid, world.plate, world.spheres[0]
-    cpt = st.contact_processing_threshold
-    quat, zero3 = (0.0, 0.0, 0.0, 1.0), (0.0, 0.0, 0.0)
-    reset_pose, reset_vel = pb.resetBasePositionAndOrientation, pb.resetBaseVelocity
-    step_sim, get_contacts = pb.stepSimulation, pb.getContactPoints
-    get_pos, get_vel = pb.getBasePositionAndOrientation, pb.getBaseVelocity
-    collide = pb.performCollisionDetection
-    park = (0.0, world.y_lane[0], 1e6)
-    cap = max_steps if max_steps is not None else int(math.ceil(100.0 / dt_si))
-    t_cap = 100.0                      # simulated seconds per sphere without t_end
-    counters = {"unbracketed": 0, "steps": 0, "contact_queries": 0, "loop_s": 0.0,
-                "missed_contacts": 0, "presolve_error": 0.0}
-    rows_all: list[list[list[float]]] = []
-    ends: list[str] = []
 
-    def contact_impulse():
-        for cp in get_contacts(plate, -1, -2, -2, cid):
-            if cp[9] > 0.0 and cp[8] <= cpt:
-                return cp
-        return None
+    def __init__(self, world: BulletWorld, scene: Scene, n_bounces: int, skip: int,
+                 dt_si: float, max_steps: int | None):
+        from .reference import params_vector
+        u, p = world.units, scene.plate
+        self.world, self.scene = world, scene
+        self.n_bounces, self.skip, self.dt_si = n_bounces, skip, dt_si
+        self.P = params_vector(scene)
+        self.cap = max_steps if max_steps is not None else int(math.ceil(100.0 / dt_si))
+        self.L, self.T, self.V = u.length, u.time, u.velocity
+        self.ax, self.ay = p.ax / u.length, p.ay / u.length
+        self.w = p.omega * u.time
+        self.drive_plate, self.step, _ = world.hot_calls()
+        self.counters = {"unbracketed": 0, "steps": 0, "contact_queries": 0, "loop_s": 0.0,
+                         "missed_contacts": 0, "presolve_error": 0.0}
 
-    # Bullet refreshes a body's world inverse inertia only while stepping: until the first step
-    # the sphere keeps the solid-sphere inertia of its creation (measured: a first-step impact
-    # then removes 2/7 of the slip, like a rolling ball). One parked step makes it a mass point.
-    reset_pose(sph, park, quat, cid)
-    step_sim(cid)
-    collide(cid)
-    t_loop = _time.perf_counter()
-    for row0 in starts.itertuples(index=False):
-        rows: list[list[float]] = []
-        nev = 0
-        t0 = float(row0.t)
-        t_stop = t0 + t_cap if t_end is None else float(t_end)
-        # flight state (SI) at time t
-        t, x, y, vx, vy = t0, float(row0.x), float(row0.y), float(row0.vx), float(row0.vy)
-        end = None
-        s_from = 0.0
-        while end is None:
-            s = _next_contact(P, t, y, vy, omega, ph, t_stop - t, s_from)
-            s_from = 0.0
-            if not math.isfinite(s):
-                end = END_NAMES[1]
-                break
-            if counters["steps"] >= cap:
-                end = END_NAMES[1]
-                break
-            # --- impact step at the exact contact instant
-            tc = t + s
-            xc, _, vx1, vy1 = flight_state(s, x, y, vx, vy, g_si, k_si)
-            thc = omega * tc + ph
-            sn, cs = math.sin(thc), math.cos(thc)
-            yc = ay * sn
-            vsx, vsy = ax * w * cs, ay * w * cs
-            reset_pose(plate, (ax * sn, 0.0, yc - hz), quat, cid)
-            reset_vel(plate, (vsx, 0.0, vsy + gbdt), zero3, cid)     # solver sees v_s(t_c)
-            vx1i, vy1i = vx1 / V, vy1 / V
-            vxs, vzs = flight_velocity(-dt, vx1i, vy1i, g, k)          # Bullet's step turns it into v_in
-            world.set_sphere(0, 0.0, yc - EVENT_PENETRATION, vxs, vzs)
-            step_sim(cid)
+    def impact_step(self, tc: float, vx1: float, vy1: float) -> tuple[list[float], float, float]:
+        """One Bullet step at the exact contact instant tc [s] with incoming velocity (vx1,
+        vy1) [m/s]: returns the impact row (x filled in by the caller) and Bullet's rebound
+        (vx2, vy2) [L/T]."""
+        world, counters = self.world, self.counters
+        p = self.scene.plate
+        ax, ay, w, V, dt = self.ax, self.ay, self.w, self.V, world.dt
+        g, k = world.g, world.k
+        thc = p.omega * tc + p.phase
+        sn, cs = math.sin(thc), math.cos(thc)
+        yc = ay * sn
+        vsx, vsy = ax * w * cs, ay * w * cs
+        self.drive_plate(ax * sn, yc, vsx, vsy + world.g_bullet * dt)     # solver sees v_s(t_c)
+        vx1i, vy1i = vx1 / V, vy1 / V
+        vxs, vzs = flight_velocity(-dt, vx1i, vy1i, g, k)          # Bullet's step turns it into v_in
+        world.set_sphere(0, 0.0, yc - EVENT_PENETRATION, vxs, vzs)
+        self.step()
+        counters["steps"] += 1
+        counters["contact_queries"] += 1
+        cp = world.solved_contact()
+        vx2, vy2 = world.sphere_velocity(0)
+        if cp is None:
+            counters["missed_contacts"] += 1
+        else:
+            jx, jz = world.velocity_change(cp)
+            err = max(abs(vx2 - jx - vx1i), abs(vy2 - jz - vy1i)) / (max(ax, ay) * w or 1.0)
+            counters["presolve_error"] = max(counters["presolve_error"], err)
+        row = [0.0, tc / self.T, thc, math.nan, yc, vx1i, vy1i, vx2, vy2, vsx, vsy, 0.0, math.nan]
+        return row, vx2, vy2
+
+    def contact_interval(self, tc: float, x_base: float, t_stop: float
+                         ) -> tuple[list[float], tuple[float, ...], float] | None:
+        """Fixed steps at dt from the impact at tc [s] (sphere at x_base [L] then) until the
+        release; returns (release row, flight state (t, x, y, vx, vy) [SI] after it, time from
+        the release from which the next contact is searched [s]), or None at t_stop or the
+        step cap."""
+        world, counters, p = self.world, self.counters, self.scene.plate
+        ax, ay, w, L, T, V = self.ax, self.ay, self.w, self.L, self.T, self.V
+        dt, g, k = world.dt, world.g, world.k
+        omega, ph = p.omega, p.phase
+        lag = world.settings.plate_velocity_lag
+        dz = world.g_bullet * dt - g * dt
+        drive_plate, step = self.drive_plate, self.step
+        tn = tc
+        while True:
+            tn += self.dt_si
+            if tn >= t_stop or counters["steps"] >= self.cap:
+                return None
+            th = omega * tn + ph
+            sn, cs = math.sin(th), math.cos(th)
+            cs_l = math.cos(th - w * lag * dt)
+            drive_plate(ax * sn, ay * sn, ax * w * cs_l, ay * w * cs_l + dz)
+            step()
             counters["steps"] += 1
             counters["contact_queries"] += 1
-            cp = contact_impulse()
-            vel = get_vel(sph, cid)[0]
-            vx2, vy2 = vel[0], vel[2]
-            if cp is None:
-                counters["missed_contacts"] += 1
-            else:
-                m = world.mass
-                nrm, d1, d2 = cp[7], cp[11], cp[13]
-                jn = cp[9] * dt / m
-                jx = -jn * nrm[0] - (cp[10] * d1[0] + cp[12] * d2[0]) * dt / m
-                jz = -jn * nrm[2] - (cp[10] * d1[2] + cp[12] * d2[2]) * dt / m
-                err = max(abs(vx2 - jx - vx1i), abs(vy2 - jz - vy1i)) / (max(ax, ay) * w or 1.0)
-                counters["presolve_error"] = max(counters["presolve_error"], err)
-            row = [0.0, tc / T, thc, xc / L, yc, vx1i, vy1i, vx2, vy2, vsx, vsy, 0.0, math.nan]
-            full = _keep_row(rows, row, nev, skip, n_bounces)
+            # a release needs the plate to pull away (gap curvature > 0 for a particle
+            # moving with it, i.e. normal force < 0 in the exact model) and no impulse
+            if -g - k * ay * w * cs + ay * w * w * sn <= 0.0 or world.solved_contact() is not None:
+                continue
+            x_now, _, vx_now, vz_now = world.sphere_state(0)
+            vx0 = flight_velocity(-0.5 * dt, vx_now, vz_now, g, k)[0]
+            x0 = x_now - dt * vx_now
+            # The release (triggered by Bullet: a step without impulse while the exact N < 0)
+            # is placed at the exact instant N fell through 0, at or before this step start
+            # and not before the contact began (like impacts at the exact gap root); x, vx
+            # are carried back to it with the drag law. The next contact is searched from
+            # where N rises through 0 again (docs/bullet_vs_reference_C.md).
+            th_fall, th_rise = _release_phases(self.scene.gravity, self.scene.kdrag, p.ay, omega)
+            back = (((omega * tn + ph) - th_fall) % (2.0 * math.pi)) / omega
+            t_r = max(tn - back, tc)
+            xb, _, vxb, _ = flight_state((t_r - tn) / T, x0, 0.0, vx0, 0.0, 0.0, k)
+            th_r = omega * t_r + ph
+            sn_r, cs_r = math.sin(th_r), math.cos(th_r)
+            state = (t_r, (x_base + xb) * L, p.ay * sn_r, vxb * V, p.ay * omega * cs_r)
+            s_from = ((th_rise - th_r) % (2.0 * math.pi)) / omega
+            row = [1.0, t_r / T, th_r, x_base + xb, ay * sn_r, vxb, ay * w * cs_r, vxb,
+                   ay * w * cs_r, ax * w * cs_r, ay * w * cs_r, 0.0, math.nan]
+            return row, state, s_from
+
+    def sphere(self, start, t_end: float | None) -> tuple[list[list[float]], str]:
+        """Rows and end reason of one sphere from its start row (t, x, y, vx, vy) [SI]."""
+        world, counters, p = self.world, self.counters, self.scene.plate
+        g_si, k_si, L, V = self.scene.gravity, self.scene.kdrag, self.L, self.V
+        rows: list[list[float]] = []
+        nev = 0
+        t0 = float(start.t)
+        t_stop = t0 + EVENT_T_CAP if t_end is None else float(t_end)
+        t, x, y, vx, vy = t0, float(start.x), float(start.y), float(start.vx), float(start.vy)
+        s_from = 0.0
+        while True:
+            s = _next_contact(self.P, t, y, vy, p.omega, p.phase, t_stop - t, s_from)
+            s_from = 0.0
+            if not math.isfinite(s) or counters["steps"] >= self.cap:
+                return rows, END_NAMES[1]
+            tc = t + s
+            xc, _, vx1, vy1 = flight_state(s, x, y, vx, vy, g_si, k_si)
+            row, vx2, vy2 = self.impact_step(tc, vx1, vy1)
+            row[3] = xc / L
+            full = _keep_row(rows, row, nev, self.skip, self.n_bounces)
             nev += 1
             if full:
-                end = END_NAMES[0]
-                break
-            t, x, y, vx, vy = tc, xc, yc * L, vx2 * V, vy2 * V
-            s = _next_contact(P, t, y, vy, omega, ph, dt_si)
-            if not math.isfinite(s):
+                return rows, END_NAMES[0]
+            t, x, y, vx, vy = tc, xc, row[4] * L, vx2 * V, vy2 * V
+            if not math.isfinite(_next_contact(self.P, t, y, vy, p.omega, p.phase, self.dt_si)):
                 # flight of at least one step: park the sphere so that Bullet drops the pair
-                reset_pose(sph, park, quat, cid)
-                collide(cid)
+                world.park_sphere(0)
                 continue
-            # --- contact interval: fixed steps at dt from t_c, plate driven as in fixed stepping
             row[11] = 1.0
-            x_base = xc / L
-            tn = tc
-            while True:
-                tn += dt_si
-                if tn >= t_stop or counters["steps"] >= cap:
-                    end = END_NAMES[1]
-                    break
-                tni = tn / T
-                th = omega * tn + ph
-                sn, cs = math.sin(th), math.cos(th)
-                cs_l = math.cos(th - w * lag * dt)
-                reset_pose(plate, (ax * sn, 0.0, ay * sn - hz), quat, cid)
-                reset_vel(plate, (ax * w * cs_l, 0.0, ay * w * cs_l + dz), zero3, cid)
-                step_sim(cid)
-                counters["steps"] += 1
-                counters["contact_queries"] += 1
-                # a release needs the plate to pull away (gap curvature > 0 for a particle
-                # moving with it, i.e. normal force < 0 in the exact model) and no impulse
-                if -g - k * ay * w * cs + ay * w * w * sn <= 0.0 or contact_impulse() is not None:
-                    continue
-                pos = get_pos(sph, cid)[0]
-                vel = get_vel(sph, cid)[0]
-                vx0 = flight_velocity(-0.5 * dt, vel[0], vel[2], g, k)[0]
-                x0 = pos[0] - dt * vel[0]
-                # The release (triggered by Bullet: a step without impulse while the exact N < 0)
-                # is placed at the exact instant N fell through 0, at or before this step start
-                # and not before the contact began (like impacts at the exact gap root); x, vx
-                # are carried back to it with the drag law. The next contact is searched from
-                # where N rises through 0 again (docs/bullet_vs_reference_C.md).
-                th_fall, th_rise = _release_phases(g_si, k_si, p.ay, omega)
-                back = (((omega * tn + ph) - th_fall) % (2.0 * math.pi)) / omega
-                t_r = max(tn - back, tc)
-                xb, _, vxb, _ = flight_state((t_r - tn) / T, x0, 0.0, vx0, 0.0, 0.0, k)
-                th_r = omega * t_r + ph
-                sn_r, cs_r = math.sin(th_r), math.cos(th_r)
-                x_r, vx_r = (x_base + xb) * L, vxb * V
-                y_r, vy_r = p.ay * sn_r, p.ay * omega * cs_r
-                s_from = ((th_rise - th_r) % (2.0 * math.pi)) / omega
-                row = [1.0, t_r / T, th_r, x_base + xb, ay * sn_r, vxb, ay * w * cs_r, vxb,
-                       ay * w * cs_r, ax * w * cs_r, ay * w * cs_r, 0.0, math.nan]
-                if _keep_row(rows, row, nev, skip, n_bounces):
-                    end = END_NAMES[0]
-                nev += 1
-                t, x, y, vx, vy = t_r, x_r, y_r, vx_r, vy_r
-                reset_pose(sph, park, quat, cid)
-                collide(cid)
-                break
-        rows_all.append(rows)
-        ends.append(end)
-    counters["loop_s"] = _time.perf_counter() - t_loop
-    return _to_si(rows_all, world, scene, T, L, V), ends, counters
+            released = self.contact_interval(tc, xc / L, t_stop)
+            if released is None:
+                return rows, END_NAMES[1]
+            row, (t, x, y, vx, vy), s_from = released
+            full = _keep_row(rows, row, nev, self.skip, self.n_bounces)
+            nev += 1
+            world.park_sphere(0)
+            if full:
+                return rows, END_NAMES[0]
+
+    def run(self, starts: pd.DataFrame, t_end: float | None) -> tuple[list, list[str], dict[str, Any]]:
+        """Every sphere of ``starts``; returns (rows, ended_by, counters)."""
+        world = self.world
+        # Bullet refreshes a body's world inverse inertia only while stepping: until the first step
+        # the sphere keeps the solid-sphere inertia of its creation (measured: a first-step impact
+        # then removes 2/7 of the slip, like a rolling ball). One parked step makes it a mass point.
+        world.park_sphere(0, collide=False)
+        self.step()
+        world.collide()
+        t_loop = _time.perf_counter()
+        rows_all, ends = [], []
+        for start in starts.itertuples(index=False):
+            rows, end = self.sphere(start, t_end)
+            rows_all.append(rows)
+            ends.append(end)
+        self.counters["loop_s"] = _time.perf_counter() - t_loop
+        return rows_all, ends, self.counters
+
+
+def _run_event(world: BulletWorld, scene: Scene, starts: pd.DataFrame, n_bounces: int,
+               t_end: float | None, skip: int, dt_si: float, max_steps: int | None):
+    """The event-stepping loop (:class:`_EventRun`); returns what :func:`_run_world` returns."""
+    rows, ends, counters = _EventRun(world, scene, n_bounces, skip, dt_si, max_steps).run(starts, t_end)
+    u = world.units
+    return _to_si(rows, world, scene, u.time, u.length, u.velocity), ends, counters
