@@ -1,22 +1,39 @@
-"""Closed-form pieces of the paper's mass-point model, shared by both backends.
+"""Closed-form pieces of the paper's mass-point model (and the rotating sphere), shared by every
+backend and analysis module. SI units.
 
-All functions are numba-compiled scalars (callable from Python too), SI units:
-- plate kinematics x_s = ax sin θ, y_s = ay sin θ with θ = ωt + phase;
-- free flight under gravity and Stokes drag (rate k = 1/τ, k = 0 without drag), exact;
-- the impact law, Eqs. (6) and (10)-(12) of the paper.
+- plate kinematics x_s = ax sin θ, y_s = ay sin θ with θ = ωt + phase, and the phases where
+  the normal force on a particle riding the plate falls / rises through zero
+  (:func:`release_phases`);
+- free flight under gravity and Stokes drag (rate k = 1/τ, k = 0 without drag), exact, for
+  either sign of the time s (:func:`flight`, :func:`flight_velocity`, :func:`apex_time`);
+- the impact law, Eqs. (6) and (10)-(12) of the paper (:func:`impact_law`), and its rotating
+  sphere version (:func:`impact_law_spin`, :func:`rotation_rates`; docs/rotation.md);
+- the paper's phase convention φ = θ + π of Section 3.3 (:func:`paper_phase`).
+
+The scalar functions are numba-compiled (callable from Python and from the reference kernel,
+where the small ones are inlined); the rest is plain Python / numpy.
 """
 from __future__ import annotations
 
 import math
+from typing import Any
 
+import numpy as np
 from numba import njit
+
+TWO_PI = 2.0 * math.pi
+
+#: Sign of the spin columns (every backend).
+SPIN_CONVENTION = ("omega > 0 clockwise seen with x right and y up (about -z): forward rolling "
+                   "for v_x > 0; contact-point slip u = v_x - omega r - v_sx")
 
 
 @njit(cache=True, inline="always")
 def drag_integrals(s, k):
-    """E1 = (1 - e^{-ks})/k and E2 = (s - E1)/k, stable for every k >= 0 (k = 0 gives s, s²/2)."""
+    """E1 = (1 - e^{-ks})/k and E2 = (s - E1)/k, stable for every k >= 0 and either sign of s
+    (k = 0 gives s, s²/2)."""
     x = k * s
-    if x < 0.5:
+    if abs(x) < 0.5:
         # Horner series: E1 = s Σ (-x)^n/(n+1)!, E2 = s² Σ (-x)^n/(n+2)!; terms to x^13.
         e1 = 0.0
         e2 = 0.0
@@ -33,19 +50,35 @@ def drag_integrals(s, k):
     return e1, (s - e1) / k
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def flight_axis(s, y0, v0, acc, k):
-    """Position and velocity after time s of dv/dt = acc - k v (exact). Returns (y, v)."""
+    """Position and velocity after time s (either sign) of dv/dt = acc - k v (exact). Returns (y, v)."""
     e1, e2 = drag_integrals(s, k)
     return y0 + v0 * e1 + acc * e2, v0 * math.exp(-k * s) + acc * e1
 
 
 @njit(cache=True)
 def flight(s, x0, y0, vx0, vy0, g, k):
-    """Free flight of a mass point for time s: gravity -g in y, drag rate k. Returns (x, y, vx, vy)."""
+    """Free flight of a mass point for time s (either sign): gravity -g in y, drag rate k.
+    Returns (x, y, vx, vy)."""
     x, vx = flight_axis(s, x0, vx0, 0.0, k)
     y, vy = flight_axis(s, y0, vy0, -g, k)
     return x, y, vx, vy
+
+
+@njit(cache=True)
+def flight_velocity(s, vx, vy, g, k):
+    """Velocity (vx, vy) after a free flight of time s (either sign)."""
+    e1 = drag_integrals(s, k)[0]
+    ek = math.exp(-k * s)
+    return vx * ek, vy * ek - g * e1
+
+
+@njit(cache=True, inline="always")
+def apex_time(vy, g, k):
+    """Time from a rising flight's state (vertical velocity vy > 0) to its apex:
+    log(1 + k vy/g)/k (vy/g without drag)."""
+    return math.log1p(k * vy / g) / k if k > 0.0 else vy / g
 
 
 @njit(cache=True)
@@ -72,8 +105,54 @@ def impact_law(vx1, vy1, vsx, vsy, e, mu):
 
 
 @njit(cache=True)
-def plate_state(theta, ax, ay, w):
-    """Plate (xs, ys, vsx, vsy, asx, asy) at phase θ, for amplitudes ax, ay and ω = w."""
-    s = math.sin(theta)
-    c = math.cos(theta)
-    return ax * s, ay * s, ax * w * c, ay * w * c, -ax * w * w * s, -ay * w * w * s
+def impact_law_spin(vx1, vy1, wr1, vsx, vsy, e, mu, q):
+    """Rebound (vx2, vy2, wr2) of a rotating sphere; wr = ω r (ω > 0 clockwise), q = m r²/I.
+
+    Normal as Eq. (6). The slip of the contact point u = vx1 - wr1 - vsx changes by
+    (1 + q) Δvx for a tangential velocity change Δvx = Jx/m, and ω r by -q Δvx; |Δvx| is
+    μ (1 + e)(vsy - vy1) (Coulomb, μ Jy/m) capped at |u|/(1 + q) so the slip stops, never reverses.
+    """
+    vy2 = vsy - e * (vy1 - vsy)
+    dv = mu * (1.0 + e) * (vsy - vy1)
+    u = vx1 - wr1 - vsx
+    cap = abs(u) / (1.0 + q)
+    d = dv if dv < cap else cap
+    if u > 0.0:
+        d = -d
+    elif u == 0.0:
+        d = 0.0
+    return vx1 + d, vy2, wr1 - q * d
+
+
+def rotation_rates(scene: Any, inertia_factor: float) -> tuple[float, float, float]:
+    """(Q, k_r, λ) of a sphere with I = c m r² (c = ``inertia_factor``; inf: mass point).
+
+    Q = m r²/I = 1/c; rotational Stokes drag I dω/dt = -πηD³ω gives k_r = πηD³/I = (4/3) Q k
+    [1/s] (τ_r = 1/k_r = (3c/4) τ, 0.3 τ for a solid sphere); while rolling on the plate v_x
+    relaxes at λ = (Q k + k_r)/(1 + Q) [1/s].
+    """
+    qq = 0.0 if math.isinf(inertia_factor) else 1.0 / inertia_factor
+    kr = 4.0 / 3.0 * qq * scene.kdrag
+    return qq, kr, (qq * scene.kdrag + kr) / (1.0 + qq)
+
+
+def release_phases(g: float, k: float, ay: float, omega: float) -> tuple[float, float] | None:
+    """Plate phases θ in [0, 2π) where N/m = g - ay ω² sin θ + k ay ω cos θ, the normal force
+    on a particle moving with the plate, falls / rises through 0: (θ_fall, θ_rise), or None if
+    N never vanishes (ay ω sqrt(ω² + k²) <= g)."""
+    r = ay * omega * math.hypot(omega, k)
+    if r <= g:
+        return None
+    a, alpha = math.acos(-g / r), math.atan2(omega, k)
+    return (a - alpha) % TWO_PI, (-a - alpha) % TWO_PI
+
+
+def paper_phase(theta: Any) -> Any:
+    """Paper phase φ of Section 3.3 from the plate phase θ of Eq. (2): φ = (θ + π) mod 2π [rad]
+    (docs/conventions.md)."""
+    return np.mod(np.asarray(theta, dtype=float) + math.pi, TWO_PI)
+
+
+def plate_phase(phi: Any) -> Any:
+    """Inverse of :func:`paper_phase`: θ = (φ - π) mod 2π [rad]."""
+    return np.mod(np.asarray(phi, dtype=float) - math.pi, TWO_PI)

@@ -63,6 +63,8 @@ from .. import errors
 from ..errors import InputError
 from ..events import build_table
 from ..params import Scene
+from ..physics import rotation_rates
+from .contact import next_contact, params_vector
 
 #: Default physical time step [s]: the rebound-error targets (median |Δvy| <= 0.005 Aω,
 #: max <= 0.02 Aω) are met at 1e-5 s for the paper's plate (see docs/bullet.md).
@@ -257,7 +259,6 @@ class BulletWorld:
 
     def __init__(self, scene: Scene, n: int, dt: float, settings: BulletSettings, units: Units,
                  drag_coupling: str = "exact", inertia_factor: float = math.inf):
-        from .reference import rotation_rates
         self.settings = settings
         self.units = units
         self.n = n
@@ -1020,18 +1021,6 @@ def _to_si(rows, world, scene, T, L, V):
 EVENT_PENETRATION = 1e-9
 
 
-def _next_contact(P: np.ndarray, t: float, y: float, vy: float, omega: float, phase: float,
-                  s_max: float, s_start: float = 0.0) -> float:
-    """Time [s] from t until the exact flight (y, vy) [m, m/s] next touches the plate, or inf
-    if not before ``s_max``: the reference backend's rigorous first-root search (SI), started
-    ``s_start`` after t (a flight that leaves the plate at its own velocity is searched from
-    where the normal force rises through 0 again, as the reference does)."""
-    from .reference import GAP, _first_root
-    th0 = (omega * t + phase) % (2.0 * math.pi)
-    s, status = _first_root(GAP, P, th0, y, vy, 0.0, 0.0, 0.0, 0.0, s_start, s_max)
-    return float(s) if status == 0 else math.inf
-
-
 def _keep_row(rows: list, row: list, nev: int, skip: int, n_bounces: int) -> bool:
     """Record event ``row`` (the ``nev``-th of its sphere) unless it is in the skipped transient.
 
@@ -1080,7 +1069,6 @@ class _EventRun:
 
     def __init__(self, world: BulletWorld, scene: Scene, n_bounces: int, skip: int,
                  dt_si: float, max_steps: int | None):
-        from .reference import params_vector
         u, p = world.units, scene.plate
         self.world, self.scene = world, scene
         self.n_bounces, self.skip, self.dt_si = n_bounces, skip, dt_si
@@ -1183,7 +1171,7 @@ class _EventRun:
         t, x, y, vx, vy = t0, float(start.x), float(start.y), float(start.vx), float(start.vy)
         s_from = 0.0
         while True:
-            s = _next_contact(self.P, t, y, vy, p.omega, p.phase, t_stop - t, s_from)
+            s = next_contact(self.P, t, y, vy, p.omega, p.phase, t_stop - t, s_from)
             s_from = 0.0
             if not math.isfinite(s) or counters["steps"] >= self.cap:
                 return rows, END_NAMES[1]
@@ -1196,7 +1184,7 @@ class _EventRun:
             if full:
                 return rows, END_NAMES[0]
             t, x, y, vx, vy = tc, xc, row[4] * L, vx2 * V, vy2 * V
-            if not math.isfinite(_next_contact(self.P, t, y, vy, p.omega, p.phase, self.dt_si)):
+            if not math.isfinite(next_contact(self.P, t, y, vy, p.omega, p.phase, self.dt_si)):
                 # flight of at least one step: park the sphere so that Bullet drops the pair
                 world.park_sphere(0)
                 continue

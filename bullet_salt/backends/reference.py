@@ -3,18 +3,7 @@
 No time stepping: flight, resting contact and sliding are advanced in closed form between
 events, and every event time is a root of a closed-form function found with a rigorous search.
 
-Contact search (never misses a contact, grazing ones included). The gap h(s) = y_p(s) - y_s(s)
-has h'' = a_p - a_s with a_p = -g - k v_p and -a_s = ay ω² sin θ, so on [s, ∞)
-
-    lo - ay ω²  <=  h''  <=  hi + ay ω²,   lo = min(a_p(s), 0), hi = max(a_p(s), 0)
-
-(with drag a_p relaxes monotonically to 0; without drag lo = hi = -g). The quadratic lower
-bound L(Δ) = h + h'Δ - M_lo Δ²/2 proves h > 0 up to its first root, which is the next sample
-(conservative advancement). As soon as the quadratic upper bound U(Δ) = h + h'Δ + M_up Δ²/2
-has a root Δu, h(s + Δu) <= 0 and h is strictly decreasing (or concave) on [s, s + Δu], so the
-bracket holds exactly one root, which a safeguarded Newton iteration polishes to ``XTOL``.
-While the particle is above the top of the plate stroke (y_p > ay) the search jumps to the
-time it descends to ay (y_p is unimodal), so a long flight costs O(1) evaluations.
+Contact search: :mod:`bullet_salt.backends.contact` (rigorous, never misses a grazing contact).
 
 Inelastic collapse. An impact whose rebound relative speed is below ``lock_velocity`` while
 the plate pushes (N = m(g + a_sy + k v_sy) > 0) puts the particle in contact mode: it moves
@@ -47,38 +36,19 @@ from numba import njit
 
 from ..errors import InputError
 from ..events import build_table
-from ..physics import drag_integrals, impact_law
+from ..physics import SPIN_CONVENTION, apex_time, flight_axis, impact_law, impact_law_spin
+from ..physics import rotation_rates  # noqa: F401  (public here since rotation was added)
+from .contact import (AX, AY, E, G, GAP, K, KR, LAM, MAX_ITER, MU, Q, ROLL, SLIP, SLIPR,
+                      TWO_PI, ULOCK, W, XTOL, first_root, forced_solution, next_down,
+                      params_vector)
 from ..params import Scene
-
-TWO_PI = 2.0 * math.pi
-#: Newton polishing tolerance on event times [s].
-XTOL = 1e-13
-#: Iteration cap of one root search; hitting it is counted in attrs["forced_roots"] (never seen).
-MAX_ITER = 100000
-#: Default lock speed as a fraction of the plate speed amplitude Aω (floor 1e-9 m/s).
-LOCK_FRACTION = 1e-6
 
 # end reasons
 END_EVENTS, END_TIME, END_REST = 0, 1, 2
 END_NAMES = ("n_bounces", "t_end", "at_rest")
 
-# root-search kinds
-GAP, SLIP, SLIPR, ROLL = 0, 1, 2, 3
-
-# parameter vector layout; Q = m r²/I (0: mass point), R radius, KR rotational drag rate,
-# LAM relaxation rate of v_x while rolling
-G, K, AX, AY, W, E, MU, ULOCK, Q, R, KR, LAM = range(12)
-#: sign of the spin columns (both backends)
-SPIN_CONVENTION = ("omega > 0 clockwise seen with x right and y up (about -z): forward rolling "
-                   "for v_x > 0; contact-point slip u = v_x - omega r - v_sx")
 #: kernel output columns (the last two are the spin surface speed ω r before/after the event)
 N_OUT = 15
-
-
-@njit(cache=True, inline="always")
-def _axis(s, y0, v0, acc, k):
-    e1, e2 = drag_integrals(s, k)
-    return y0 + v0 * e1 + acc * e2, v0 * math.exp(-k * s) + acc * e1
 
 
 @njit(cache=True)
@@ -87,137 +57,6 @@ def _slide_coeffs(P, sigma):
     mu = P[MU]
     ay, w, k = P[AY], P[W], P[K]
     return -sigma * mu * P[G], sigma * mu * ay * w * w, -sigma * mu * k * ay * w
-
-
-@njit(cache=True)
-def _forced(s, th0, x0, v0, c0, c1, c2, k, w):
-    """Exact solution of dv/ds = -k v + c0 + c1 sin θ + c2 cos θ, θ = th0 + w s. Returns (x, v, a)."""
-    e1, e2 = drag_integrals(s, k)
-    ek = math.exp(-k * s)
-    det = k * k + w * w
-    p = (k * c1 + w * c2) / det
-    q = (k * c2 - w * c1) / det
-    th = th0 + w * s
-    sn, cs = math.sin(th), math.cos(th)
-    sn0, cs0 = math.sin(th0), math.cos(th0)
-    b0 = p * sn0 + q * cs0
-    v = v0 * ek + c0 * e1 + p * sn + q * cs - b0 * ek
-    x = x0 + v0 * e1 + c0 * e2 + (p * (cs0 - cs) + q * (sn - sn0)) / w - b0 * e1
-    a = -k * v + c0 + c1 * sn + c2 * cs
-    return x, v, a
-
-
-@njit(cache=True)
-def _eval(kind, s, P, th0, y0, v0, sigma, c0, c1, c2):
-    """Function q(s) searched for its first root, its derivative, and bounds on q'' over [s, ∞).
-
-    GAP: q = h = y_p - y_s (flight). SLIP: q = σ (v_x - v_sx) (sliding contact).
-    Returns (q, q', q'', m_lo, m_up) with -m_lo <= q'' <= m_up on [s, ∞).
-    """
-    k, w, ay, ax = P[K], P[W], P[AY], P[AX]
-    th = th0 + w * s
-    if kind == GAP:
-        y, v = _axis(s, y0, v0, -P[G], k)
-        h = y - ay * math.sin(th)
-        hd = v - ay * w * math.cos(th)
-        ap = -P[G] - k * v
-        if k == 0.0:
-            lo = ap
-            hi = ap
-        else:
-            lo = min(ap, 0.0)
-            hi = max(ap, 0.0)
-        aw2 = ay * w * w
-        return h, hd, ap + aw2 * math.sin(th), aw2 - lo, hi + aw2
-    if kind == SLIPR:
-        return _eval_slipr(s, P, th0, y0, v0, sigma, c0, c1, c2)
-    if kind == ROLL:
-        return _eval_roll(s, P, th0, v0, sigma, c1, c2)
-    # SLIP
-    x, v, a = _forced(s, th0, 0.0, v0, c0, c1, c2, k, w)
-    sn, cs = math.sin(th), math.cos(th)
-    q = sigma * (v - ax * w * cs)
-    qd = sigma * (a + ax * w * w * sn)
-    q2 = sigma * (-k * a + c1 * w * cs - c2 * w * sn + ax * w * w * w * cs)
-    r = math.hypot(c1, c2)
-    a0 = abs(c0) + r
-    vmax = max(abs(v), a0 / k) if k > 0.0 else 0.0
-    m = k * (k * vmax + a0) + w * r + ax * w * w * w
-    return q, qd, q2, m, m
-
-
-@njit(cache=True, inline="always")
-def _forced_bound(v, k, w, c0, c1, c2):
-    """Bound on |v''| over [s, ∞) for dv/ds = -k v + c0 + c1 sin θ + c2 cos θ, given v = v(s)."""
-    r = math.hypot(c1, c2)
-    a0 = abs(c0) + r
-    vmax = max(abs(v), a0 / k) if k > 0.0 else 0.0
-    return k * (k * vmax + a0) + w * r
-
-
-@njit(cache=True)
-def _eval_slipr(s, P, th0, wr0, v0, sigma, c0, c1, c2):
-    """SLIPR: q = σ (v_x - ω r - v_sx) of a rotating sphere sliding on the plate.
-
-    v_x follows the slide ODE (rate k, forcing c); ω r follows rate k_r and forcing -Q c
-    (the friction torque). Returns (q, q', q'', m, m) as ``_eval``.
-    """
-    k, w, ax, kr, qq = P[K], P[W], P[AX], P[KR], P[Q]
-    th = th0 + w * s
-    _x, v, a = _forced(s, th0, 0.0, v0, c0, c1, c2, k, w)
-    d0, d1, d2 = -qq * c0, -qq * c1, -qq * c2
-    _xr, vr, ar = _forced(s, th0, 0.0, wr0, d0, d1, d2, kr, w)
-    sn, cs = math.sin(th), math.cos(th)
-    q = sigma * (v - vr - ax * w * cs)
-    qd = sigma * (a - ar + ax * w * w * sn)
-    q2 = sigma * ((-k * a + c1 * w * cs - c2 * w * sn) - (-kr * ar + d1 * w * cs - d2 * w * sn)
-                  + ax * w * w * w * cs)
-    m = _forced_bound(v, k, w, c0, c1, c2) + _forced_bound(vr, kr, w, d0, d1, d2) + ax * w * w * w
-    return q, qd, q2, m, m
-
-
-@njit(cache=True)
-def _eval_roll(s, P, th0, v0, sigma, c1, c2):
-    """ROLL: q = μ N/m - σ F/m, the friction margin of a sphere rolling on the plate.
-
-    F/m = (a_sx + (k - k_r) v_x + k_r v_sx)/(1 + Q) is the friction that keeps the contact
-    point on the plate; v_x follows dv/ds = -λ v + c1 sin θ + c2 cos θ. Returns as ``_eval``.
-    """
-    k, w, ax, ay, kr, qq, lam, mu = P[K], P[W], P[AX], P[AY], P[KR], P[Q], P[LAM], P[MU]
-    th = th0 + w * s
-    _x, v, a = _forced(s, th0, 0.0, v0, 0.0, c1, c2, lam, w)
-    sn, cs = math.sin(th), math.cos(th)
-    w2, w3 = w * w, w * w * w
-    n0 = P[G] - ay * w2 * sn + k * ay * w * cs
-    n1 = -ay * w3 * cs - k * ay * w2 * sn
-    n2 = ay * w3 * w * sn - k * ay * w3 * cs
-    dk = k - kr
-    f0 = (-ax * w2 * sn + kr * ax * w * cs + dk * v) / (1.0 + qq)
-    f1 = (-ax * w3 * cs - kr * ax * w2 * sn + dk * a) / (1.0 + qq)
-    f2 = (ax * w3 * w * sn - kr * ax * w3 * cs + dk * (-lam * a + c1 * w * cs - c2 * w * sn)) / (1.0 + qq)
-    m = mu * (ay * w3 * w + k * ay * w3) + (ax * w3 * w + kr * ax * w3
-                                           + abs(dk) * _forced_bound(v, lam, w, 0.0, c1, c2)) / (1.0 + qq)
-    return mu * n0 - sigma * f0, mu * n1 - sigma * f1, mu * n2 - sigma * f2, m, m
-
-
-@njit(cache=True)
-def impact_law_spin(vx1, vy1, wr1, vsx, vsy, e, mu, q):
-    """Rebound (vx2, vy2, wr2) of a rotating sphere; wr = ω r (ω > 0 clockwise), q = m r²/I.
-
-    Normal as Eq. (6). The slip of the contact point u = vx1 - wr1 - vsx changes by
-    (1 + q) Δvx for a tangential velocity change Δvx = Jx/m, and ω r by -q Δvx; |Δvx| is
-    μ (1 + e)(vsy - vy1) (Coulomb, μ Jy/m) capped at |u|/(1 + q) so the slip stops, never reverses.
-    """
-    vy2 = vsy - e * (vy1 - vsy)
-    dv = mu * (1.0 + e) * (vsy - vy1)
-    u = vx1 - wr1 - vsx
-    cap = abs(u) / (1.0 + q)
-    d = dv if dv < cap else cap
-    if u > 0.0:
-        d = -d
-    elif u == 0.0:
-        d = 0.0
-    return vx1 + d, vy2, wr1 - q * d
 
 
 @njit(cache=True)
@@ -241,76 +80,6 @@ def _roll_or_slide(P, sn, cs, vx, nval):
     if mn + f < 0.0:
         return False, 1.0
     return True, 1.0
-
-
-@njit(cache=True)
-def _first_root(kind, P, th0, y0, v0, sigma, c0, c1, c2, s_start, s_max):
-    """First root of q in (s_start, s_max] given q(s_start) >= 0 and the bounds of ``_eval``.
-
-    Returns (s_root, status): status 0 found, 1 none before s_max, 2 none ever, 3 iteration cap.
-    """
-    s = s_start
-    aytop = P[AY]
-    jumped = False
-    for _ in range(MAX_ITER):
-        q, qd, _q2, mlo, mup = _eval(kind, s, P, th0, y0, v0, sigma, c0, c1, c2)
-        if q <= 0.0:
-            # at the start a zero left with positive slope is rounding, not a root
-            if s == s_start and qd > 0.0:
-                q = 0.0
-            elif qd < 0.0 or q < 0.0:
-                return s, 0
-        # envelope jump: above the plate stroke the particle cannot touch it
-        if kind == GAP and not jumped:
-            y = q + aytop * math.sin(th0 + P[W] * s)
-            if y > aytop:
-                jumped = True
-                sj = _descend_to(P, y0, v0, s, aytop)
-                if sj > s:
-                    if sj >= s_max:
-                        return s_max, 1
-                    s = sj
-                    continue
-        # upper bound root: bracket with a unique root
-        if q < 0.0:
-            q = 0.0
-        du = -1.0
-        if mup > 0.0:
-            if qd < 0.0:
-                disc = qd * qd - 2.0 * mup * q
-                if disc >= 0.0:
-                    du = 2.0 * q / (-qd + math.sqrt(disc))
-        elif mup == 0.0:
-            if qd < 0.0:
-                du = q / (-qd)
-        else:
-            disc = qd * qd - 2.0 * mup * q
-            if qd < 0.0:
-                du = 2.0 * q / (-qd + math.sqrt(disc))
-            else:
-                du = (qd + math.sqrt(disc)) / (-mup)
-        # lower bound root: guaranteed-safe advance
-        if mlo > 0.0:
-            rt = math.sqrt(qd * qd + 2.0 * mlo * q)
-            dl = (qd + rt) / mlo if qd >= 0.0 else 2.0 * q / (rt - qd)
-        elif qd < 0.0:
-            dl = q / (-qd)
-        else:
-            dl = math.inf
-        if du >= 0.0:
-            lo = s + dl if dl < du else s
-            hi = s + du
-            if lo > s_max:
-                return s_max, 1
-            return _polish(kind, P, th0, y0, v0, sigma, c0, c1, c2, s, lo, hi, s_max)
-        if dl == math.inf:
-            return s_max, 2
-        if dl < 1e-15:
-            dl = 1e-15
-        s = s + dl
-        if s > s_max:
-            return s_max, 1
-    return s, 3
 
 
 @njit(cache=True, inline="always")
@@ -342,7 +111,7 @@ def _slide_search(kind, P, th, y0, vx, sigma, c0, c1, c2, lim, nzero, counters):
     the third in a row the particle slides 10 XTOL on (at most to ``lim``) and ``forced`` is
     set, so the caller decides again from the slip sign (counted in ``counters[2]``).
     """
-    s, status = _first_root(kind, P, th, y0, vx, sigma, c0, c1, c2, 0.0, lim)
+    s, status = first_root(kind, P, th, y0, vx, sigma, c0, c1, c2, 0.0, lim)
     if status == 3:
         counters[1] += 1
     if status != 0:
@@ -354,82 +123,6 @@ def _slide_search(kind, P, th, y0, vx, sigma, c0, c1, c2, lim, nzero, counters):
             return min(10.0 * XTOL, lim), status, nzero, True
         return s, status, nzero, False
     return s, status, 0, False
-
-
-@njit(cache=True)
-def _polish(kind, P, th0, y0, v0, sigma, c0, c1, c2, s0, lo, hi, s_max):
-    """Root of q on a bracket [lo, hi] with q(lo) >= 0 >= q(hi) and exactly one root there.
-
-    Halley steps from hi, kept inside the shrinking bracket (bisection otherwise), until the
-    step is below ``XTOL``.
-    """
-    x = hi
-    for _ in range(200):
-        q, qd, q2, _a, _b = _eval(kind, x, P, th0, y0, v0, sigma, c0, c1, c2)
-        if q == 0.0:
-            break
-        if q > 0.0:
-            lo = x
-        else:
-            hi = x
-        xn = 0.5 * (lo + hi)
-        if qd != 0.0:
-            dx = q / qd
-            den = 1.0 - 0.5 * dx * q2 / qd
-            if den > 0.5:
-                dx = dx / den
-            xh = x - dx
-            if lo <= xh <= hi:
-                xn = xh
-        if abs(xn - x) <= XTOL or hi - lo <= XTOL:
-            x = xn
-            break
-        x = xn
-    if x > s_max:
-        return s_max, 1
-    return x, 0
-
-
-@njit(cache=True)
-def _descend_to(P, y0, v0, s, level):
-    """A time after s at which y_p is still >= level, as late as cheaply known (y_p(s) > level).
-
-    From the apex (y_a, u_a) the particle falls no faster than without drag, so
-    y_p(u_a + u) >= y_a - g u²/2 and u = sqrt(2 (y_a - level)/g) is safe. y_p is unimodal in
-    flight, so y_p > level on the whole jump.
-    """
-    g, k = P[G], P[K]
-    y, v = _axis(s, y0, v0, -g, k)
-    ua = 0.0
-    if v > 0.0:
-        ua = math.log1p(k * v / g) / k if k > 0.0 else v / g
-    ya = _axis(ua, y, v, -g, k)[0]
-    if ya <= level or v < 0.0:
-        if v < 0.0 and ya > level:
-            # already falling: y(u) >= y + v u - g u²/2 (drag only slows the fall when |v| < g/k)
-            if k == 0.0 or -v <= g / k:
-                return s + 2.0 * (y - level) / (-v + math.sqrt(v * v + 2.0 * g * (y - level))) * (1.0 - 1e-12)
-        return s
-    return s + ua + math.sqrt(2.0 * (ya - level) / g) * (1.0 - 1e-12)
-
-
-@njit(cache=True)
-def _next_down(c, a, b, th, strict=False):
-    """Phase advance Δθ >= 0 to the next downward zero of f(θ) = c + a sinθ + b cosθ.
-
-    0 if f(th) < 0 already (unless ``strict``: then the next falling zero is returned even if
-    rounding makes f(th) slightly negative at a rising zero); inf if f never becomes negative.
-    """
-    f = c + a * math.sin(th) + b * math.cos(th)
-    if f < 0.0 and not strict:
-        return 0.0
-    r = math.hypot(a, b)
-    if r <= abs(c):
-        return math.inf if c >= 0.0 else 0.0
-    psi = math.atan2(b, a)
-    target = math.pi + math.asin(c / r) - psi  # θ + ψ = π + asin(c/r) is the falling zero
-    d = (target - th) % TWO_PI
-    return d
 
 
 @njit(cache=True)
@@ -487,17 +180,17 @@ def run_particle(P, phase0, t0, x0, y0, vx0, vy0, wr0, n_rows, t_end, skip, out,
             s0 = 0.0
             if start_free:
                 # h'' + k h' = -N/m >= 0 until N rises through 0 again (-N falls through 0)
-                dth = _next_down(-g, -na, -nb, th, True)
+                dth = next_down(-g, -na, -nb, th, True)
                 s0 = dth / w if dth != math.inf else 0.0
                 start_free = False
-            s_hit, status = _first_root(GAP, P, th, y, vy, 0.0, 0.0, 0.0, 0.0, s0, s_max)
+            s_hit, status = first_root(GAP, P, th, y, vy, 0.0, 0.0, 0.0, 0.0, s0, s_max)
             if status == 3:
                 counters[1] += 1
             # highest point of this flight
             if vy > 0.0:
-                ua = math.log1p(k * vy / g) / k if k > 0.0 else vy / g
+                ua = apex_time(vy, g, k)
                 if ua < s_hit:
-                    yap = _axis(ua, y, vy, -g, k)[0]
+                    yap = flight_axis(ua, y, vy, -g, k)[0]
                     if yap > cmax:
                         cmax = yap
             if y > cmax:
@@ -506,13 +199,13 @@ def run_particle(P, phase0, t0, x0, y0, vx0, vy0, wr0, n_rows, t_end, skip, out,
                 if t_end >= 0.0:
                     sx = s_max
                     fin[0] = t_end
-                    fin[1], fin[3] = _axis(sx, x, vx, 0.0, k)
-                    fin[2], fin[4] = _axis(sx, y, vy, -g, k)
+                    fin[1], fin[3] = flight_axis(sx, x, vx, 0.0, k)
+                    fin[2], fin[4] = flight_axis(sx, y, vy, -g, k)
                     fin[6] = wr * math.exp(-kr * sx)
                     return nrow, END_TIME
                 return nrow, END_REST
-            x, vx1 = _axis(s_hit, x, vx, 0.0, k)
-            y, vy1 = _axis(s_hit, y, vy, -g, k)
+            x, vx1 = flight_axis(s_hit, x, vx, 0.0, k)
+            y, vy1 = flight_axis(s_hit, y, vy, -g, k)
             cyc, th = _advance_phase(cyc, th, w * s_hit)
             sn, cs = math.sin(th), math.cos(th)
             ys, vsx, vsy = ay * sn, ax * w * cs, ay * w * cs
@@ -567,7 +260,7 @@ def run_particle(P, phase0, t0, x0, y0, vx0, vy0, wr0, n_rows, t_end, skip, out,
                         stick = False; sigma = 1.0
             continue
         # ---- contact mode: y = y_s, v_y = v_sy; tangential stick / slide ----
-        dth_rel = _next_down(g, na, nb, th)
+        dth_rel = next_down(g, na, nb, th)
         s_rel = dth_rel / w if dth_rel != math.inf else math.inf
         if s_rel == math.inf and t_end < 0.0:
             # the plate always pushes: no event can ever follow, the particle stays on it
@@ -578,8 +271,8 @@ def run_particle(P, phase0, t0, x0, y0, vx0, vy0, wr0, n_rows, t_end, skip, out,
             th_a = th
             if stick:
                 c1r, c2r = -ax * w * w / (1.0 + qq), kr * ax * w / (1.0 + qq)
-                sp, stp = _first_root(ROLL, P, th, 0.0, vx, 1.0, 0.0, c1r, c2r, 0.0, lim)
-                sm, stm = _first_root(ROLL, P, th, 0.0, vx, -1.0, 0.0, c1r, c2r, 0.0, lim)
+                sp, stp = first_root(ROLL, P, th, 0.0, vx, 1.0, 0.0, c1r, c2r, 0.0, lim)
+                sm, stm = first_root(ROLL, P, th, 0.0, vx, -1.0, 0.0, c1r, c2r, 0.0, lim)
                 if stp == 3 or stm == 3:
                     counters[1] += 1
                 sp = sp if stp == 0 else math.inf
@@ -588,7 +281,7 @@ def run_particle(P, phase0, t0, x0, y0, vx0, vy0, wr0, n_rows, t_end, skip, out,
                 if s_seg == math.inf:  # rolls forever, never slips nor leaves
                     fin[5] = 1.0
                     return nrow, END_REST
-                x, vx, _a = _forced(s_seg, th, x, vx, 0.0, c1r, c2r, P[LAM], w)
+                x, vx, _a = forced_solution(s_seg, th, x, vx, 0.0, c1r, c2r, P[LAM], w)
                 cyc, th = _advance_phase(cyc, th, w * s_seg)
                 wr = vx - ax * w * math.cos(th)
                 ended = lim <= min(sp, sm)  # no slip first: release (ties too) or t_end
@@ -603,8 +296,8 @@ def run_particle(P, phase0, t0, x0, y0, vx0, vy0, wr0, n_rows, t_end, skip, out,
                     fin[5] = 1.0
                     return nrow, END_REST
                 forced = forced and s_seg < s_rel
-                x, vxn, _a = _forced(s_seg, th, x, vx, c0, c1, c2, k, w)
-                _xr, wr, _ar = _forced(s_seg, th, 0.0, wr, -qq * c0, -qq * c1, -qq * c2, kr, w)
+                x, vxn, _a = forced_solution(s_seg, th, x, vx, c0, c1, c2, k, w)
+                _xr, wr, _ar = forced_solution(s_seg, th, 0.0, wr, -qq * c0, -qq * c1, -qq * c2, kr, w)
                 vx = vxn
                 cyc, th = _advance_phase(cyc, th, w * s_seg)
                 ended = not forced and not (status == 0 and s_seg < s_rel)
@@ -630,8 +323,8 @@ def run_particle(P, phase0, t0, x0, y0, vx0, vy0, wr0, n_rows, t_end, skip, out,
         elif stick:
             c_p = (mu * g, -mu * ay * w * w + ax * w * w, mu * k * ay * w - k * ax * w)
             c_m = (mu * g, -mu * ay * w * w - ax * w * w, mu * k * ay * w + k * ax * w)
-            dp = _next_down(c_p[0], c_p[1], c_p[2], th)
-            dm = _next_down(c_m[0], c_m[1], c_m[2], th)
+            dp = next_down(c_p[0], c_p[1], c_p[2], th)
+            dm = next_down(c_m[0], c_m[1], c_m[2], th)
             d = min(dp, dm)
             s_slip = d / w if d != math.inf else math.inf
             s_seg = min(s_slip, s_rel)
@@ -668,7 +361,7 @@ def run_particle(P, phase0, t0, x0, y0, vx0, vy0, wr0, n_rows, t_end, skip, out,
                 fin[5] = 1.0
                 return nrow, END_REST
             th_a = th
-            xn, vxn, _a = _forced(s_w, th, x, vx, c0, c1, c2, k, w)
+            xn, vxn, _a = forced_solution(s_w, th, x, vx, c0, c1, c2, k, w)
             cyc, th = _advance_phase(cyc, th, w * s_w)
             x, vx = xn, vxn
             if ((0.5 * math.pi - th_a) % TWO_PI) <= w * s_w:
@@ -711,32 +404,6 @@ def run_particle(P, phase0, t0, x0, y0, vx0, vy0, wr0, n_rows, t_end, skip, out,
             in_contact = False
             start_free = True
             stick = True
-
-
-def rotation_rates(scene: Scene, inertia_factor: float) -> tuple[float, float, float]:
-    """(Q, k_r, λ) of a sphere with I = c m r² (c = ``inertia_factor``; inf: mass point).
-
-    Q = m r²/I = 1/c; rotational Stokes drag I dω/dt = -πηD³ω gives k_r = πηD³/I = (4/3) Q k
-    [1/s] (τ_r = 1/k_r = (3c/4) τ, 0.3 τ for a solid sphere); while rolling on the plate v_x
-    relaxes at λ = (Q k + k_r)/(1 + Q) [1/s].
-    """
-    qq = 0.0 if math.isinf(inertia_factor) else 1.0 / inertia_factor
-    kr = 4.0 / 3.0 * qq * scene.kdrag
-    return qq, kr, (qq * scene.kdrag + kr) / (1.0 + qq)
-
-
-def params_vector(scene: Scene, lock_velocity: float | None = None,
-                  inertia_factor: float = math.inf) -> np.ndarray:
-    """The kernel's parameter vector [g, k, ax, ay, ω, e, μ, lock speed, Q, r, k_r, λ].
-
-    ``inertia_factor`` c (I = c m r²); the default inf is the paper's mass point (Q = 0).
-    """
-    p, q = scene.plate, scene.particle
-    if lock_velocity is None:
-        lock_velocity = max(LOCK_FRACTION * p.speed_amplitude, 1e-9)
-    qq, kr, lam = rotation_rates(scene, inertia_factor)
-    return np.array([scene.gravity, scene.kdrag, p.ax, p.ay, p.omega, q.restitution, q.friction,
-                     float(lock_velocity), qq, 0.5 * q.diameter, kr, lam], dtype=np.float64)
 
 
 def check_rotation(rotation: bool, inertia_factor: float) -> float:
