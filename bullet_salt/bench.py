@@ -183,11 +183,11 @@ def ks_distances(sample: pd.DataFrame, reference: pd.DataFrame, resolution=None)
 def _clear_backwards(scene: Scene, t: float, y: float, vy: float, span: float = 1.2e-4) -> bool:
     """True if the exact flight from (t, y, vy) run back by ``span`` stays above the plate (so
     fixed stepping can move the start to its grid point)."""
-    from .backends.bullet import flight_state
+    from .physics import flight
     p = scene.plate
     for j in range(1, 25):
         s = -span * j / 24
-        yy = flight_state(s, 0.0, y, 0.0, vy, scene.gravity, scene.kdrag)[1]
+        yy = flight(s, 0.0, y, 0.0, vy, scene.gravity, scene.kdrag)[1]
         if yy <= p.ay * math.sin(p.omega * (t + s) + p.phase) + 1e-9:
             return False
     return True

@@ -27,7 +27,7 @@ from . import errors
 from .errors import InputError
 from .events import check_table
 from .params import Fluid, Particle, Plate, Scene, read_toml
-from .physics import drag_integrals, flight, impact_law
+from .physics import flight, flight_axis, flight_velocity, impact_law, release_phases
 from .simulate import simulate
 
 CASES_FILE = Path(__file__).resolve().parent.parent / "models" / "hard_cases.toml"
@@ -276,12 +276,11 @@ def _wrap(d: np.ndarray) -> np.ndarray:
 
 def normal_force_zero_phase(scene: Scene) -> float:
     """Phase θ in [0, 2π) where N/m = g - ay ω² sin θ + k ay ω cos θ falls through zero."""
-    p, k, g = scene.plate, scene.kdrag, scene.gravity
-    a, b = -p.ay * p.omega ** 2, k * p.ay * p.omega
-    r = math.hypot(a, b)
-    if r <= g:
-        raise CheckFailed(f"N never reaches zero (Γ = {p.gamma(g):.3g} with drag)")
-    return (math.pi + math.asin(g / r) - math.atan2(b, a)) % TWO_PI
+    p = scene.plate
+    phases = release_phases(scene.gravity, scene.kdrag, p.ay, p.omega)
+    if phases is None:
+        raise CheckFailed(f"N never reaches zero (Γ = {p.gamma(scene.gravity):.3g} with drag)")
+    return phases[0]
 
 
 def coulomb_stop_time(scene: Scene, v0: float) -> float:
@@ -297,18 +296,15 @@ def coulomb_stop_time(scene: Scene, v0: float) -> float:
 def coulomb_slide(scene: Scene, v0: float, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Exact (x, vx) at times t [s] of a mass point sliding on a still plate from x = 0 with
     velocity v0 under kinetic friction μ m g and Stokes drag: dv/dt = -k v - μ g sign v, until
-    it stops (then it stays)."""
+    it stops (then it stays): the exact flight law with the constant deceleration μ g."""
     mu, g, k = scene.particle.friction, scene.gravity, scene.kdrag
     sgn = math.copysign(1.0, v0)
-    u0 = abs(v0)
     t_stop = coulomb_stop_time(scene, v0)
     x = np.empty(len(t))
     v = np.empty(len(t))
     for i, ti in enumerate(np.asarray(t, dtype=float)):
-        s = min(ti, t_stop)
-        e1, e2 = drag_integrals(s, k)
-        x[i] = sgn * (u0 * e1 - mu * g * e2)
-        v[i] = 0.0 if ti >= t_stop else sgn * (u0 * math.exp(-k * s) - mu * g * e1)
+        xi, vi = flight_axis(min(ti, t_stop), 0.0, abs(v0), -mu * g, k)
+        x[i], v[i] = sgn * xi, 0.0 if ti >= t_stop else sgn * vi
     return x, v
 
 
@@ -339,7 +335,7 @@ def _still_world_steps(scene: Scene, y0: float, vx0: float, n_steps: int, dt: fl
 
     Yields per step (t_n [s], x [m], y_bottom [m], vx [m/s], vy [m/s], in_contact) with
     velocities carried to t_n by the exact flight law (the backend's staggered reading)."""
-    from .backends.bullet import BulletSettings, BulletWorld, choose_units, flight_velocity
+    from .backends.bullet import BulletSettings, BulletWorld, choose_units
     if scene.plate.ax != 0.0 or scene.plate.ay != 0.0:
         raise InputError("the Bullet probes need a still plate (ax = ay = 0)")
     st = BulletSettings()

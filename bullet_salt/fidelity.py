@@ -15,7 +15,7 @@ Rotating sphere (``inertia_factor`` c finite, I = c m r², Q = 1/c; docs/rotatio
 also has an incident spin (``spin`` = ω r / (Aω)), the slip is u = v_x1 - ω r - v_sx and each
 class's u is scaled by (1 + Q), because friction moves u (1 + Q) times as fast as v_x (so
 "forward"/"backward" still slide and "cap" still sticks); the exact rebound is
-:func:`bullet_salt.backends.reference.impact_law_spin` and the spin error is reported as
+:func:`bullet_salt.physics.impact_law_spin` and the spin error is reported as
 Δ(ω r)/(Aω).
 """
 from __future__ import annotations
@@ -27,18 +27,12 @@ import numpy as np
 import pandas as pd
 
 from .params import Scene
-from .physics import impact_law
+from .physics import flight, impact_law, impact_law_spin, rotation_rates
 from .simulate import simulate
 
 SLIPS = {"forward": 3.0, "backward": -3.0, "cap": 0.5}
 #: default relative normal approach speeds, in units of Aω
 NORMAL_SPEEDS = (0.3, 1.0, 3.0)
-
-
-def _flight(s: float, x: float, y: float, vx: float, vy: float, g: float, k: float):
-    # exact flight for either sign of s (the backend's helper, kept import-light here)
-    from .backends.bullet import flight_state
-    return flight_state(s, x, y, vx, vy, g, k)
 
 
 def impact_case(scene: Scene, phase: float, normal_speed: float, slip: str,
@@ -61,7 +55,6 @@ def impact_case(scene: Scene, phase: float, normal_speed: float, slip: str,
         vx1 = vsx + SLIPS[slip] * dv
         vx2, vy2 = impact_law(vx1, vy1, vsx, vsy, q.restitution, q.friction)
         return {**out, "vx1": vx1, "vx2": float(vx2), "vy2": float(vy2)}
-    from .backends.reference import impact_law_spin, rotation_rates
     qq, kr, _ = rotation_rates(scene, inertia_factor)
     r = 0.5 * q.diameter
     wr1 = spin * aw
@@ -73,7 +66,7 @@ def impact_case(scene: Scene, phase: float, normal_speed: float, slip: str,
 
 def start_before(scene: Scene, case: dict[str, float], lead: float) -> dict[str, list[float]]:
     """``initial_state`` a time ``lead`` [s] before the impact, on the exact incoming flight."""
-    x, y, vx, vy = _flight(-lead, case["x"], case["y"], case["vx1"], case["vy1"], scene.gravity,
+    x, y, vx, vy = flight(-lead, case["x"], case["y"], case["vx1"], case["vy1"], scene.gravity,
                            scene.kdrag)
     out = {"t": [case["t_c"] - lead], "x": [x], "y": [y], "vx": [vx], "vy": [vy]}
     if "spin1" in case:
@@ -154,12 +147,12 @@ def drop_drift(scene: Scene, height: float = 1e-3, dt: float = 1e-5, **options: 
     # exact fall time: y(s) = height + flight = 0, Newton on the monotone fall
     s = math.sqrt(2 * height / g)
     for _ in range(100):
-        _, y, _, v = _flight(s, 0.0, height, 0.0, 0.0, g, k)
+        _, y, _, v = flight(s, 0.0, height, 0.0, 0.0, g, k)
         ds = -y / v
         s += ds
         if abs(ds) < 1e-15 * s:
             break
-    v_exact = _flight(s, 0.0, height, 0.0, 0.0, g, k)[3]
+    v_exact = flight(s, 0.0, height, 0.0, 0.0, g, k)[3]
     df = simulate(still, backend="bullet", n_bounces=1, dt=dt,
                   initial_state={"t": [0.0], "x": [0.0], "y": [height], "vx": [0.0], "vy": [0.0]},
                   **options)

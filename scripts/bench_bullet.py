@@ -25,8 +25,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 import pybullet as pb  # noqa: E402
 
 from bullet_salt import load_scene, simulate  # noqa: E402
-from bullet_salt.backends.bullet import (BulletSettings, BulletWorld, choose_units,  # noqa: E402
-                                         flight_state, flight_velocity)
+from bullet_salt.backends.bullet import BulletSettings, BulletWorld, choose_units  # noqa: E402
+from bullet_salt.physics import flight, flight_velocity  # noqa: E402
 from bullet_salt.simulate import random_starts  # noqa: E402
 
 DT = 1e-5
@@ -40,7 +40,7 @@ def bare_step_time(scene, n: int, n_steps: int, dt: float = DT) -> float:
     with BulletWorld(scene, n, dt, st, units) as w:
         L, T, V = units.length, units.time, units.velocity
         for i, r in enumerate(starts.itertuples(index=False)):
-            x, y, vx, vy = flight_state(0.0, r.x / L, r.y / L, r.vx / V, r.vy / V, w.g, w.k)
+            x, y, vx, vy = flight(0.0, r.x / L, r.y / L, r.vx / V, r.vy / V, w.g, w.k)
             vxh, vyh = flight_velocity(-0.5 * w.dt, vx, vy, w.g, w.k)
             w.set_sphere(i, x, y, vxh, vyh)
         step, c = pb.stepSimulation, w.cid

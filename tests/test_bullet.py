@@ -13,8 +13,8 @@ import pytest
 from bullet_salt import check_table, load_scene, simulate
 from bullet_salt import fidelity as F
 from bullet_salt.backends.bullet import (DEFAULT_DT, BulletSettings, BulletWorld, choose_units,
-                                         flight_state, free_flight)
-from bullet_salt.physics import impact_law
+                                         free_flight)
+from bullet_salt.physics import flight
 
 SCENE = Path(__file__).resolve().parent.parent / "models" / "paper.toml"
 
@@ -138,7 +138,7 @@ def test_free_fall_with_drag_matches_closed_form(scenes, diameter, dt):
     n = 3000
     v0x, v0y = 0.02, 0.05
     out = free_flight(sc, 0.0, 1e-3, v0x, v0y, n, dt)
-    ex = np.array([flight_state(t, 0.0, 1e-3, v0x, v0y, sc.gravity, sc.kdrag) for t in out["t"]])
+    ex = np.array([flight(t, 0.0, 1e-3, v0x, v0y, sc.gravity, sc.kdrag) for t in out["t"]])
     vscale = abs(v0y) + sc.gravity * min(sc.tau, n * dt)
     assert np.abs(out["vy"] - ex[:, 3]).max() <= 1e-12 * vscale
     assert np.abs(out["vx"] - ex[:, 2]).max() <= 1e-12 * vscale

@@ -63,7 +63,7 @@ from .. import errors
 from ..errors import InputError
 from ..events import build_table
 from ..params import Scene
-from ..physics import rotation_rates
+from ..physics import apex_time, flight, flight_velocity, release_phases, rotation_rates
 from .contact import next_contact, params_vector
 
 #: Default physical time step [s]: the rebound-error targets (median |Δvy| <= 0.005 Aω,
@@ -143,35 +143,6 @@ class BulletSettings:
     def to_dict(self) -> dict[str, Any]:
         """Plain dict (recorded in ``df.attrs["solver"]``)."""
         return asdict(self)
-
-
-# ---------------------------------------------------------------------------------------------
-# exact flight (pure Python: used per event, also for negative times)
-
-def _e12(s: float, k: float) -> tuple[float, float]:
-    """E1 = (1 - e^{-ks})/k, E2 = (s - E1)/k for any sign of s (k = 0: s, s²/2)."""
-    x = k * s
-    if abs(x) < 1e-3:
-        e1 = s * (1.0 - x * (0.5 - x * (1.0 / 6.0 - x / 24.0)))
-        e2 = s * s * (0.5 - x * (1.0 / 6.0 - x * (1.0 / 24.0 - x / 120.0)))
-        return e1, e2
-    e1 = -math.expm1(-x) / k
-    return e1, (s - e1) / k
-
-
-def flight_state(s: float, x: float, y: float, vx: float, vy: float, g: float, k: float
-                 ) -> tuple[float, float, float, float]:
-    """Exact free flight over time s (s may be negative): gravity -g in y, drag rate k."""
-    e1, e2 = _e12(s, k)
-    ek = math.exp(-k * s)
-    return x + vx * e1, y + vy * e1 - g * e2, vx * ek, vy * ek - g * e1
-
-
-def flight_velocity(s: float, vx: float, vy: float, g: float, k: float) -> tuple[float, float]:
-    """Velocity after an exact free flight of time s (s may be negative)."""
-    e1 = _e12(s, k)[0]
-    ek = math.exp(-k * s)
-    return vx * ek, vy * ek - g * e1
 
 
 # ---------------------------------------------------------------------------------------------
@@ -511,7 +482,7 @@ def _gap_root(t_n: float, dt: float, x_n: float, y_n: float, vx_m: float, vy_m: 
     vx_n, vy_n = flight_velocity(-0.5 * dt, vx_m, vy_m, g, k)
 
     def h(s: float) -> tuple[float, float]:
-        _, yy, _, vv = flight_state(s, x_n, y_n, vx_n, vy_n, g, k)
+        _, yy, _, vv = flight(s, x_n, y_n, vx_n, vy_n, g, k)
         th = w * (t_n + s) + ph
         return yy - ay * math.sin(th), vv - ay * w * math.cos(th)
 
@@ -536,11 +507,6 @@ def _gap_root(t_n: float, dt: float, x_n: float, y_n: float, vx_m: float, vy_m: 
             break
         s = s_new
     return t_n + s, True
-
-
-def _apex(vy: float, g: float, k: float) -> float:
-    """Time to the apex of a flight starting with upward velocity vy > 0."""
-    return math.log1p(k * vy / g) / k if k > 0 else vy / g
 
 
 # ---------------------------------------------------------------------------------------------
@@ -668,8 +634,8 @@ def _time_to_level(y: float, vy: float, level: float, g: float, k: float) -> flo
         return 0.0
     s, v0 = 0.0, -vy
     if vy > 0.0:
-        s = _apex(vy, g, k)
-        y = flight_state(s, 0.0, y, 0.0, vy, g, k)[1]
+        s = apex_time(vy, g, k)
+        y = flight(s, 0.0, y, 0.0, vy, g, k)[1]
         v0 = 0.0
     f = y - level
     if f <= 0.0:
@@ -702,11 +668,11 @@ def _entry_states(world: BulletWorld, scene: Scene, starts: pd.DataFrame, dt_si:
         ti = row.t / T
         x, y, vx, vy = row.x / L, row.y / L, row.vx / V, row.vy / V
         s_back = enter[i] * dt - ti    # in (-dt, 0]
-        xb, yb, vxb, vyb = flight_state(s_back, x, y, vx, vy, g, k)
+        xb, yb, vxb, vyb = flight(s_back, x, y, vx, vy, g, k)
         # check the backward flight stays above the plate
         for j in range(1, 33):
             s = s_back * j / 32
-            yy = flight_state(s, x, y, vx, vy, g, k)[1]
+            yy = flight(s, x, y, vx, vy, g, k)[1]
             if yy < ay * math.sin(w * (ti + s) + ph) - 1e-9 * max(ay, 1.0):
                 raise InputError(f"initial_state row {i}: the particle's flight back to the time "
                                  f"step before its start ({enter[i] * dt_si!r} s) crosses the plate")
@@ -794,8 +760,8 @@ class _FixedRun:
                 heapq.heappush(self.heap, (nxt, self.gen[i], 0, i))
             return
         if vz1 > 0.0:
-            ua = _apex(vz1, g, k)
-            if flight_state(ua, 0.0, yb, 0.0, vz1, g, k)[1] > watch_level:
+            ua = apex_time(vz1, g, k)
+            if flight(ua, 0.0, yb, 0.0, vz1, g, k)[1] > watch_level:
                 d = watch_level - yb
                 disc = vz1 * vz1 - 2.0 * g * d
                 s_up = 2.0 * d / (vz1 + math.sqrt(disc)) if disc > 0.0 else ua
@@ -817,7 +783,7 @@ class _FixedRun:
             self.counters["unbracketed"] += 1
         s_in = tc - (t + 0.5 * dt)
         vx_n, vy_n = flight_velocity(-0.5 * dt, vxm, vzm, g, k)
-        xc, yc, vxi, vyi = flight_state(tc - t, x_n, y_n, vx_n, vy_n, g, k)
+        xc, yc, vxi, vyi = flight(tc - t, x_n, y_n, vx_n, vy_n, g, k)
         vxo, vyo = flight_velocity(s_in, vx1b, vz1b, g, k)
         thc = w * tc + ph
         sc, cc = math.sin(thc), math.cos(thc)
@@ -983,9 +949,9 @@ def _to_si(rows, world, scene, T, L, V):
                     if ((0.5 * math.pi - th_a) % (2 * math.pi)) <= th_b - th_a:
                         hmax = max(hmax, ay)
                 elif row[8] > 0.0:
-                    ua = _apex(row[8], g, k)
+                    ua = apex_time(row[8], g, k)
                     if ua < nxt[1] - row[1]:
-                        hmax = max(hmax, flight_state(ua, 0.0, y0, 0.0, row[8], g, k)[1])
+                        hmax = max(hmax, flight(ua, 0.0, y0, 0.0, row[8], g, k)[1])
             cols["particle"].append(i)
             cols["kind_code"].append(int(row[0]))
             cols["t"].append(row[1] * T)
@@ -1033,16 +999,6 @@ def _keep_row(rows: list, row: list, nev: int, skip: int, n_bounces: int) -> boo
             rows.pop()
             return True
     return False
-
-
-def _release_phases(g: float, k: float, ay: float, omega: float) -> tuple[float, float] | None:
-    """Plate phases where N/m = g - ay ω² sin θ + k ay ω cos θ falls / rises through 0 (SI),
-    or None if N never vanishes."""
-    r = ay * omega * math.hypot(omega, k)
-    if r <= g:
-        return None
-    a, alpha = math.acos(-g / r), math.atan2(omega, k)
-    return (a - alpha) % (2.0 * math.pi), (-a - alpha) % (2.0 * math.pi)
 
 
 #: simulated seconds per sphere without t_end (event stepping)
@@ -1148,10 +1104,10 @@ class _EventRun:
             # and not before the contact began (like impacts at the exact gap root); x, vx
             # are carried back to it with the drag law. The next contact is searched from
             # where N rises through 0 again (docs/bullet_vs_reference_C.md).
-            th_fall, th_rise = _release_phases(self.scene.gravity, self.scene.kdrag, p.ay, omega)
+            th_fall, th_rise = release_phases(self.scene.gravity, self.scene.kdrag, p.ay, omega)
             back = (((omega * tn + ph) - th_fall) % (2.0 * math.pi)) / omega
             t_r = max(tn - back, tc)
-            xb, _, vxb, _ = flight_state((t_r - tn) / T, x0, 0.0, vx0, 0.0, 0.0, k)
+            xb, _, vxb, _ = flight((t_r - tn) / T, x0, 0.0, vx0, 0.0, 0.0, k)
             th_r = omega * t_r + ph
             sn_r, cs_r = math.sin(th_r), math.cos(th_r)
             state = (t_r, (x_base + xb) * L, p.ay * sn_r, vxb * V, p.ay * omega * cs_r)
@@ -1176,7 +1132,7 @@ class _EventRun:
             if not math.isfinite(s) or counters["steps"] >= self.cap:
                 return rows, END_NAMES[1]
             tc = t + s
-            xc, _, vx1, vy1 = flight_state(s, x, y, vx, vy, g_si, k_si)
+            xc, _, vx1, vy1 = flight(s, x, y, vx, vy, g_si, k_si)
             row, vx2, vy2 = self.impact_step(tc, vx1, vy1)
             row[3] = xc / L
             full = _keep_row(rows, row, nev, self.skip, self.n_bounces)
