@@ -12,6 +12,7 @@ table, never a backend.
 """
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import numpy as np
@@ -49,9 +50,18 @@ EVENT_SCHEMA: dict[str, tuple[str, str, str]] = {
 #: nearly untouched: 8 and 51 of 80 000 flights, none of them resolved bounces.
 DISTANCE_TIE = 1e-11
 EVENT_COLUMNS: tuple[str, ...] = tuple(EVENT_SCHEMA)
-FLIGHT_COLUMNS = ("flight_time", "height", "rise", "distance", "mean_vx")
 KINDS = ("impact", "release")
-KIND_CODE = {"impact": 0, "release": 1}
+
+
+def paper_phase(theta: Any) -> Any:
+    """Paper phase φ of Section 3.3 from the table's plate phase θ of Eq. (2):
+    φ = (θ + π) mod 2π [rad] (docs/conventions.md; every figure uses φ)."""
+    return np.mod(np.asarray(theta, dtype=float) + math.pi, 2.0 * math.pi)
+
+
+def plate_phase(phi: Any) -> Any:
+    """Inverse of :func:`paper_phase`: θ = (φ - π) mod 2π [rad]."""
+    return np.mod(np.asarray(phi, dtype=float) - math.pi, 2.0 * math.pi)
 
 
 def build_table(data: dict[str, np.ndarray], attrs: dict[str, Any]) -> pd.DataFrame:
@@ -109,15 +119,6 @@ def build_table(data: dict[str, np.ndarray], attrs: dict[str, Any]) -> pd.DataFr
     })
     df.attrs.update(attrs)
     return df
-
-
-def empty_table(attrs: dict[str, Any]) -> pd.DataFrame:
-    """A table with the full schema and no rows."""
-    data = {k: np.empty(0) for k in ("particle", "kind_code", "t", "phase", "x", "y", "vx_in",
-                                      "vy_in", "vx_out", "vy_out", "vsx", "vsy", "contact", "height")}
-    data["particle"] = data["particle"].astype(np.int64)
-    data["kind_code"] = data["kind_code"].astype(np.int64)
-    return build_table(data, attrs)
 
 
 def check_table(df: pd.DataFrame) -> None:

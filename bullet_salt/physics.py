@@ -7,18 +7,16 @@ backend and analysis module. SI units.
 - free flight under gravity and Stokes drag (rate k = 1/τ, k = 0 without drag), exact, for
   either sign of the time s (:func:`flight`, :func:`flight_velocity`, :func:`apex_time`);
 - the impact law, Eqs. (6) and (10)-(12) of the paper (:func:`impact_law`), and its rotating
-  sphere version (:func:`impact_law_spin`, :func:`rotation_rates`; docs/rotation.md);
-- the paper's phase convention φ = θ + π of Section 3.3 (:func:`paper_phase`).
+  sphere version (:func:`impact_law_spin`, :func:`rotation_rates`; docs/rotation.md).
 
 The scalar functions are numba-compiled (callable from Python and from the reference kernel,
-where the small ones are inlined); the rest is plain Python / numpy.
+where the small ones are inlined); the rest is plain Python.
 """
 from __future__ import annotations
 
 import math
 from typing import Any
 
-import numpy as np
 from numba import njit
 
 TWO_PI = 2.0 * math.pi
@@ -145,14 +143,3 @@ def release_phases(g: float, k: float, ay: float, omega: float) -> tuple[float, 
         return None
     a, alpha = math.acos(-g / r), math.atan2(omega, k)
     return (a - alpha) % TWO_PI, (-a - alpha) % TWO_PI
-
-
-def paper_phase(theta: Any) -> Any:
-    """Paper phase φ of Section 3.3 from the plate phase θ of Eq. (2): φ = (θ + π) mod 2π [rad]
-    (docs/conventions.md)."""
-    return np.mod(np.asarray(theta, dtype=float) + math.pi, TWO_PI)
-
-
-def plate_phase(phi: Any) -> Any:
-    """Inverse of :func:`paper_phase`: θ = (φ - π) mod 2π [rad]."""
-    return np.mod(np.asarray(phi, dtype=float) - math.pi, TWO_PI)

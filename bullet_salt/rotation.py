@@ -24,7 +24,7 @@ import pandas as pd
 
 from .params import Scene, load_scene
 from .simulate import simulate
-from .stats import Resolution, bounce_statistics, sampling_spread
+from .stats import Resolution, sampling_spread
 
 SOLID_SPHERE = 0.4
 #: statistics compared (sampling-spread column names) and their labels / SI units

@@ -16,7 +16,7 @@ Quantities (SI units), each taken from the row that starts (or, for impacts, end
 - ``incident_vy``: v_py1 as a downward speed, -vy_in of impact rows (Fig. 4) [m/s]; kept
   signed: under ``"all"`` chatter impacts in which the rising plate catches a still-rising
   particle give negative values (for paper particle C most impacts are of this kind)
-- ``phase``: paper phase φ of impact rows (Fig. 5; :func:`bullet_salt.theory.paper_phase`) [rad]
+- ``phase``: paper phase φ of impact rows (Fig. 5; :func:`bullet_salt.events.paper_phase`) [rad]
 Resolved impacts are impacts that end a resolved bounce (the previous row of the same
 particle is a resolved flight); an impact whose preceding interval is unknown (first row)
 counts only under ``"all"``.
@@ -33,8 +33,7 @@ import numpy as np
 import pandas as pd
 
 from .errors import InputError, number
-from .events import DISTANCE_TIE
-from .theory import paper_phase
+from .events import DISTANCE_TIE, paper_phase
 
 FLIGHT_QUANTITIES = ("height", "rise", "distance", "flight_time", "mean_vx", "rebound_vx")
 IMPACT_QUANTITIES = ("incident_vy", "phase")

@@ -331,12 +331,6 @@ def _particle_spans(df: pd.DataFrame) -> tuple[float, float]:
     return float((t[last] - t[first]).sum()), float((x[last] - x[first]).sum())
 
 
-def transport_velocity(df: pd.DataFrame) -> float:
-    """Σ (x_last − x_first) / Σ (t_last − t_first) over the particles of a table [m/s]."""
-    span, disp = _particle_spans(df)
-    return disp / span if span > 0 else math.nan
-
-
 def _bare(df: pd.DataFrame) -> pd.DataFrame:
     """A shallow copy without attrs: pandas deep-copies attrs on every column access."""
     bare = df.copy(deep=False)

@@ -29,7 +29,10 @@ from typing import Any, Mapping
 
 import numpy as np
 import pandas as pd
+
+from . import stats
 from .errors import InputError
+from .events import paper_phase, plate_phase  # noqa: F401  (the phase convention, defined once)
 from .params import Scene
 
 TWO_PI = 2.0 * math.pi
@@ -37,11 +40,11 @@ TWO_PI = 2.0 * math.pi
 AIR_DENSITY = 1.2
 
 
-# --- phase convention -------------------------------------------------------------------------
+# --- helpers ---------------------------------------------------------------------------------
 
 def _brentq(*args: Any, **kwargs: Any) -> float:
-    """scipy.optimize.brentq, imported on first use (scipy costs 0.3 s to import, and sweep
-    workers, which import this module through ``stats``, never need it)."""
+    """scipy.optimize.brentq, imported on first use (scipy costs 0.3 s to import, and most
+    users of this module never need it)."""
     from scipy.optimize import brentq
     return brentq(*args, **kwargs)
 
@@ -59,16 +62,6 @@ def _rising_recontact_ratio() -> float:
         if mid in (lo, hi):
             return lo if abs(f(lo)) <= abs(f(hi)) else hi
         lo, hi = (mid, hi) if f(mid) > 0.0 else (lo, mid)
-
-
-def paper_phase(theta: Any) -> Any:
-    """Paper phase φ of Section 3.3 from the plate phase θ of Eq. (2): φ = (θ + π) mod 2π [rad]."""
-    return np.mod(np.asarray(theta, dtype=float) + math.pi, TWO_PI)
-
-
-def plate_phase(phi: Any) -> Any:
-    """Inverse of :func:`paper_phase`: θ = (φ - π) mod 2π [rad]."""
-    return np.mod(np.asarray(phi, dtype=float) - math.pi, TWO_PI)
 
 
 # --- collision-phase law, Eqs. (13)-(18) -------------------------------------------------------
@@ -214,7 +207,6 @@ def table2_from_events(scene: Scene, df: pd.DataFrame, resolution: Any = None,
     ``table2_row`` at the median of |vy_in| over resolved impacts (``"resolved"``) and over every
     impact (``"all"``).
     """
-    from . import stats
     res = stats.Resolution() if resolution is None else resolution
     out = {}
     for key, resolved in (("resolved", True), ("all", False)):
@@ -225,7 +217,6 @@ def table2_from_events(scene: Scene, df: pd.DataFrame, resolution: Any = None,
 
 def table3(df: pd.DataFrame, resolution: Any = None) -> dict[str, dict[str, float]]:
     """Table 3: N_down/N_total (collisions) and N_back/N_total (bounces), resolved and all."""
-    from . import stats
     res = stats.Resolution() if resolution is None else resolution
     return {key: stats.ratios(df, res, resolved) for key, resolved in (("resolved", True), ("all", False))}
 
