@@ -138,6 +138,48 @@ def _advance_phase(cyc, th, ds_phase):
     return cyc + np.int64(n), th
 
 
+@njit(cache=True, inline="always")
+def _finish_in_flight(fin, t_end, s, x, y, vx, vy, wr, g, k, kr):
+    """t_end is reached in flight, s after the last event: the final state."""
+    fin[0] = t_end
+    fin[1], fin[3] = flight_axis(s, x, vx, 0.0, k)
+    fin[2], fin[4] = flight_axis(s, y, vy, -g, k)
+    fin[6] = wr * math.exp(-kr * s)
+
+
+@njit(cache=True, inline="always")
+def _finish_on_plate(fin, t_end, x, vx, wr, ay, w, th):
+    """t_end is reached in contact, at plate phase th: the final state (on the plate, moving
+    with it normally)."""
+    fin[0] = t_end; fin[1] = x; fin[2] = ay * math.sin(th); fin[3] = vx
+    fin[4] = ay * w * math.cos(th); fin[5] = 1.0; fin[6] = wr
+
+
+@njit(cache=True, inline="always")
+def _plate_max(cmax, ay, th_a, dth, th_b, wrapped):
+    """Running maximum of y updated with the plate's over a contact segment from phase th_a to
+    th_b = th_a + dth: ay if the segment passes the crest θ = π/2 (mod 2π), else its end.
+    ``wrapped`` also counts a crest found from the other side of the phase wrap (the sticking
+    segment's test; rounding can make the two tests differ)."""
+    if ((0.5 * math.pi - th_a) % TWO_PI) <= dth or (
+            wrapped and ((th_a - 0.5 * math.pi) % TWO_PI) + dth >= TWO_PI):
+        cmax = max(cmax, ay)
+    return max(cmax, ay * math.sin(th_b))
+
+
+@njit(cache=True, inline="always")
+def _stick_or_slide(mu, nval, ax, w, k, sn, cs, sigma):
+    """Contact mode of a mass point moving with the plate at phase (sn, cs) under normal force
+    per mass ``nval``: (True, sigma) if friction μN can supply the tangential force
+    m(a_sx + k v_sx) that keeps it there, else (False, slip sign σ) of the slide that starts."""
+    freq = -ax * w * w * sn + k * ax * w * cs
+    if mu * nval - freq < 0.0:
+        return False, -1.0
+    if mu * nval + freq < 0.0:
+        return False, 1.0
+    return True, sigma
+
+
 @njit(cache=True)
 def run_particle(P, phase0, t0, x0, y0, vx0, vy0, wr0, n_rows, t_end, skip, out, counters, fin):
     """Simulate one particle; write up to ``n_rows`` events into ``out`` (rows × ``N_OUT``).
@@ -197,11 +239,7 @@ def run_particle(P, phase0, t0, x0, y0, vx0, vy0, wr0, n_rows, t_end, skip, out,
                 cmax = y
             if status == 1 or status == 2:
                 if t_end >= 0.0:
-                    sx = s_max
-                    fin[0] = t_end
-                    fin[1], fin[3] = flight_axis(sx, x, vx, 0.0, k)
-                    fin[2], fin[4] = flight_axis(sx, y, vy, -g, k)
-                    fin[6] = wr * math.exp(-kr * sx)
+                    _finish_in_flight(fin, t_end, s_max, x, y, vx, vy, wr, g, k, kr)
                     return nrow, END_TIME
                 return nrow, END_REST
             x, vx1 = flight_axis(s_hit, x, vx, 0.0, k)
@@ -250,14 +288,8 @@ def run_particle(P, phase0, t0, x0, y0, vx0, vy0, wr0, n_rows, t_end, skip, out,
                 u = vx - vsx
                 stick = u == 0.0
                 sigma = 1.0 if u > 0.0 else -1.0
-                if stick:
-                    # sticking possible only if friction can hold it
-                    fp = mu * nval - (-ax * w * w * sn + k * ax * w * cs)
-                    fm = mu * nval + (-ax * w * w * sn + k * ax * w * cs)
-                    if fp < 0.0:
-                        stick = False; sigma = -1.0
-                    elif fm < 0.0:
-                        stick = False; sigma = 1.0
+                if stick:  # sticking possible only if friction can hold it
+                    stick, sigma = _stick_or_slide(mu, nval, ax, w, k, sn, cs, sigma)
             continue
         # ---- contact mode: y = y_s, v_y = v_sy; tangential stick / slide ----
         dth_rel = next_down(g, na, nb, th)
@@ -312,12 +344,9 @@ def run_particle(P, phase0, t0, x0, y0, vx0, vy0, wr0, n_rows, t_end, skip, out,
                     sn, cs = math.sin(th), math.cos(th)
                     wr = vx - ax * w * cs
                     stick, sigma = _roll_or_slide(P, sn, cs, vx, g + na * sn + nb * cs)
-            if ((0.5 * math.pi - th_a) % TWO_PI) <= w * s_seg:
-                cmax = max(cmax, ay)
-            cmax = max(cmax, ay * math.sin(th))
+            cmax = _plate_max(cmax, ay, th_a, w * s_seg, th, False)
             if ended and s_seg == s_max and s_max < s_rel:
-                fin[0] = t_end; fin[1] = x; fin[2] = ay * math.sin(th); fin[3] = vx
-                fin[4] = ay * w * math.cos(th); fin[5] = 1.0; fin[6] = wr
+                _finish_on_plate(fin, t_end, x, vx, wr, ay, w, th)
                 return nrow, END_TIME
             released = ended
         elif stick:
@@ -337,14 +366,9 @@ def run_particle(P, phase0, t0, x0, y0, vx0, vy0, wr0, n_rows, t_end, skip, out,
             cyc, th = _advance_phase(cyc, th, w * s_seg)
             x = x + ax * (math.sin(th) - math.sin(th_a))
             vx = ax * w * math.cos(th)
-            # max plate height over the segment
-            if ((th_a - 0.5 * math.pi) % TWO_PI) + w * s_seg >= TWO_PI or (
-                    (0.5 * math.pi - th_a) % TWO_PI) <= w * s_seg:
-                cmax = max(cmax, ay)
-            cmax = max(cmax, ay * math.sin(th))
+            cmax = _plate_max(cmax, ay, th_a, w * s_seg, th, True)
             if s_seg == s_max and s_max < min(s_slip, s_rel):
-                fin[0] = t_end; fin[1] = x; fin[2] = ay * math.sin(th); fin[3] = vx
-                fin[4] = ay * w * math.cos(th); fin[5] = 1.0
+                _finish_on_plate(fin, t_end, x, vx, wr, ay, w, th)
                 return nrow, END_TIME
             if s_rel <= s_slip:
                 released = True
@@ -364,12 +388,9 @@ def run_particle(P, phase0, t0, x0, y0, vx0, vy0, wr0, n_rows, t_end, skip, out,
             xn, vxn, _a = forced_solution(s_w, th, x, vx, c0, c1, c2, k, w)
             cyc, th = _advance_phase(cyc, th, w * s_w)
             x, vx = xn, vxn
-            if ((0.5 * math.pi - th_a) % TWO_PI) <= w * s_w:
-                cmax = max(cmax, ay)
-            cmax = max(cmax, ay * math.sin(th))
+            cmax = _plate_max(cmax, ay, th_a, w * s_w, th, False)
             if status != 0 and s_w == s_max and s_max < s_rel:
-                fin[0] = t_end; fin[1] = x; fin[2] = ay * math.sin(th); fin[3] = vx
-                fin[4] = ay * w * math.cos(th); fin[5] = 1.0
+                _finish_on_plate(fin, t_end, x, vx, wr, ay, w, th)
                 return nrow, END_TIME
             if forced and s_w < s_rel and vx != ax * w * math.cos(th):
                 released = False
@@ -378,14 +399,7 @@ def run_particle(P, phase0, t0, x0, y0, vx0, vy0, wr0, n_rows, t_end, skip, out,
                 released = False
                 sn, cs = math.sin(th), math.cos(th)
                 vx = ax * w * cs
-                nval = g + na * sn + nb * cs
-                freq = -ax * w * w * sn + k * ax * w * cs
-                if mu * nval - freq < 0.0:
-                    sigma = -1.0
-                elif mu * nval + freq < 0.0:
-                    sigma = 1.0
-                else:
-                    stick = True
+                stick, sigma = _stick_or_slide(mu, g + na * sn + nb * cs, ax, w, k, sn, cs, sigma)
             else:
                 released = True
         if released:
