@@ -25,17 +25,18 @@ from scipy.optimize import brentq
 
 from . import errors
 from .errors import InputError
+from .backends import names as backend_names
 from .events import check_table
 from .params import Fluid, Particle, Plate, Scene, read_toml
 from .physics import flight, flight_axis, flight_velocity, impact_law, release_phases
 from .simulate import simulate
 
 CASES_FILE = Path(__file__).resolve().parent.parent / "models" / "hard_cases.toml"
-BACKEND_NAMES = ("reference", "bullet")
 TWO_PI = 2.0 * math.pi
 
+#: keys of a case table besides one plan table per backend (any registered backend name)
 _CASE_KEYS = {"description", "physics", "plate", "particle", "fluid", "scene", "start", "checks",
-              "n_bounces", "t_end", "skip", "reference", "bullet"}
+              "n_bounces", "t_end", "skip"}
 _PLAN_KEYS = {"enabled", "reason", "n_bounces", "t_end", "skip", "tol", "dt", "max_wall_s",
               "known_failures"}
 _START_KEYS = {"seed", "t", "x", "y", "vx", "vy", "grazing_depth", "lead"}
@@ -146,9 +147,10 @@ def _plan(where: str, name: str, base: dict[str, Any], raw: Any) -> BackendPlan:
 def _case(path: Path, name: str, raw: Any) -> HardCase:
     where = f"{path.name}: cases.{name}"
     raw = _table(where, raw)
-    unknown = set(raw) - _CASE_KEYS
+    unknown = set(raw) - _CASE_KEYS - set(backend_names())
     if unknown:
-        raise InputError(f"{where}: unknown keys {sorted(unknown)}")
+        raise InputError(f"{where}: unknown keys {sorted(unknown)} (plan tables: one per backend, "
+                         f"{', '.join(backend_names())})")
     for key in ("plate", "particle", "checks", "start"):
         if key not in raw:
             raise InputError(f"{where}: missing key '{key}'")
@@ -173,7 +175,7 @@ def _case(path: Path, name: str, raw: Any) -> HardCase:
         if c not in CHECKS:
             raise InputError(f"{where}: unknown check {c!r} (known: {', '.join(sorted(CHECKS))})")
     base = {k: raw[k] for k in ("n_bounces", "t_end", "skip") if k in raw}
-    plans = {b: _plan(f"{where}.{b}", b, base, raw.get(b)) for b in BACKEND_NAMES}
+    plans = {b: _plan(f"{where}.{b}", b, base, raw[b]) for b in backend_names() if b in raw}
     for b, plan in plans.items():
         if not plan.enabled:
             continue
@@ -218,7 +220,11 @@ def initial_state(case: HardCase) -> tuple[dict[str, list[float]] | None, int]:
 
 
 def run_case(case: HardCase, backend: str) -> CaseRun:
-    """Run ``case`` on ``backend`` with its plan; raises InputError if the backend is disabled."""
+    """Run ``case`` on ``backend`` with its plan; raises InputError if the case has no plan
+    for the backend or it is disabled."""
+    if backend not in case.plans:
+        raise InputError(f"case {case.name}: no plan for backend {backend!r} "
+                         f"(plans: {', '.join(case.plans)})")
     plan = case.plans[backend]
     if not plan.enabled:
         raise InputError(f"case {case.name}: backend {backend} disabled ({plan.reason})")

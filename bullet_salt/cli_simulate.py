@@ -5,8 +5,8 @@ import argparse
 import json
 from pathlib import Path
 
+from . import backends, errors
 from .cli import atomic_write, default_scene
-from . import errors
 from .errors import InputError
 
 
@@ -116,6 +116,14 @@ def summary_lines(df) -> list[str]:
     return lines
 
 
+def _has_time_step(name: str) -> bool:
+    """Whether backend ``name`` has a time step (False if it cannot be loaded here)."""
+    try:
+        return backends.get(name).capabilities.time_step
+    except InputError:
+        return False
+
+
 def run_simulate(args: argparse.Namespace) -> int:
     from .params import load_scene
     from .simulate import simulate
@@ -125,10 +133,13 @@ def run_simulate(args: argparse.Namespace) -> int:
     if not (out.parent if str(out.parent) else Path(".")).is_dir():
         raise InputError(f"output folder {out.parent} does not exist")
     scene = load_scene(args.scene, args.particle)
+    engine = backends.get(args.backend)
     options = {}
     if args.dt is not None:
-        if args.backend != "bullet":
-            raise InputError("--dt applies to the bullet backend only")
+        if not engine.capabilities.time_step:
+            with_dt = [n for n in backends.names() if n != args.backend and _has_time_step(n)]
+            raise InputError(f"--dt applies to backends with a time step ({', '.join(with_dt)}), "
+                             f"not {args.backend}")
         options["dt"] = args.dt
     df = simulate(scene, backend=args.backend, n_bounces=args.bounces, t_end=args.t_end,
                   n_particles=args.particles, seed=args.seed, skip=args.skip, **options)
@@ -143,12 +154,14 @@ def add_parser(sub) -> None:
     p = sub.add_parser("simulate", help="simulate one particle kind and write its event table")
     p.add_argument("--scene", default=str(default_scene()), help="scene TOML file (default: models/paper.toml)")
     p.add_argument("--particle", default="A", help="particle name in the scene file (default A)")
-    p.add_argument("--backend", default="reference", choices=["reference", "bullet"])
+    p.add_argument("--backend", default="reference", choices=backends.names(),
+                   help="simulation backend (default reference)")
     p.add_argument("--bounces", type=_positive_int, default=2000, help="events per particle (default 2000)")
     p.add_argument("--particles", type=_positive_int, default=1, help="independent particles (default 1)")
     p.add_argument("--seed", type=_nonneg_int, default=0)
     p.add_argument("--skip", type=_nonneg_int, default=None, help="transient events discarded (default 100)")
     p.add_argument("--t-end", dest="t_end", type=_positive_float, default=None, help="stop at this time [s]")
-    p.add_argument("--dt", type=_positive_float, default=None, help="bullet time step [s]")
+    p.add_argument("--dt", type=_positive_float, default=None,
+                   help="time step [s] of a time-stepping backend (bullet)")
     p.add_argument("--out", default="events.parquet", help="output .parquet or .csv (default events.parquet)")
     p.set_defaults(func=run_simulate)

@@ -24,8 +24,13 @@ from .physics import flight
 from .stats import Resolution
 from .theory import phase_cdf
 
+#: line style and legend label per backend; other backends get :func:`backend_style`'s fallback
 BACKEND_STYLE = {"reference": {"color": "black", "ls": "-", "lw": 1.6, "label": "reference (exact)"},
-                 "bullet": {"color": "tab:red", "ls": "--", "lw": 1.4, "label": "PyBullet"}}
+                 "bullet": {"color": "tab:red", "ls": "--", "lw": 1.4, "label": "PyBullet"},
+                 "mujoco": {"color": "tab:green", "ls": "-.", "lw": 1.4, "label": "MuJoCo"}}
+_FALLBACK_COLORS = ("tab:purple", "tab:orange", "tab:brown", "tab:olive", "tab:cyan", "tab:pink")
+_FALLBACK_DASHES = ((0, (5, 1)), (0, (3, 1, 1, 1)), (0, (1, 1)))
+_FALLBACK: dict[str, dict[str, Any]] = {}
 PAPER_STYLE = {"color": "tab:blue", "alpha": 0.15}
 #: quantity -> (axis label, SI -> axis unit factor)
 QUANTITY_AXES = {
@@ -39,6 +44,19 @@ QUANTITY_AXES = {
     "phase": ("paper phase angle $\\varphi$ [rad]", 1.0),
 }
 PI_TICKS = ([0, math.pi / 2, math.pi, 1.5 * math.pi, 2 * math.pi], ["0", "π/2", "π", "3π/2", "2π"])
+
+
+def backend_style(name: str) -> dict[str, Any]:
+    """Matplotlib line style (color, ls, lw) and legend ``label`` of a backend: the built-ins'
+    from :data:`BACKEND_STYLE`; any other backend gets the next unused colour and dash pattern
+    (in the order this process first draws them) and its name as label."""
+    if name in BACKEND_STYLE:
+        return dict(BACKEND_STYLE[name])
+    if name not in _FALLBACK:
+        i = len(_FALLBACK)
+        _FALLBACK[name] = {"color": _FALLBACK_COLORS[i % len(_FALLBACK_COLORS)],
+                           "ls": _FALLBACK_DASHES[i % len(_FALLBACK_DASHES)], "lw": 1.4, "label": name}
+    return dict(_FALLBACK[name])
 
 
 def resolution_text(res: Resolution) -> str:
@@ -102,7 +120,7 @@ def ecdf_figure(values: Mapping[str, Mapping[str, Any]], quantity: str,
         _mark_paper(ax, marks.get(name), scale)
         for backend, v in values[name].items():
             x, F = ecdf_curve(v)
-            st = dict(BACKEND_STYLE[backend])
+            st = backend_style(backend)
             st["label"] = f"{st['label']} (n = {int(np.isfinite(np.asarray(v, dtype=float)).sum())})"
             if len(x):
                 ax.step(x * scale, F, where="post", **st)
@@ -116,7 +134,8 @@ def ecdf_figure(values: Mapping[str, Mapping[str, Any]], quantity: str,
     axes[0].legend(fontsize=7, loc="lower right")
     fig.suptitle(title, fontsize=10)
     _caption(fig, f"Statistics over {resolution_text(res)}. Shaded: range reported in the paper's text; "
-                  "dotted line and dot: the paper's median. Solid: exact reference; dashed: PyBullet.")
+                  "dotted line and dot: the paper's median. Solid black: exact reference; other line "
+                  "styles: the engines in the legend.")
     return fig
 
 
@@ -166,7 +185,7 @@ def fig1_trajectories(trajectories: Mapping[str, Mapping[str, Sequence[Mapping[s
     one row per backend. Forward bounces solid, backward dashed, circles at impacts; the grey
     band is the plate stroke (±A_y). ``marks[name]``: {"height": max height, "distance": (lo, hi)}."""
     names = list(trajectories)
-    backends = [b for b in ("reference", "bullet") if any(b in trajectories[n] for n in names)]
+    backends = list(dict.fromkeys(b for n in names for b in trajectories[n]))
     fig = _new_figure(3.8 * len(names), 2.7 * len(backends) + 0.4)
     axes = fig.subplots(len(backends), len(names), squeeze=False)
     for j, name in enumerate(names):
@@ -180,7 +199,8 @@ def fig1_trajectories(trajectories: Mapping[str, Mapping[str, Sequence[Mapping[s
             i0, i1 = trajectory_window(rows, res, n_bounces)
             win = list(rows[i0:i1])
             x0 = win[0]["x"]
-            color = BACKEND_STYLE[backend]["color"]
+            style = backend_style(backend)
+            color = style["color"]
             for seg in trajectory_segments(win, sc.gravity, sc.kdrag):
                 ax.plot((seg["x"] - x0) * 1e3, seg["y"] * 1e3, color=color, lw=1.1,
                         ls="--" if seg["backward"] else "-")
@@ -205,7 +225,7 @@ def fig1_trajectories(trajectories: Mapping[str, Mapping[str, Sequence[Mapping[s
                     txt += f", Δx {lo * 1e3:g}–{hi * 1e3:g} mm"
             ax.text(0.02, 0.97, txt, transform=ax.transAxes, fontsize=7, va="top",
                     bbox={"facecolor": "white", "alpha": 0.8, "lw": 0})
-            ax.set_title(f"particle {name} — {BACKEND_STYLE[backend]['label']}", fontsize=9)
+            ax.set_title(f"particle {name} — {style['label']}", fontsize=9)
             ax.set_xlabel("horizontal displacement $x$ [mm]")
             ax.set_ylabel("vertical displacement $y$ [mm]")
             ax.grid(alpha=0.3)
@@ -243,7 +263,7 @@ def fig5_phase(values: Mapping[str, Mapping[str, Any]], ratios: Mapping[str, flo
         for backend, v in values[name].items():
             x, F = ecdf_curve(v)
             if len(x):
-                st = BACKEND_STYLE[backend]
+                st = backend_style(backend)
                 ax_b.step(x, F, where="post", color=c, ls=st["ls"], lw=st["lw"],
                           label=f"{name}: {st['label']}")
         r = ratios.get(name)
@@ -276,15 +296,16 @@ def fig5_phase(values: Mapping[str, Mapping[str, Any]], ratios: Mapping[str, flo
 def fig7_impulse(analyses: Mapping[str, Mapping[str, Any]], marks: Mapping[str, float]) -> Figure:
     """Fig. 7: v_px2(v_px1) from Eq. (11.1) with the Eq. (12) cap, v_sx = v_sy = -30 mm/s.
 
-    ``analyses``: {label: theory.fig7_analysis(...)} (e.g. "reference", "bullet", "paper v_py1"),
-    drawn in different line styles; ``marks``: paper thresholds {particle: v_px1 [m/s]}."""
+    ``analyses``: {label: theory.fig7_analysis(...)} keyed by backend name, each drawn in its
+    :func:`backend_style` dash pattern;
+    ``marks``: paper thresholds {particle: v_px1 [m/s]}."""
     fig = _new_figure(6.4, 4.6)
     ax = fig.subplots()
-    styles = {"reference": "-", "bullet": "--"}
     for label, an in analyses.items():
+        ls = backend_style(label)["ls"]
         vx1 = np.asarray(an["vx1"]) * 1e3
         for k, (name, p) in enumerate(an["particles"].items()):
-            ax.plot(vx1, np.asarray(p["vx2"]) * 1e3, color=f"C{k}", ls=styles.get(label, ":"), lw=1.3,
+            ax.plot(vx1, np.asarray(p["vx2"]) * 1e3, color=f"C{k}", ls=ls, lw=1.3,
                     label=f"{name} ({label}): $v_{{py1}}$ = {p['vy1'] * 1e3:.0f} mm/s, "
                           f"threshold {p['threshold'] * 1e3:.1f} mm/s")
             ax.plot([p["threshold"] * 1e3], [0], "o", color=f"C{k}", ms=4, mfc="none" if label != "reference" else None)

@@ -1,22 +1,20 @@
-"""``simulate``: one entry point, two backends, one impact-event table.
+"""``simulate``: one entry point, every backend, one impact-event table.
 
-Backends are plain functions ``run(scene, starts, n_bounces, t_end, skip, **options)`` that
-return an event table (see :mod:`bullet_salt.events`); ``simulate`` checks the arguments,
-builds the initial states and records the run in ``DataFrame.attrs``.
+Backends come from the registry :mod:`bullet_salt.backends` (objects with the
+:class:`bullet_salt.backends.Backend` contract); ``simulate`` checks the arguments and the
+backend's options, builds the initial states, runs the backend and records the run in
+``DataFrame.attrs``.
 """
 from __future__ import annotations
 
-import importlib
 from typing import Any, Mapping
 
 import numpy as np
 import pandas as pd
 
+from . import backends
 from .errors import InputError, integer, number
 from .params import Scene
-
-#: backend name -> module implementing ``run``
-BACKENDS = {"reference": "bullet_salt.backends.reference", "bullet": "bullet_salt.backends.bullet"}
 
 #: Events discarded per particle before recording when starting from a random state.
 DEFAULT_SKIP = 100
@@ -84,13 +82,14 @@ def simulate(scene: Scene, backend: str = "reference", n_bounces: int = 200,
     if given (whichever comes first). Without ``initial_state`` each particle starts from a
     seeded random drop (:func:`random_starts`) and its first ``skip`` events (default
     ``DEFAULT_SKIP``) are discarded as transient; with ``initial_state`` the particles start
-    exactly there and ``skip`` defaults to 0. ``backend_options`` go to the backend (e.g. the
-    PyBullet ``dt``).
+    exactly there and ``skip`` defaults to 0. ``backend`` names a registered backend
+    (:func:`bullet_salt.backends.names`); ``backend_options`` are its declared options (e.g.
+    the PyBullet ``dt``), checked before the run.
     """
     if not isinstance(scene, Scene):
         raise InputError(f"scene must be a Scene, got {type(scene).__name__}")
-    if backend not in BACKENDS:
-        raise InputError(f"backend must be one of {sorted(BACKENDS)}, got {backend!r}")
+    engine = backends.get(backend)
+    options = engine.check_options(backend_options)
     n_bounces = integer("n_bounces", n_bounces, 1)
     if t_end is not None:
         t_end = number("t_end [s]", t_end, 0.0, lo_open=True)
@@ -103,8 +102,7 @@ def simulate(scene: Scene, backend: str = "reference", n_bounces: int = 200,
         starts = check_starts(scene, initial_state, int(n_particles))
         skip = 0 if skip is None else skip
     skip = integer("skip", skip, 0)
-    module = importlib.import_module(BACKENDS[backend])
-    df = module.run(scene, starts, int(n_bounces), t_end, int(skip), **backend_options)
+    df = engine.run(scene, starts, int(n_bounces), t_end, int(skip), **options)
     df.attrs.update({
         "scene": scene.to_dict(),
         "backend": backend,

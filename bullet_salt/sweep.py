@@ -19,7 +19,6 @@ from __future__ import annotations
 
 import argparse
 import hashlib
-import inspect
 import json
 import math
 import os
@@ -35,6 +34,7 @@ import pandas as pd
 from .cli import atomic_write, prepare_out_dir
 from . import errors
 from .errors import InputError
+from .backends import get as get_backend, names as backend_names
 from .params import Scene, load_scene, read_toml
 from .stats import Resolution, flatten, subset_statistics
 
@@ -48,8 +48,8 @@ SCENE_PARAMETERS = ("plate.ax", "plate.ay", "plate.frequency", "plate.phase", "p
 #: plate.gamma sets ay = Γ g / ω²; plate.ax_over_ay sets ax = r ay.
 DERIVED_PARAMETERS = ("plate.gamma", "plate.ax_over_ay")
 PARAMETERS = SCENE_PARAMETERS + DERIVED_PARAMETERS
-#: Backend arguments that are not user options.
-_NOT_OPTIONS = {"scene", "starts", "n_bounces", "t_end", "skip", "settings"}
+#: Backend options a sweep file cannot set (objects, not single values).
+_NOT_SWEEPABLE = {"settings"}
 _TOP_KEYS = {"base", "particle", "backends", "seeds", "n_seeds", "n_bounces", "n_particles", "skip",
              "t_end", "options", "set", "vary", "mode", "grids", "description", "note", "notes",
              "name", "provenance"}
@@ -171,30 +171,33 @@ def derived_values(scene: Scene) -> dict[str, float]:
 
 
 def _backend_options(path: Path, backends: tuple[str, ...], options: Any) -> dict[str, dict[str, Any]]:
-    import importlib
-    from .simulate import BACKENDS
+    """The ``[options.BACKEND]`` tables, checked against each backend's declared options (the
+    values are kept as written: they are part of the task ids)."""
     if not isinstance(options, dict):
         raise _err(path, "options", "must be a table of [options.BACKEND] tables")
     out = {}
     for name, opts in options.items():
-        if name not in BACKENDS:
-            raise _err(path, f"options.{name}", f"names no backend (known: {', '.join(BACKENDS)})")
+        if name not in backend_names():
+            raise _err(path, f"options.{name}", f"names no backend (known: {', '.join(backend_names())})")
         if not isinstance(opts, dict):
             raise _err(path, f"options.{name}", "must be a table")
-        sig = inspect.signature(importlib.import_module(BACKENDS[name]).run)
-        allowed = [p for p in sig.parameters if p not in _NOT_OPTIONS]
+        engine = get_backend(name)
+        allowed = [o for o in engine.option_names() if o not in _NOT_SWEEPABLE]
         for key, v in opts.items():
             if key not in allowed:
                 raise _err(path, f"options.{name}.{key}", f"is not a {name} option (allowed: {', '.join(allowed)})")
             if isinstance(v, (dict, list)):
                 raise _err(path, f"options.{name}.{key}", f"must be a single value, got {v!r}")
+        try:
+            engine.check_options(opts)
+        except InputError as exc:
+            raise _err(path, f"options.{name}", f"is invalid: {exc}") from None
         out[name] = dict(opts)
     return {b: out.get(b, {}) for b in backends}
 
 
 def read_sweep(path: str | Path) -> Sweep:
     """Read and check a sweep TOML file; every problem is an InputError naming the file and key."""
-    from .simulate import BACKENDS
     path = Path(path)
     data = read_toml(path, "sweep file")
     for key in data:
@@ -209,8 +212,10 @@ def read_sweep(path: str | Path) -> Sweep:
     backends = data.get("backends", ["reference"])
     if isinstance(backends, str):
         backends = [backends]
-    if not isinstance(backends, list) or not backends or any(b not in BACKENDS for b in backends):
-        raise _err(path, "backends", f"must be a non-empty list of {sorted(BACKENDS)}, got {backends!r}")
+    if not isinstance(backends, list) or not backends or any(b not in backend_names() for b in backends):
+        raise _err(path, "backends", f"must be a non-empty list of {list(backend_names())}, got {backends!r}")
+    for b in backends:
+        get_backend(b)      # a backend whose optional extra is missing: one line naming it
     if len(set(backends)) != len(backends):
         raise _err(path, "backends", f"lists a backend twice: {backends!r}")
     if "seeds" in data and "n_seeds" in data:

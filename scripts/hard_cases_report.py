@@ -15,26 +15,29 @@ import json
 import sys
 from pathlib import Path
 
-from bullet_salt.cases import BACKEND_NAMES, CASES_FILE, evaluate, load_cases, run_case
+from bullet_salt import backends as registry
+from bullet_salt.cases import CASES_FILE, evaluate, load_cases, run_case
 
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--cases", default=str(CASES_FILE), help="hard-case TOML file")
     ap.add_argument("--case", action="append", help="run only these cases (repeatable)")
-    ap.add_argument("--backend", choices=BACKEND_NAMES, action="append", help="only this backend")
+    ap.add_argument("--backend", choices=registry.names(), action="append", help="only this backend")
     ap.add_argument("--long", action="store_true", help="also run disabled Bullet cases")
     ap.add_argument("--json", help="write all results to this JSON file")
     args = ap.parse_args(argv)
     cases = load_cases(args.cases)
     names = args.case or list(cases)
-    backends = args.backend or list(BACKEND_NAMES)
+    backends = args.backend or list(registry.names())
     results = []
     print("| case | backend | check | measured | limit | unit | ok | detail |")
     print("|---|---|---|---|---|---|---|---|")
     for name in names:
         case = cases[name]
         for b in backends:
+            if b not in case.plans:
+                continue
             plan = case.plans[b]
             if not plan.enabled:
                 if not args.long:

@@ -188,14 +188,17 @@ def test_good_run_writes_the_table(tmp_path, capsys):
 def test_a_plain_value_error_inside_a_backend_is_a_bug_not_bad_input(tmp_path, capsys, monkeypatch):
     """Only input validation (InputError) gives exit 2; a ValueError raised while a backend
     runs is a bug: exit 1, the traceback, and a line asking to report it."""
-    from bullet_salt.backends import reference
+    from bullet_salt import backends
 
-    def broken(*args, **kwargs):
-        raise ValueError("negative sqrt in the kernel (a bug)")
+    class Broken(backends.Backend):
+        def run(self, scene, starts, n_bounces, t_end, skip, **options):
+            raise ValueError("negative sqrt in the kernel (a bug)")
 
-    monkeypatch.setattr(reference, "run", broken)
+    monkeypatch.setattr(backends, "_REGISTRY", dict(backends._REGISTRY))
+    backends.register("broken", Broken())
     out = tmp_path / "ev.parquet"
-    rc, err = run_main(capsys, ["simulate", "--scene", str(PAPER), "--bounces", "5", "--out", str(out)])
+    rc, err = run_main(capsys, ["simulate", "--scene", str(PAPER), "--backend", "broken",
+                                "--bounces", "5", "--out", str(out)])
     assert rc == 1
     assert "Traceback (most recent call last)" in err and "negative sqrt in the kernel" in err
     assert "please report it" in err.strip().splitlines()[-1]

@@ -63,7 +63,10 @@ from .. import errors
 from ..errors import InputError
 from ..events import build_table
 from ..params import Scene
-from ..physics import apex_time, flight, flight_velocity, release_phases, rotation_rates
+from ..physics import (SPIN_CONVENTION, apex_time, flight, flight_velocity, release_phases,
+                       rotation_rates)
+from .base import (ROTATION_OPTIONS, Backend, Capabilities, Option, check_choice, inertia_of,
+                   initial_spins)
 from .contact import next_contact, params_vector
 
 #: Default physical time step [s]: the rebound-error targets (median |Δvy| <= 0.005 Aω,
@@ -511,47 +514,80 @@ def _gap_root(t_n: float, dt: float, x_n: float, y_n: float, vx_m: float, vy_m: 
 
 # ---------------------------------------------------------------------------------------------
 
-def run(scene: Scene, starts: pd.DataFrame, n_bounces: int, t_end: float | None, skip: int,
-        dt: float = DEFAULT_DT, settings: BulletSettings | None = None,
-        drag_coupling: str = "exact", max_steps: int | None = None,
-        stepping: str = "fixed", rotation: bool = False, inertia_factor: float = 0.4,
-        initial_spin=None) -> pd.DataFrame:
-    """Run the batch in one Bullet world; see :func:`bullet_salt.simulate.simulate`.
+def _check_settings(v: Any) -> BulletSettings | None:
+    if v is None or isinstance(v, BulletSettings):
+        return v
+    raise InputError(f"settings must be a BulletSettings, got {type(v).__name__}")
 
-    dt: physical time step [s]; settings: :class:`BulletSettings` (default: ``BulletSettings()``);
-    drag_coupling: "exact" (damping + scaled gravity, stable for any dt/τ) or "force"
-    (explicit ``applyExternalForce``); max_steps: safety cap on the number of steps (default:
-    100 simulated seconds or t_end); stepping: "fixed" (every step on the grid n dt) or
-    "event" (exact flights, one Bullet step at each exact contact instant; ``_run_event``).
-    rotation: a rotating sphere with I = c m r², c = ``inertia_factor`` (0.4: solid sphere;
-    Bullet's localInertiaDiagonal), its angular velocity kept, rotational Stokes drag
-    -πηD³ω coupled like the linear drag (exact: angular damping 1 - d = e^{-k_r T}; force:
-    a torque per step), no rolling/spinning friction; adds ``spin_in``, ``spin_out`` [rad/s]
-    (clockwise positive as the reference; :data:`SPIN_AXIS`). ``initial_spin`` [rad/s]:
-    scalar or per particle (a ``spin`` column of the starts wins). Fixed stepping only.
+
+def _check_max_steps(v: Any) -> int | None:
+    return None if v is None else errors.integer("max_steps", v, 1)
+
+
+class BulletBackend(Backend):
+    """The scene in PyBullet (this module's docstring); every engine setting explicit.
+
+    Options: ``dt`` physical time step [s] (<= 1/20 of the plate period); ``settings``
+    :class:`BulletSettings` (default ``BulletSettings()``); ``drag_coupling`` "exact"
+    (damping + scaled gravity, stable for any dt/τ) or "force" (explicit
+    ``applyExternalForce``); ``max_steps`` safety cap on the number of steps (default: 100
+    simulated seconds or t_end); ``stepping`` "fixed" (every step on the grid n dt) or "event"
+    (exact flights, one Bullet step at each exact contact instant; :class:`_EventRun`);
+    ``rotation``: a rotating sphere with I = c m r², c = ``inertia_factor`` (0.4: solid sphere;
+    Bullet's localInertiaDiagonal), its angular velocity kept, rotational Stokes drag -πηD³ω
+    coupled like the linear drag (exact: angular damping 1 - d = e^{-k_r T}; force: a torque
+    per step), no rolling/spinning friction; adds ``spin_in``, ``spin_out`` [rad/s] (clockwise
+    positive as the reference; :data:`SPIN_AXIS`); fixed stepping only. ``initial_spin``
+    [rad/s]: scalar or per particle (a ``spin`` column of the starts wins).
     """
-    from .reference import SPIN_CONVENTION, check_rotation, initial_spins
-    if isinstance(dt, bool) or not isinstance(dt, (int, float)) or not math.isfinite(dt) or dt <= 0:
-        raise InputError(f"dt must be a time step > 0 s, got {dt!r}")
-    dt = float(dt)
-    if dt > 0.05 * scene.plate.period:
-        raise InputError(f"dt = {dt!r} s is too large: it must be <= 1/20 of the plate period "
-                         f"({0.05 * scene.plate.period:.3g} s)")
-    if drag_coupling not in DRAG_COUPLINGS:
-        raise InputError(f"drag_coupling must be one of {DRAG_COUPLINGS}, got {drag_coupling!r}")
-    if stepping not in STEPPINGS:
-        raise InputError(f"stepping must be one of {STEPPINGS}, got {stepping!r}")
-    if stepping == "event" and drag_coupling != "exact":
-        raise InputError("stepping='event' flies the exact drag law: drag_coupling must be 'exact'")
-    c = check_rotation(rotation, inertia_factor)
-    spins = initial_spins(starts, len(starts), initial_spin)
-    if not rotation and np.any(spins != 0.0):
-        raise InputError("an initial spin needs rotation=True (the mass point never rotates)")
-    if rotation and stepping != "fixed":
-        raise InputError("rotation=True needs stepping='fixed' (event stepping is mass-point only)")
-    settings = BulletSettings() if settings is None else settings
-    if not isinstance(settings, BulletSettings):
-        raise InputError("settings must be a BulletSettings")
+    name = "bullet"
+    capabilities = Capabilities(rotation=True, time_step=True)
+    options = (
+        Option("dt", DEFAULT_DT, lambda v: errors.number("dt [s]", v, 0.0, lo_open=True),
+               "physical time step [s]"),
+        Option("settings", None, _check_settings, "BulletSettings (None: the defaults)"),
+        Option("drag_coupling", "exact", check_choice("drag_coupling", DRAG_COUPLINGS),
+               "how Stokes drag enters Bullet: 'exact' or 'force'"),
+        Option("max_steps", None, _check_max_steps, "cap on the steps (None: 100 s simulated)"),
+        Option("stepping", "fixed", check_choice("stepping", STEPPINGS), "'fixed' or 'event'"),
+        *ROTATION_OPTIONS,
+    )
+
+    def run(self, scene: Scene, starts: pd.DataFrame, n_bounces: int, t_end: float | None,
+            skip: int, *, dt: float, settings: BulletSettings | None, drag_coupling: str,
+            max_steps: int | None, stepping: str, rotation: bool, inertia_factor: float,
+            initial_spin) -> pd.DataFrame:
+        """Run the batch in one Bullet world (the contract: :class:`Backend`)."""
+        dt = float(dt)
+        if dt > 0.05 * scene.plate.period:
+            raise InputError(f"dt = {dt!r} s is too large: it must be <= 1/20 of the plate period "
+                             f"({0.05 * scene.plate.period:.3g} s)")
+        if stepping == "event" and drag_coupling != "exact":
+            raise InputError("stepping='event' flies the exact drag law: drag_coupling must be 'exact'")
+        c = inertia_of(rotation, inertia_factor)
+        spins = initial_spins(starts, len(starts), initial_spin, rotation)
+        if rotation and stepping != "fixed":
+            raise InputError("rotation=True needs stepping='fixed' (event stepping is mass-point only)")
+        settings = BulletSettings() if settings is None else settings
+        return _run(scene, starts, n_bounces, t_end, skip, dt, settings, drag_coupling, max_steps,
+                    stepping, rotation, c, spins)
+
+
+#: the registry's object (``bullet_salt.backends.get("bullet")``)
+BACKEND = BulletBackend()
+
+
+def run(scene: Scene, starts: pd.DataFrame, n_bounces: int, t_end: float | None, skip: int,
+        **options) -> pd.DataFrame:
+    """:meth:`BulletBackend.run` with ``options`` checked (the module-level contract)."""
+    return BACKEND.run(scene, starts, n_bounces, t_end, skip, **BACKEND.check_options(options))
+
+
+def _run(scene: Scene, starts: pd.DataFrame, n_bounces: int, t_end: float | None, skip: int,
+         dt: float, settings: BulletSettings, drag_coupling: str, max_steps: int | None,
+         stepping: str, rotation: bool, c: float, spins: np.ndarray) -> pd.DataFrame:
+    """One world for the batch (fixed stepping) or one sphere after another (event); the
+    event table with its attrs."""
     units = choose_units(scene, dt, settings)
     n = len(starts)
     t_wall = _time.perf_counter()
@@ -599,8 +635,7 @@ def free_flight(scene: Scene, x: float, y: float, vx: float, vy: float, n_steps:
     t_n with the exact flight law (the backend's reading of Bullet's staggered state).
     """
     settings = BulletSettings() if settings is None else settings
-    if drag_coupling not in DRAG_COUPLINGS:
-        raise InputError(f"drag_coupling must be one of {DRAG_COUPLINGS}, got {drag_coupling!r}")
+    errors.choice("drag_coupling", drag_coupling, DRAG_COUPLINGS)
     u = choose_units(scene, dt, settings)
     L, V = u.length, u.velocity
     out = {c: np.empty(n_steps + 1) for c in ("t", "x", "y", "vx", "vy")}

@@ -34,14 +34,15 @@ import time as _time
 import numpy as np
 from numba import njit
 
-from ..errors import InputError
+from .. import errors
 from ..events import build_table
 from ..physics import SPIN_CONVENTION, apex_time, flight_axis, impact_law, impact_law_spin
 from ..physics import rotation_rates  # noqa: F401  (public here since rotation was added)
+from ..params import Scene
+from .base import ROTATION_OPTIONS, Backend, Capabilities, Option, inertia_of, initial_spins
 from .contact import (AX, AY, E, G, GAP, K, KR, LAM, MAX_ITER, MU, Q, ROLL, SLIP, SLIPR,
                       TWO_PI, ULOCK, W, XTOL, first_root, forced_solution, next_down,
                       params_vector)
-from ..params import Scene
 
 # end reasons
 END_EVENTS, END_TIME, END_REST = 0, 1, 2
@@ -420,51 +421,53 @@ def run_particle(P, phase0, t0, x0, y0, vx0, vy0, wr0, n_rows, t_end, skip, out,
             stick = True
 
 
-def check_rotation(rotation: bool, inertia_factor: float) -> float:
-    """Validate the rotation options; returns the inertia factor c to use (inf: mass point)."""
-    if not isinstance(rotation, (bool, np.bool_)):
-        raise InputError(f"rotation must be true or false, got {rotation!r}")
-    if (isinstance(inertia_factor, bool) or not isinstance(inertia_factor, (int, float))
-            or math.isnan(inertia_factor) or inertia_factor <= 0):
-        raise InputError(f"inertia_factor must be a number > 0 (I = c m r², inf: mass point), "
-                         f"got {inertia_factor!r}")
-    return float(inertia_factor) if rotation else math.inf
+def _check_lock_velocity(v):
+    if v is None:
+        return None
+    return errors.number("lock_velocity [m/s]", v, 0.0)
 
 
-def initial_spins(starts, n: int, initial_spin) -> np.ndarray:
-    """Initial spin ω [rad/s] per particle: ``starts['spin']`` if present, else ``initial_spin``
-    (scalar or one value per particle), else 0."""
-    if "spin" in getattr(starts, "columns", ()):
-        spin = starts["spin"].to_numpy(dtype=float)
-    elif initial_spin is None:
-        spin = np.zeros(n)
-    else:
-        spin = np.broadcast_to(np.asarray(initial_spin, dtype=float), (n,)).copy()
-    if not np.isfinite(spin).all():
-        raise InputError("initial spin must be finite (rad/s)")
-    return spin
+class ReferenceBackend(Backend):
+    """The exact event-driven reference (this module's docstring): no time step, every event
+    time a rigorous root, mass point or rotating sphere.
 
-
-def run(scene: Scene, starts, n_bounces: int, t_end: float | None, skip: int,
-        lock_velocity: float | None = None, rotation: bool = False, inertia_factor: float = 0.4,
-        initial_spin=None):
-    """Run the exact reference for every start row; see :func:`bullet_salt.simulate.simulate`.
-
-    ``lock_velocity`` [m/s]: rebound relative normal speed below which an impact ends the
-    chatter sequence and the particle rests on the plate (default 1e-6 Aω, floor 1e-9 m/s).
-    ``rotation``: a rotating sphere with I = c m r², c = ``inertia_factor`` (0.4: solid
-    sphere) instead of the mass point; adds columns ``spin_in``, ``spin_out`` [rad/s]
-    (ω > 0 clockwise with x right and y up, i.e. forward rolling for v_x > 0; docs/rotation.md).
+    Options: ``lock_velocity`` [m/s], rebound relative normal speed below which an impact ends
+    the chatter sequence and the particle rests on the plate (default 1e-6 Aω, floor 1e-9
+    m/s); ``rotation``: a rotating sphere with I = c m r², c = ``inertia_factor`` (0.4: solid
+    sphere) instead of the mass point, adding columns ``spin_in``, ``spin_out`` [rad/s]
+    (ω > 0 clockwise with x right and y up, i.e. forward rolling for v_x > 0; docs/rotation.md);
     ``initial_spin`` [rad/s]: scalar or per particle (a ``spin`` column of the starts wins).
+    attrs: ``solver``, ``ended_by``, ``final_state`` (per particle, at its last event, t_end or
+    rest), ``forced_roots``, ``forced_transition_steps``, ``rotation``, ``wall_time_s``.
     """
-    if lock_velocity is not None and (not math.isfinite(lock_velocity) or lock_velocity < 0):
-        raise InputError(f"lock_velocity must be a finite speed >= 0 m/s, got {lock_velocity!r}")
-    c = check_rotation(rotation, inertia_factor)
-    P = params_vector(scene, lock_velocity, c)
-    radius = 0.5 * scene.particle.diameter
-    spins = initial_spins(starts, len(starts), initial_spin)
-    if not rotation and np.any(spins != 0.0):
-        raise InputError("an initial spin needs rotation=True (the mass point never rotates)")
+    name = "reference"
+    capabilities = Capabilities(rotation=True, time_step=False)
+    options = (Option("lock_velocity", None, _check_lock_velocity,
+                      "[m/s] lock speed of the chatter collapse (None: 1e-6 Aω, floor 1e-9 m/s)"),
+               *ROTATION_OPTIONS)
+
+    def run(self, scene: Scene, starts, n_bounces: int, t_end: float | None, skip: int, *,
+            lock_velocity: float | None, rotation: bool, inertia_factor: float, initial_spin):
+        """Run the exact reference for every start row (the contract: :class:`Backend`)."""
+        c = inertia_of(rotation, inertia_factor)
+        P = params_vector(scene, lock_velocity, c)
+        radius = 0.5 * scene.particle.diameter
+        spins = initial_spins(starts, len(starts), initial_spin, rotation)
+        return _run(scene, starts, n_bounces, t_end, skip, P, c, radius, spins, rotation)
+
+
+#: the registry's object (``bullet_salt.backends.get("reference")``)
+BACKEND = ReferenceBackend()
+
+
+def run(scene: Scene, starts, n_bounces: int, t_end: float | None, skip: int, **options):
+    """:meth:`ReferenceBackend.run` with ``options`` checked (the module-level contract)."""
+    return BACKEND.run(scene, starts, n_bounces, t_end, skip, **BACKEND.check_options(options))
+
+
+def _run(scene: Scene, starts, n_bounces: int, t_end: float | None, skip: int, P: np.ndarray,
+         c: float, radius: float, spins: np.ndarray, rotation: bool):
+    """Every start row through :func:`run_particle`; the event table with its attrs."""
     te = -1.0 if t_end is None else float(t_end)
     cols: list[np.ndarray] = []
     pids: list[np.ndarray] = []

@@ -1,0 +1,230 @@
+"""The backend contract (:class:`Backend`), its option declarations and the registry's lazy entry.
+
+A backend turns a scene and start states into the impact-event table of
+:mod:`bullet_salt.events`; everything downstream (statistics, theory, figures, reports,
+sweeps) reads only that table. This module holds no engine: importing it imports neither
+numba nor pybullet.
+"""
+from __future__ import annotations
+
+import importlib
+import inspect
+import math
+from dataclasses import dataclass
+from types import ModuleType
+from typing import Any, Callable, Mapping
+
+import numpy as np
+
+from .. import errors
+from ..errors import InputError
+
+
+@dataclass(frozen=True)
+class Option:
+    """One keyword option of a backend's ``run``.
+
+    name: the keyword; default: the value used when the option is not given; check: ``value ->
+    value`` in canonical form, raising :class:`bullet_salt.errors.InputError` naming the option
+    for a bad value (None: any value is passed on unchecked); doc: unit and meaning.
+    """
+    name: str
+    default: Any = None
+    check: Callable[[Any], Any] | None = None
+    doc: str = ""
+
+
+@dataclass(frozen=True)
+class Capabilities:
+    """What a backend can do, so that tools can choose and refuse settings before a run.
+
+    rotation: accepts ``rotation=True`` (a rotating sphere; tables gain ``spin_in``,
+    ``spin_out`` [rad/s]); time_step: has a physical time step option ``dt`` [s] (the
+    command line's ``--dt``).
+    """
+    rotation: bool = False
+    time_step: bool = False
+
+
+class Backend:
+    """Base class of simulation backends (the contract, in the manner of scipy's ``OdeSolver``).
+
+    Subclasses set the class attributes and implement :meth:`run`; register an instance with
+    :func:`bullet_salt.backends.register` and it works everywhere a built-in does
+    (``simulate(backend=name)``, the CLI's ``--backend``, hard cases, sweeps, reports).
+
+    Attributes
+    ----------
+    name : str
+        Registry name (set by ``register`` if empty).
+    options : tuple of Option
+        Every keyword option ``run`` accepts, with default and check. :meth:`check_options`
+        refuses names not declared here.
+    capabilities : Capabilities
+        Rotation support, whether ``dt`` applies.
+    extra : str or None
+        The optional pip extra the backend needs (``pip install 'bullet-salt[EXTRA]'``).
+
+    Methods
+    -------
+    run(scene, starts, n_bounces, t_end, skip, **options) -> pandas.DataFrame
+        ``scene``: :class:`bullet_salt.Scene` (SI). ``starts``: DataFrame, one row per
+        particle, columns ``t, x, y, vx, vy`` [s, m, m/s] (and ``spin`` [rad/s] if given), each
+        on or above the plate at its start time (checked by ``simulate``). ``n_bounces``:
+        events to record per particle (>= 1); ``t_end``: absolute stop time [s] or None;
+        ``skip``: events per particle discarded before recording. ``options``: every declared
+        option, already checked by :meth:`check_options` (defaults filled in).
+
+        Returns the event table made by :func:`bullet_salt.events.build_table`: the
+        ``EVENT_SCHEMA`` columns sorted by (particle, t), particle ids 0..n-1 in the order of
+        ``starts``, and ``attrs`` with at least ``"solver"`` (every engine setting that changes
+        physics), ``"ended_by"`` (one reason per particle: ``"n_bounces"``, ``"t_end"`` or
+        ``"at_rest"``) and ``"wall_time_s"``. ``simulate`` adds the run record (scene,
+        backend, seed, ...).
+
+        Raises :class:`bullet_salt.errors.InputError` for a setting it cannot run accurately
+        (name the limit and the way out); any other exception is a bug.
+    """
+    name: str = ""
+    options: tuple[Option, ...] = ()
+    capabilities: Capabilities = Capabilities()
+    extra: str | None = None
+
+    def option_names(self) -> tuple[str, ...]:
+        return tuple(o.name for o in self.options)
+
+    def check_options(self, options: Mapping[str, Any]) -> dict[str, Any]:
+        """Every declared option, from ``options`` (checked) or its default; an undeclared
+        name is an :class:`InputError` listing the declared ones."""
+        known = {o.name: o for o in self.options}
+        for key in options:
+            if key not in known:
+                raise InputError(f"backend {self.name!r} has no option {key!r} "
+                                 f"(options: {', '.join(known) or 'none'})")
+        out = {}
+        for o in self.options:
+            if o.name in options:
+                v = options[o.name]
+                out[o.name] = o.check(v) if o.check is not None else v
+            else:
+                out[o.name] = o.default
+        return out
+
+    def run(self, scene, starts, n_bounces: int, t_end: float | None, skip: int, **options):
+        raise NotImplementedError
+
+    def __repr__(self) -> str:
+        return f"<{type(self).__name__} {self.name!r}>"
+
+
+class ModuleBackend(Backend):
+    """A backend from a module that only defines ``run(scene, starts, n_bounces, t_end, skip,
+    **options)``: the options are its keyword parameters (defaults from the signature; values
+    checked by ``run`` itself), capabilities from their names (``rotation``, ``dt``)."""
+
+    def __init__(self, module: ModuleType, name: str, extra: str | None = None):
+        self._run = module.run
+        params = list(inspect.signature(module.run).parameters.values())[5:]
+        self._any = any(p.kind is p.VAR_KEYWORD for p in params)
+        self.name, self.extra = name, extra
+        self.options = tuple(Option(p.name, None if p.default is p.empty else p.default)
+                             for p in params if p.kind in (p.POSITIONAL_OR_KEYWORD, p.KEYWORD_ONLY))
+        names = self.option_names()
+        self.capabilities = Capabilities(rotation="rotation" in names, time_step="dt" in names)
+
+    def check_options(self, options: Mapping[str, Any]) -> dict[str, Any]:
+        if self._any:
+            return {**{o.name: o.default for o in self.options}, **options}
+        return super().check_options(options)
+
+    def run(self, scene, starts, n_bounces, t_end, skip, **options):
+        return self._run(scene, starts, n_bounces, t_end, skip, **options)
+
+
+@dataclass(frozen=True)
+class LazyBackend:
+    """A registry entry resolved on first :func:`bullet_salt.backends.get`: the module's
+    ``BACKEND`` object, or a :class:`ModuleBackend` around its ``run``. A missing module, or
+    a missing dependency of it, is an :class:`InputError` naming the pip ``extra``."""
+    module: str
+    extra: str | None = None
+
+    def resolve(self, name: str) -> Backend:
+        try:
+            mod = importlib.import_module(self.module)
+        except ModuleNotFoundError as exc:
+            if self.extra is None:
+                raise
+            raise InputError(f"backend {name!r} is not available: it needs the optional extra, "
+                             f"pip install 'bullet-salt[{self.extra}]' (no module {exc.name!r})") from None
+        backend = getattr(mod, "BACKEND", None)
+        if backend is None:
+            backend = ModuleBackend(mod, name, self.extra)
+        if not backend.name:
+            backend.name = name
+        return backend
+
+
+# --- option checks shared by the built-in backends -----------------------------------------
+
+def check_flag(name: str) -> Callable[[Any], bool]:
+    return lambda v: errors.flag(name, v)
+
+
+def check_choice(name: str, choices: tuple) -> Callable[[Any], Any]:
+    return lambda v: errors.choice(name, v, choices)
+
+
+def check_inertia_factor(v: Any) -> float:
+    """c of I = c m r²: a number > 0 (inf: the mass point)."""
+    if errors._is_real(v) and not math.isnan(v) and v > 0:
+        return float(v)
+    raise InputError(f"inertia_factor must be a number > 0 (I = c m r², inf: mass point), got {v!r}")
+
+
+def check_initial_spin(v: Any) -> Any:
+    """None, or a finite spin [rad/s] (scalar or one per particle)."""
+    if v is None:
+        return None
+    try:
+        a = np.asarray(v, dtype=float)
+    except (TypeError, ValueError):
+        raise InputError(f"initial_spin must be a number or one number per particle [rad/s], got {v!r}") from None
+    if not np.isfinite(a).all():
+        raise InputError("initial spin must be finite (rad/s)")
+    return v
+
+
+#: the rotating-sphere options (every backend with ``Capabilities(rotation=True)``)
+ROTATION_OPTIONS = (
+    Option("rotation", False, check_flag("rotation"),
+           "a rotating sphere (I = c m r²) instead of the paper's mass point"),
+    Option("inertia_factor", 0.4, check_inertia_factor, "c in I = c m r² (0.4: solid sphere)"),
+    Option("initial_spin", None, check_initial_spin,
+           "initial spin [rad/s], scalar or per particle (a 'spin' column of the starts wins)"),
+)
+
+
+def inertia_of(rotation: bool, inertia_factor: float) -> float:
+    """The inertia factor c to simulate: ``inertia_factor`` when rotating, inf (mass point) not."""
+    return float(inertia_factor) if rotation else math.inf
+
+
+def initial_spins(starts, n: int, initial_spin, rotation: bool) -> np.ndarray:
+    """Initial spin ω [rad/s] per particle: ``starts['spin']`` if present, else ``initial_spin``
+    (scalar or one value per particle), else 0. A non-zero spin needs ``rotation``."""
+    if "spin" in getattr(starts, "columns", ()):
+        spin = starts["spin"].to_numpy(dtype=float)
+    elif initial_spin is None:
+        spin = np.zeros(n)
+    else:
+        try:
+            spin = np.broadcast_to(np.asarray(initial_spin, dtype=float), (n,)).copy()
+        except ValueError:
+            raise InputError(f"initial_spin must be one value or {n} values (one per particle), "
+                             f"got {initial_spin!r}") from None
+    if not np.isfinite(spin).all():
+        raise InputError("initial spin must be finite (rad/s)")
+    if not rotation and np.any(spin != 0.0):
+        raise InputError("an initial spin needs rotation=True (the mass point never rotates)")
+    return spin
