@@ -300,7 +300,7 @@ def run_bench(particles: Sequence[str], quick: bool = False, scene_path: str | P
               grid: Sequence[Setting] | None = None, plan: Plan | None = None
               ) -> tuple[pd.DataFrame, dict[str, Any]]:
     """Measure every setting of ``grid`` for every particle; returns (table, metadata)."""
-    from .cli import default_scene
+    from .io import default_scene
     from .simulate import simulate
     plan = plan or (QUICK_PLAN if quick else FULL_PLAN)
     grid = list(grid or default_grid(quick))
@@ -351,9 +351,8 @@ def plot_pareto(table: pd.DataFrame, path: Path, default_label: str | None = Non
     """Three rows of panels per particle: max single-impact error against 1-sphere cost and
     against batch cost, and max KS distance against batch cost (log-log); the front is joined,
     the exact reference's cost is the dashed line, the issue's MuJoCo figure a grey star."""
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    from .io import pyplot
+    plt = pyplot()
     parts = sorted(table.particle.unique())
     fig, axes = plt.subplots(3, len(parts), figsize=(5.2 * len(parts), 12), squeeze=False)
     styles = {"fixed": ("o", "C0"), "event": ("s", "C3")}
@@ -404,10 +403,9 @@ def plot_pareto(table: pd.DataFrame, path: Path, default_label: str | None = Non
 
 def write_outputs(out: Path, table: pd.DataFrame, meta: dict[str, Any]) -> None:
     """bench.csv, bench.json, pareto.png and pareto.svg in ``out`` (atomic writes)."""
-    from .cli import atomic_write
+    from .io import atomic_write, write_json
     atomic_write(out / "bench.csv", lambda p: table.to_csv(p, index=False))
-    doc = {**meta, "rows": json.loads(table.to_json(orient="records"))}
-    atomic_write(out / "bench.json", lambda p: p.write_text(json.dumps(doc, indent=1)))
+    write_json(out / "bench.json", {**meta, "rows": table.to_dict(orient="records")})
     for ext in ("png", "svg"):
         # the temporary name ends in .<ext>, from which matplotlib takes the format
         atomic_write(out / f"pareto.{ext}", lambda p: plot_pareto(table, p, meta["default"]["label"]))
@@ -422,7 +420,7 @@ def parse_particles(text: str) -> list[str]:
 
 
 def _main(args: argparse.Namespace) -> int:
-    from .cli import default_scene, prepare_out_dir
+    from .io import default_scene, prepare_out_dir
     particles = parse_particles(args.particles)
     scene_path = args.scene or default_scene()
     for p in particles:  # fail early on a bad scene or particle name

@@ -689,7 +689,7 @@ def scene_text_with_particles(text: str, particles: dict[str, dict[str, Any]]) -
 
 def write_scene(path: Path, particles: dict[str, dict[str, Any]]) -> None:
     """Rewrite the scene file's particle tables atomically; the result must load as a scene."""
-    from .cli import atomic_write
+    from .io import atomic_write
     text = scene_text_with_particles(path.read_text(encoding="utf-8"), particles)
 
     def write(tmp: Path) -> None:
@@ -704,11 +704,10 @@ def write_scene(path: Path, particles: dict[str, dict[str, Any]]) -> None:
 
 def _write_outputs(out: Path, table: list[dict[str, Any]], residuals: list[dict[str, Any]],
                    meta: dict[str, Any], extra: dict[str, Any]) -> None:
-    from .cli import atomic_write
+    from .io import atomic_write, write_json
     atomic_write(out / "table1.csv", lambda p: pd.DataFrame(table).to_csv(p, index=False))
     atomic_write(out / "residuals.csv", lambda p: pd.DataFrame(residuals).to_csv(p, index=False))
-    atomic_write(out / "table1.json", lambda p: p.write_text(
-        json.dumps({"meta": meta, "table1": table, **extra}, indent=1, default=float), encoding="utf-8"))
+    write_json(out / "table1.json", {"meta": meta, "table1": table, **extra})
     atomic_write(out / "calibration.md", lambda p: p.write_text(report_markdown(table, residuals, meta),
                                                                  encoding="utf-8"))
 
@@ -736,7 +735,7 @@ def apply_result(scene_path: Path, result_json: Path) -> list[str]:
 
 
 def run_calibrate(args: argparse.Namespace) -> int:
-    from .cli import prepare_out_dir
+    from .io import prepare_out_dir
     t0 = time.perf_counter()
     scene_path = Path(args.scene)
     read_scene_file(scene_path)
@@ -838,8 +837,8 @@ def _fitted_particles(scene_path: Path, table: list[dict[str, Any]], meta: dict[
 
 
 def add_parser(sub) -> None:
-    from .cli import default_scene
     from .cli_simulate import _number
+    from .io import default_scene
     p = sub.add_parser("calibrate", help="fit e, mu, tau (Table 1) to the paper's numbers or a camera CSV")
     p.add_argument("--out", default=None, help="output folder, required unless --apply (table1.csv/.json, residuals.csv, calibration.md)")
     p.add_argument("--scene", default=str(default_scene()), help="scene TOML (default models/paper.toml)")

@@ -1,6 +1,6 @@
 """Hard-case suite: named scenes, each with the physics checks it must pass, for both backends.
 
-The cases live in ``models/hard_cases.toml`` (one ``[cases.NAME]`` table each: the scene, the
+The cases live in ``models/hard_cases.toml`` (bundled: :data:`bullet_salt.io.MODELS`) (one ``[cases.NAME]`` table each: the scene, the
 start, the run length, per-backend options and tolerances, the checks; layout in
 docs/hard_cases.md). :func:`load_cases` reads and validates the file, :func:`run_case` runs one
 case on one backend and :func:`evaluate` applies its checks. Every check returns a measured
@@ -27,11 +27,12 @@ from . import errors
 from .errors import InputError
 from .backends import names as backend_names
 from .events import check_table
+from .io import MODELS
 from .params import Fluid, Particle, Plate, Scene, read_toml
 from .physics import flight, flight_axis, flight_velocity, impact_law, release_phases
 from .simulate import simulate
 
-CASES_FILE = Path(__file__).resolve().parent.parent / "models" / "hard_cases.toml"
+CASES_FILE = MODELS / "hard_cases.toml"
 TWO_PI = 2.0 * math.pi
 
 #: keys of a case table besides one plan table per backend (any registered backend name)

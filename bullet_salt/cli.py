@@ -14,16 +14,10 @@ from __future__ import annotations
 
 import argparse
 import importlib
-import os
 import sys
-import tempfile
 import traceback
-from pathlib import Path
-from typing import Callable
 
 from .errors import InputError
-
-DEFAULT_SCENE = Path(__file__).resolve().parent.parent / "models" / "paper.toml"
 
 #: modules providing ``add_parser(subparsers)``; missing ones are skipped
 SUBCOMMAND_MODULES = ("bullet_salt.cli_simulate", "bullet_salt.report", "bullet_salt.calibrate",
@@ -38,51 +32,6 @@ class _Parser(argparse.ArgumentParser):
     def error(self, message: str):  # argparse's own errors: one line, exit 2
         print(f"bullet-salt: error: {message}", file=sys.stderr)
         raise SystemExit(2)
-
-
-def default_scene() -> Path:
-    """The bundled paper scene (``models/paper.toml``); cwd copy preferred if it exists."""
-    local = Path("models/paper.toml")
-    return local if local.is_file() else DEFAULT_SCENE
-
-
-def atomic_write(path: str | Path, write: Callable[[Path], None]) -> None:
-    """Call ``write(tmp)`` on a temporary file next to ``path``, then rename it into place.
-
-    Raises ``InputError`` if the folder cannot be written; nothing is left behind on failure.
-    """
-    path = Path(path)
-    folder = path.parent if str(path.parent) else Path(".")
-    if not folder.is_dir():
-        raise InputError(f"output folder {folder} does not exist")
-    try:
-        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp" + path.suffix, dir=folder)
-    except OSError as exc:
-        raise InputError(f"cannot write to {folder}: {exc.strerror or exc}") from None
-    os.close(fd)
-    umask = os.umask(0)
-    os.umask(umask)
-    try:
-        write(Path(tmp))
-        os.chmod(tmp, 0o666 & ~umask)  # mkstemp makes 0600; give the file ordinary permissions
-        os.replace(tmp, path)
-    except OSError as exc:
-        raise InputError(f"cannot write {path}: {exc.strerror or exc}") from None
-    finally:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-
-
-def prepare_out_dir(path: str | Path) -> Path:
-    """Create an output folder (and parents) or raise ``InputError`` saying why not."""
-    path = Path(path)
-    try:
-        path.mkdir(parents=True, exist_ok=True)
-        probe = tempfile.NamedTemporaryFile(dir=path, prefix=".probe", delete=True)
-        probe.close()
-    except OSError as exc:
-        raise InputError(f"cannot write to output folder {path}: {exc.strerror or exc}") from None
-    return path
 
 
 def optional_module(name: str):

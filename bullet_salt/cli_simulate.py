@@ -2,70 +2,11 @@
 from __future__ import annotations
 
 import argparse
-import json
 from pathlib import Path
 
 from . import backends, errors
-from .cli import atomic_write, default_scene
+from .io import default_scene, write_table
 from .errors import InputError
-
-
-def encode_table(df, attrs: dict | None = None) -> bytes:
-    """An event table as Parquet bytes; ``attrs`` (default ``df.attrs``) go in as JSON under the
-    ``bullet_salt`` metadata key (restored by :func:`read_table`).
-
-    Built from the column arrays (no pandas index/dtype metadata: the columns are plain int64,
-    float64, bool and str), uncompressed, dictionary encoding only for the string column and
-    no column statistics: about 3x faster than ``DataFrame.to_parquet`` defaults for a
-    2000-event table (≈1 vs 2.8 ms), for a file about 10 % smaller. Sweeps encode one table
-    per task.
-    """
-    import pyarrow as pa
-    import pyarrow.parquet as pq
-    attrs = df.attrs if attrs is None else attrs
-    if df.attrs:
-        df = df.copy(deep=False)
-        df.attrs = {}  # pandas would deep-copy attrs on every column access
-    strings = [c for c, dtype in df.dtypes.items() if dtype == object]
-    table = pa.table({c: s.to_numpy() for c, s in df.items()},
-                     metadata={b"bullet_salt": json.dumps(attrs, default=str).encode()})
-    sink = pa.BufferOutputStream()
-    pq.write_table(table, sink, compression="none", use_dictionary=strings, write_statistics=False)
-    return sink.getvalue().to_pybytes()
-
-
-def write_table(df, path: str | Path) -> None:
-    """Write an event table atomically: Parquet (attrs kept as JSON metadata) or CSV by suffix."""
-    path = Path(path)
-    suffix = path.suffix.lower()
-    if suffix not in (".parquet", ".csv"):
-        raise InputError(f"--out must end in .parquet or .csv, got {path.name!r}")
-
-    def write(tmp: Path) -> None:
-        if suffix == ".csv":
-            df.to_csv(tmp, index=False)
-        else:
-            tmp.write_bytes(encode_table(df))
-
-    atomic_write(path, write)
-
-
-def read_table(path: str | Path):
-    """Read an event table written by :func:`write_table` (attrs restored for Parquet)."""
-    import pandas as pd
-    path = Path(path)
-    if path.suffix.lower() == ".csv":
-        df = pd.read_csv(path)
-    else:
-        import pyarrow.parquet as pq
-        table = pq.read_table(path)
-        df = table.to_pandas()
-        meta = table.schema.metadata or {}
-        if b"bullet_salt" in meta:
-            df.attrs = json.loads(meta[b"bullet_salt"])
-    if "kind" in df.columns:
-        df["kind"] = df["kind"].astype(object)
-    return df
 
 
 def _number(kind: type, lo: float, strict: bool):

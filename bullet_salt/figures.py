@@ -330,8 +330,9 @@ def fig7_impulse(analyses: Mapping[str, Mapping[str, Any]], marks: Mapping[str, 
 
 def save_figure(fig: Figure, out_dir: str | Path, stem: str, formats: Sequence[str] = ("png", "svg"),
                 dpi: int = 130) -> dict[str, Path]:
-    """Write ``fig`` as ``out_dir/stem.FORMAT`` atomically (``cli.atomic_write``); returns paths."""
-    from .cli import atomic_write
+    """Write ``fig`` as ``out_dir/stem.FORMAT`` atomically (:func:`bullet_salt.io.atomic_write`);
+    returns paths."""
+    from .io import atomic_write
     paths = {}
     for fmt in formats:
         path = Path(out_dir) / f"{stem}.{fmt}"

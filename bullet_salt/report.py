@@ -36,6 +36,7 @@ from typing import Any, Callable, Mapping, Sequence
 
 import numpy as np
 
+from .io import json_clean
 from .stats import Resolution
 
 QUANTITIES = ("height", "distance", "incident_vy", "phase", "rebound_vx", "mean_vx", "rise", "flight_time")
@@ -111,25 +112,6 @@ SECTIONS = (("scene", "Scene and parameters"), ("reported", "Reported numbers: p
 
 def _log(msg: str, t0: float) -> None:
     print(f"[{time.perf_counter() - t0:7.1f} s] {msg}", file=sys.stderr, flush=True)
-
-
-def json_clean(obj: Any) -> Any:
-    """JSON-safe copy: numpy scalars/arrays to Python, tuples to lists, NaN/inf to None."""
-    if isinstance(obj, Mapping):
-        return {str(k): json_clean(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [json_clean(v) for v in obj]
-    if isinstance(obj, np.ndarray):
-        return [json_clean(v) for v in obj.tolist()]
-    if isinstance(obj, (bool, np.bool_)):
-        return bool(obj)
-    if isinstance(obj, (int, np.integer)):
-        return int(obj)
-    if isinstance(obj, (float, np.floating)):
-        return float(obj) if math.isfinite(obj) else None
-    if obj is None or isinstance(obj, str):
-        return obj
-    return str(obj)
 
 
 def events_per_sample(pilot, res: Resolution, target_bounces: int, margin: float = 1.0) -> tuple[int, float, float]:
@@ -813,8 +795,8 @@ def build_html(study: Mapping[str, Any], summ: Mapping[str, Any], figs: Mapping[
 # ------------------------------------------------------------------------------ commands
 
 def _write_json(path: Path, obj: Any) -> None:
-    from .cli import atomic_write
-    atomic_write(path, lambda tmp: tmp.write_text(json.dumps(obj, indent=1, allow_nan=False), encoding="utf-8"))
+    from .io import write_json
+    write_json(path, obj)
 
 
 def headline_lines(study: Mapping[str, Any]) -> list[str]:
@@ -835,7 +817,7 @@ def headline_lines(study: Mapping[str, Any]) -> list[str]:
 
 
 def _prepare(args: argparse.Namespace) -> tuple[Path, Path]:
-    from .cli import prepare_out_dir
+    from .io import prepare_out_dir
     from .errors import InputError
     scene = Path(args.scene)
     load_particles(scene)                       # bad scene: InputError before anything is written
@@ -874,7 +856,7 @@ def run_validate(args: argparse.Namespace) -> int:
     study["walls"]["total_s"] = time.perf_counter() - t0
     summ = summary(study)
     _write_json(out / "summary.json", summ)
-    from .cli import atomic_write
+    from .io import atomic_write
     page = build_html(study, summ, figs, out)
     atomic_write(out / "report.html", lambda tmp: tmp.write_text(page, encoding="utf-8"))
     for line in headline_lines(study):
@@ -887,8 +869,8 @@ def run_validate(args: argparse.Namespace) -> int:
 
 
 def _common(p: argparse.ArgumentParser) -> None:
-    from .cli import default_scene
     from .cli_simulate import _nonneg_int, _positive_int
+    from .io import default_scene
     p.add_argument("--scene", default=str(default_scene()), help="scene TOML file (default: models/paper.toml)")
     p.add_argument("--out", required=False, default="report", help="output folder (default: report)")
     p.add_argument("--quick", action="store_true", help="small samples (smoke tests and CI; not for conclusions)")

@@ -13,7 +13,6 @@ from __future__ import annotations
 
 import argparse
 import html
-import json
 import math
 import time
 from pathlib import Path
@@ -270,9 +269,8 @@ def study(scene_path: str | Path, quick: bool = False) -> dict[str, Any]:
 
 def figure_comparison(res: dict[str, Any], path: Path) -> None:
     """Bars: rotating / mass-point ratio of each statistic per particle, ±1 standard error."""
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    from .io import pyplot
+    plt = pyplot()
     keys, labels = _ratio_keys()
     fig, ax = plt.subplots(figsize=(9, 4))
     width = 0.8 / len(res)
@@ -310,9 +308,8 @@ def _ratios(r: dict[str, Any], keys: list[str]) -> tuple[list[float], list[float
 
 def figure_backends(ref: dict[str, Any], bul: dict[str, Any], path: Path) -> None:
     """Rotating / mass-point ratios per particle: exact reference next to PyBullet, ±1 s.e."""
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    from .io import pyplot
+    plt = pyplot()
     keys, labels = _ratio_keys()
     fig, axes = plt.subplots(1, len(ref), figsize=(4 * len(ref), 4), sharey=True, squeeze=False)
     x = np.arange(len(keys))
@@ -333,9 +330,8 @@ def figure_backends(ref: dict[str, Any], bul: dict[str, Any], path: Path) -> Non
 
 def figure_map(cmap: dict[str, Any], path: Path) -> None:
     """Heat map of the transport-velocity ratio rotating / mass point over e × μ."""
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    from .io import pyplot
+    plt = pyplot()
     r = np.asarray(cmap["ratio"], dtype=float)
     fig, ax = plt.subplots(figsize=(5.5, 4.2))
     im = ax.imshow(r, origin="lower", cmap="coolwarm_r", vmin=0.0, vmax=2.0, aspect="auto")
@@ -422,11 +418,11 @@ def bullet_markdown(bullet: dict[str, Any]) -> list[str]:
 
 def write_outputs(result: dict[str, Any], out_dir: Path) -> dict[str, Path]:
     """rotation.json, rotation.md and the two figures in ``out_dir`` (atomic writes)."""
-    from .cli import atomic_write
+    from .io import atomic_write, write_json
     paths = {"json": out_dir / "rotation.json", "md": out_dir / "rotation.md",
              "comparison": out_dir / "rotation_comparison.png", "map": out_dir / "rotation_map.png",
              "backends": out_dir / "rotation_backends.png"}
-    atomic_write(paths["json"], lambda p: p.write_text(json.dumps(result, indent=1, allow_nan=True)))
+    write_json(paths["json"], result)
     atomic_write(paths["md"], lambda p: p.write_text(markdown(result)))
     atomic_write(paths["comparison"], lambda p: figure_comparison(result["particles"], p))
     atomic_write(paths["map"], lambda p: figure_map(result["map"], p))
@@ -475,7 +471,7 @@ def report_section(scene_path, quick: bool, out_dir) -> tuple[str, str, dict[str
 
 
 def _main(args: argparse.Namespace) -> int:
-    from .cli import default_scene, prepare_out_dir
+    from .io import default_scene, prepare_out_dir
     scene = Path(args.scene) if args.scene else default_scene()
     for p in "ABC":  # every input checked before any output exists
         load_scene(scene, p)

@@ -31,7 +31,7 @@ from typing import Any, Callable, Iterable, Iterator
 import numpy as np
 import pandas as pd
 
-from .cli import atomic_write, prepare_out_dir
+from .io import atomic_write, dumps, null_to_nan, prepare_out_dir, table_meta
 from . import errors
 from .errors import InputError
 from .backends import get as get_backend, names as backend_names
@@ -356,8 +356,8 @@ def summary_row(df: pd.DataFrame, resolution: Resolution = Resolution()) -> dict
 
 def table_bytes(df: pd.DataFrame, attrs: dict[str, Any] | None = None) -> bytes:
     """The table as Parquet bytes with ``attrs`` (default ``df.attrs``), as
-    :func:`cli_simulate.write_table` writes it."""
-    from .cli_simulate import encode_table
+    :func:`bullet_salt.io.write_table` writes it."""
+    from .io import encode_table
     return encode_table(df, attrs)
 
 
@@ -554,7 +554,8 @@ def record(out: Path, result: dict[str, Any]) -> None:
         error_file(out, tid).unlink(missing_ok=True)
     else:
         info = {k: result.get(k) for k in ("id", "error", "traceback", "task_s")}
-        atomic_write(error_file(out, tid), lambda tmp: tmp.write_text(json.dumps(info, indent=1)))
+        text = dumps(info, indent=1)
+        atomic_write(error_file(out, tid), lambda tmp: tmp.write_text(text))
 
 
 def _lock(out: Path):
@@ -581,8 +582,7 @@ def _remove_temporaries(out: Path) -> int:
 
 def task_meta(path: Path) -> dict[str, Any]:
     """The attrs stored in a task table's Parquet metadata (read without the data)."""
-    import pyarrow.parquet as pq
-    return json.loads(pq.read_schema(path).metadata[b"bullet_salt"])
+    return table_meta(path)
 
 
 def write_manifest(out: Path, sweep: Sweep, tasks: list[dict[str, Any]], status: dict[str, dict],
@@ -605,8 +605,8 @@ def write_manifest(out: Path, sweep: Sweep, tasks: list[dict[str, Any]], status:
 def _manifest_text(doc: dict[str, Any]) -> str:
     """The manifest as JSON with one task per line. Indented JSON goes through the pure-Python
     encoder; this writes each row with the C one (a 1000-task manifest in a few ms)."""
-    head = json.dumps({k: v for k, v in doc.items() if k != "tasks"}, indent=1, default=str)
-    rows = ",\n  ".join(json.dumps(r, default=str) for r in doc["tasks"])
+    head = dumps({k: v for k, v in doc.items() if k != "tasks"}, indent=1)
+    rows = ",\n  ".join(dumps(r) for r in doc["tasks"])
     return f'{head[:-2]},\n "tasks": [\n  {rows}\n ]\n}}\n'
 
 
@@ -628,7 +628,7 @@ def summary_table(out: Path, tasks: list[dict[str, Any]],
             if not path.is_file():
                 continue
             meta = task_meta(path)
-            summary, wall = meta["sweep_summary"], meta.get("wall_time_s")
+            summary, wall = null_to_nan(meta["sweep_summary"]), meta.get("wall_time_s")
         p = t["payload"]
         scene = Scene.from_dict(p["scene"])
         rows.append({"id": t["id"], "backend": p["backend"], "seed": p["seed"],
@@ -656,9 +656,8 @@ def map_table(summary: pd.DataFrame, tasks: list[dict[str, Any]], grid: str, axe
 
 def plot_map(maps: pd.DataFrame, grid: str, axes: list[str], path: Path) -> None:
     """Heat maps (2 axes) or curves (1 axis) of the seed-mean map quantities, one row per backend."""
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    from .io import pyplot
+    plt = pyplot()
     backends = list(dict.fromkeys(maps["backend"]))
     nq = len(MAP_QUANTITIES)
     fig, axs = plt.subplots(len(backends), nq, figsize=(4.6 * nq, 3.8 * len(backends)), squeeze=False)

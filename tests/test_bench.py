@@ -50,7 +50,7 @@ def test_choose_default_rule_hand_made():
 
 def test_ks_distances_of_identical_and_shifted_tables():
     from bullet_salt import load_scene, simulate
-    from bullet_salt.cli import default_scene
+    from bullet_salt.io import default_scene
     sc = load_scene(default_scene(), "C")
     df = simulate(sc, backend="reference", n_particles=4, t_end=1.0, n_bounces=2000, seed=2)
     same = ks_distances(df, df)

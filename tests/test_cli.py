@@ -16,7 +16,7 @@ import pytest
 
 from bullet_salt import load_scene, simulate
 from bullet_salt.cli import build_parser, main
-from bullet_salt.cli_simulate import read_table
+from bullet_salt.io import read_table
 
 ROOT = Path(__file__).resolve().parent.parent
 PAPER = ROOT / "models" / "paper.toml"
@@ -275,7 +275,7 @@ def test_parquet_round_trip_keeps_values_dtypes_and_attrs(tmp_path, backend, kw)
     schema's dtypes, extra columns (spin) and the attrs as JSON."""
     import json
     import pyarrow.parquet as pq
-    from bullet_salt.cli_simulate import write_table
+    from bullet_salt.io import dumps, write_table
     from bullet_salt.events import check_table
     df = simulate(load_scene(PAPER, "B"), backend=backend, n_particles=2, seed=5, **kw)
     path = tmp_path / "t.parquet"
@@ -283,5 +283,5 @@ def test_parquet_round_trip_keeps_values_dtypes_and_attrs(tmp_path, backend, kw)
     back = read_table(path)
     check_table(back)
     pd.testing.assert_frame_equal(back, df, check_exact=True)
-    assert back.attrs == json.loads(json.dumps(df.attrs, default=str))
+    assert back.attrs == json.loads(dumps(df.attrs))          # strict JSON: NaN -> null
     assert pq.read_schema(path).metadata[b"bullet_salt"]          # what sweep.task_meta reads

@@ -209,9 +209,11 @@ def test_inline_images_makes_provider_html_self_contained(tmp_path):
 
 
 def test_json_clean_drops_nan_and_numpy_types():
-    out = report.json_clean({"a": np.float64("nan"), "b": (np.int64(2), np.bool_(True)), "c": np.arange(2)})
+    from bullet_salt.io import dumps, json_clean
+    out = json_clean({"a": np.float64("nan"), "b": (np.int64(2), np.bool_(True)), "c": np.arange(2)})
     assert out == {"a": None, "b": [2, True], "c": [0, 1]}
     json.dumps(out, allow_nan=False)
+    assert json.loads(dumps({"x": float("inf"), "y": [1.5, float("nan")]})) == {"x": None, "y": [1.5, None]}
 
 
 def test_truncate_to_bounces_keeps_exactly_n_resolved_bounces_per_particle():

@@ -14,7 +14,7 @@ import pandas as pd
 import pytest
 
 from bullet_salt import cli
-from bullet_salt.cli_simulate import read_table
+from bullet_salt.io import read_table
 from bullet_salt.sweep import (apply_point, derived_values, error_file, make_tasks, read_sweep,
                                run_sweep, task_file, task_id)
 
