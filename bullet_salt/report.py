@@ -18,7 +18,6 @@ figures, a self-contained ``report.html`` and ``summary.json``. See ``docs/repor
 """
 from __future__ import annotations
 
-import argparse
 import base64
 import html
 import importlib
@@ -100,7 +99,7 @@ PLANS = {
 
 #: Modules that may add a section to the validate report: ``report_section(scene_path, quick,
 #: out_dir) -> (title, html_fragment, summary_dict)``; skipped when the module or function is absent.
-SECTION_PROVIDERS = ("bullet_salt.rotation",)
+SECTION_PROVIDERS = ("bullet_salt.studies.rotation",)
 
 SECTIONS = (("scene", "Scene and parameters"), ("reported", "Reported numbers: paper vs reference vs PyBullet"),
             ("distributions", "Distributions and KS distances"), ("theory", "Theory: Fig. 5, Fig. 7, Tables 2 and 3"),
@@ -224,7 +223,7 @@ def task_simulate(scene_dict: dict, backend: str, n_particles: int, n_events: in
 
 def task_fidelity(scene_dict: dict, dt: float, grid: dict) -> dict[str, Any]:
     """Worker: the single-impact fidelity grid of PyBullet against the exact impact law."""
-    from .fidelity import impact_errors, summarize
+    from .studies.fidelity import impact_errors, summarize
     from .params import Scene
     t0, c0 = time.perf_counter(), time.process_time()
     err = impact_errors(Scene.from_dict(scene_dict), backend="bullet", dt=dt, n_phases=grid["n_phases"],
@@ -794,11 +793,6 @@ def build_html(study: Mapping[str, Any], summ: Mapping[str, Any], figs: Mapping[
 
 # ------------------------------------------------------------------------------ commands
 
-def _write_json(path: Path, obj: Any) -> None:
-    from .io import write_json
-    write_json(path, obj)
-
-
 def headline_lines(study: Mapping[str, Any]) -> list[str]:
     """A few lines for the terminal: per particle the backward and down shares and the KS verdict."""
     lines = []
@@ -814,75 +808,3 @@ def headline_lines(study: Mapping[str, Any]) -> list[str]:
         parts.append(f"KS above noise: {', '.join(ex) if ex else 'none'}")
         lines.append(f"particle {n}: " + "; ".join(parts))
     return lines
-
-
-def _prepare(args: argparse.Namespace) -> tuple[Path, Path]:
-    from .io import prepare_out_dir
-    from .errors import InputError
-    scene = Path(args.scene)
-    load_particles(scene)                       # bad scene: InputError before anything is written
-    if args.workers < 1:
-        raise InputError(f"--workers must be >= 1, got {args.workers}")
-    return scene, prepare_out_dir(args.out)
-
-
-def run_reproduce(args: argparse.Namespace) -> int:
-    t0 = time.perf_counter()
-    scene, out = _prepare(args)
-    study = run_study(scene, quick=args.quick, workers=args.workers, seed=args.seed, fidelity=False,
-                      sections=False, out_dir=out)
-    t1 = time.perf_counter()
-    paths = write_figures(study, out)
-    study["walls"]["figures_s"] = time.perf_counter() - t1
-    study["walls"]["total_s"] = time.perf_counter() - t0
-    _write_json(out / "numbers.json", json_clean({"scene_file": str(scene), "quick": args.quick,
-                                                   "resolution": study["resolution"], "reported": study["reported"],
-                                                   "wall_times_s": study["walls"]}))
-    for line in headline_lines(study):
-        print(line)
-    print(f"wrote {len(paths)} figures (PNG + SVG) to {out / 'figures'} and {out / 'numbers.json'} "
-          f"in {study['walls']['total_s']:.1f} s")
-    return 0
-
-
-def run_validate(args: argparse.Namespace) -> int:
-    t0 = time.perf_counter()
-    scene, out = _prepare(args)
-    study = run_study(scene, quick=args.quick, workers=args.workers, seed=args.seed, fidelity=True,
-                      sections=not args.no_sections, out_dir=out)
-    t1 = time.perf_counter()
-    figs = write_figures(study, out)
-    study["walls"]["figures_s"] = time.perf_counter() - t1
-    study["walls"]["total_s"] = time.perf_counter() - t0
-    summ = summary(study)
-    _write_json(out / "summary.json", summ)
-    from .io import atomic_write
-    page = build_html(study, summ, figs, out)
-    atomic_write(out / "report.html", lambda tmp: tmp.write_text(page, encoding="utf-8"))
-    for line in headline_lines(study):
-        print(line)
-    for s in study["sections"]:
-        if s.get("error"):
-            print(f"warning: section {s['module']} failed: {s['error']}", file=sys.stderr)
-    print(f"wrote {out / 'report.html'}, {out / 'summary.json'} and figures in {study['walls']['total_s']:.1f} s")
-    return 0
-
-
-def _common(p: argparse.ArgumentParser) -> None:
-    from .cli_simulate import _nonneg_int, _positive_int
-    from .io import default_scene
-    p.add_argument("--scene", default=str(default_scene()), help="scene TOML file (default: models/paper.toml)")
-    p.add_argument("--out", required=False, default="report", help="output folder (default: report)")
-    p.add_argument("--quick", action="store_true", help="small samples (smoke tests and CI; not for conclusions)")
-    p.add_argument("--workers", type=_positive_int, default=2, help="worker processes (default 2; 1 = in-process)")
-    p.add_argument("--seed", type=_nonneg_int, default=0, help="base seed (reference; PyBullet seed+1, pilot seed+2)")
-
-
-def add_parser(sub) -> None:
-    p = sub.add_parser("reproduce", help="write the paper's Figures 1-8 for both backends")
-    _common(p)
-    p.set_defaults(func=run_reproduce)
-    v = sub.add_parser("validate", help="self-contained HTML report + summary.json: paper vs reference vs PyBullet")
-    _common(v)
-    v.add_argument("--no-sections", action="store_true", help="skip optional sections (e.g. rotation)")
-    v.set_defaults(func=run_validate)

@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from bullet_salt.sweep import run_sweep
+from bullet_salt.studies.sweep import run_sweep
 
 ROOT = Path(__file__).resolve().parent.parent
 PAPER = ROOT / "models" / "paper.toml"

@@ -15,7 +15,7 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-from bullet_salt import calibrate as C
+from bullet_salt.studies import calibrate as C
 from bullet_salt.params import Particle, Plate, Scene, Fluid
 from bullet_salt.simulate import simulate
 

@@ -19,7 +19,7 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from bullet_salt import load_scene  # noqa: E402
-from bullet_salt import fidelity as F  # noqa: E402
+from bullet_salt.studies import fidelity as F  # noqa: E402
 
 SCENE = Path(__file__).resolve().parent.parent / "models" / "paper.toml"
 SPINS = (0.0, 1.0, -1.0)

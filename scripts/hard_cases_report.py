@@ -16,7 +16,7 @@ import sys
 from pathlib import Path
 
 from bullet_salt import backends as registry
-from bullet_salt.cases import CASES_FILE, evaluate, load_cases, run_case
+from bullet_salt.studies.cases import CASES_FILE, evaluate, load_cases, run_case
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -119,7 +119,7 @@ def test_user_backend_works_like_a_builtin(tmp_path, capsys, registry):
                "--out", str(out)])
     assert rc == 2 and "--dt applies to backends with a time step (bullet" in capsys.readouterr().err
     # a sweep over it (in this process: spawned workers do not see registrations made here)
-    from bullet_salt.sweep import read_sweep, run_sweep
+    from bullet_salt.studies.sweep import read_sweep, run_sweep
     sweep = tmp_path / "s.toml"
     sweep.write_text(f'base = "{PAPER}"\nparticle = "B"\nbackends = ["reference", "mirrored"]\n'
                      'n_bounces = 30\n[options.mirrored]\nscale = 2.0\n'

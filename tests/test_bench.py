@@ -8,7 +8,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from bullet_salt.bench import Setting, choose_default, ks_distances, pareto_front
+from bullet_salt.studies.bench import Setting, choose_default, ks_distances, pareto_front
 from bullet_salt.cli import main
 
 

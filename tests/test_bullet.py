@@ -11,7 +11,7 @@ import pybullet as pb
 import pytest
 
 from bullet_salt import check_table, load_scene, simulate
-from bullet_salt import fidelity as F
+from bullet_salt.studies import fidelity as F
 from bullet_salt.backends.bullet import (DEFAULT_DT, BulletSettings, BulletWorld, choose_units,
                                          free_flight)
 from bullet_salt.physics import flight

@@ -10,7 +10,7 @@ import pybullet as pb
 import pytest
 
 from bullet_salt import check_table, simulate
-from bullet_salt import fidelity as F
+from bullet_salt.studies import fidelity as F
 from bullet_salt.backends.bullet import BulletSettings, BulletWorld, choose_units
 from bullet_salt.backends.reference import impact_law_spin, rotation_rates
 

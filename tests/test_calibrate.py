@@ -6,7 +6,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from bullet_salt import calibrate as C
+from bullet_salt.studies import calibrate as C
 from bullet_salt import stats
 from bullet_salt.cli import main
 from bullet_salt.params import Particle, Plate, Scene, load_scene, read_scene_file

@@ -8,7 +8,7 @@ import math
 import numpy as np
 import pytest
 
-from bullet_salt.cases import (CASES_FILE, CHECKS, CaseRun, coulomb_slide, evaluate, load_cases,
+from bullet_salt.studies.cases import (CASES_FILE, CHECKS, CaseRun, coulomb_slide, evaluate, load_cases,
                                normal_force_zero_phase, run_case)
 
 CASES = load_cases()
@@ -137,7 +137,7 @@ def test_coulomb_reference_is_exact_and_sliding_check_can_fail(runs, monkeypatch
     np.testing.assert_allclose(v, [0.05, 0.05 - mu * g * 0.01, 0.0, 0.0], atol=1e-15)
     assert x[-1] == pytest.approx(0.05 ** 2 / (2 * mu * g), rel=1e-12)
     # a backend whose slip decays 0.1 % too slowly fails the check
-    import bullet_salt.cases as C
+    import bullet_salt.studies.cases as C
     orig = C.slide_trace
     monkeypatch.setattr(C, "slide_trace", lambda run, t: (lambda xv: (xv[0], xv[1] * 1.001))(orig(run, t)))
     assert _fails(_run(runs, "still_plate_sliding"), "coulomb_sliding")

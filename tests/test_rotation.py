@@ -227,7 +227,7 @@ def test_rotation_changes_only_tangential_motion(paper_scenes):
 
 def test_transport_velocity_is_net_drift_per_particle():
     import pandas as pd
-    from bullet_salt.rotation import ratio_with_error, transport_velocities
+    from bullet_salt.studies.rotation import ratio_with_error, transport_velocities
     df = pd.DataFrame({"particle": [0, 0, 0, 1, 1], "t": [0.0, 1.0, 2.0, 1.0, 3.0],
                        "x": [0.0, 5.0, 1.0, 2.0, -2.0]})
     np.testing.assert_allclose(transport_velocities(df), [0.5, -2.0])
@@ -239,11 +239,12 @@ def test_study_cli_writes_outputs_and_solid_sphere_slows_transport(tmp_path, mon
     """Quick study (smaller than --quick to keep the suite fast): every file is written, and
     for paper particles A-C the rotating sphere is slower (measured ratios 0.59-0.72, more
     than 10 standard errors below 1 in the --quick run)."""
-    from bullet_salt import rotation
     from bullet_salt.cli import main
-    monkeypatch.setitem(rotation.SIZES, "quick", {"n_particles": 4, "n_events": 400, "map_particles": 3,
-                                                  "map_events": 300, "e": (0.3, 0.9), "mu": (0.1, 0.8)})
-    monkeypatch.setitem(rotation.BULLET_SIZES, "quick", {"n_particles": 2, "t_sim": 0.5, "block": 10})
+    from bullet_salt.studies import rotation
+    small = rotation.RotationPlan(n_particles=4, n_events=400, map_particles=3, map_events=300,
+                                  e=(0.3, 0.9), mu=(0.1, 0.8), bullet_particles=2, bullet_t_sim=0.5,
+                                  bullet_block=10)
+    monkeypatch.setattr(rotation, "PLANS", rotation.QuickFull(full=rotation.PLANS.full, quick=small))
     assert main(["rotation", "--out", str(tmp_path), "--quick"]) == 0
     for f in ("rotation.json", "rotation.md", "rotation_comparison.png", "rotation_map.png",
               "rotation_backends.png"):
@@ -266,7 +267,7 @@ def test_bullet_rotating_sphere_slows_transport_like_the_reference(paper_scenes)
     rotating sphere is slower than the mass point, by the reference's factor. The full study
     measured 0.538 ± 0.006 (Bullet) vs 0.554 ± 0.002 (reference); 0.1 covers this short run's
     noise (3 s.e. ~ 0.05) and that 0.016 offset."""
-    from bullet_salt import rotation
+    from bullet_salt.studies import rotation
     sc = {"B": paper_scenes["B"]}
     bul = rotation.compare_bullet(sc, 3, 1.0, 20)["B"]
     ref = rotation.compare_particles(sc, 4, 400)["B"]

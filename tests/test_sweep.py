@@ -15,7 +15,7 @@ import pytest
 
 from bullet_salt import cli
 from bullet_salt.io import read_table
-from bullet_salt.sweep import (apply_point, derived_values, error_file, make_tasks, read_sweep,
+from bullet_salt.studies.sweep import (apply_point, derived_values, error_file, make_tasks, read_sweep,
                                run_sweep, task_file, task_id)
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -291,7 +291,7 @@ skip = 0
 
 
 def test_chunk_size_rule():
-    from bullet_salt.sweep import CHUNK_MAX, CHUNK_TARGET_S, chunk_size
+    from bullet_salt.studies.sweep import CHUNK_MAX, CHUNK_TARGET_S, chunk_size
     assert chunk_size([], 1000, 2) == 1                              # nothing measured yet
     assert chunk_size([CHUNK_TARGET_S / 10] * 5, 1000, 2) == 10     # about CHUNK_TARGET_S of work
     assert chunk_size([1e-9] * 5, 10_000, 2) == CHUNK_MAX
@@ -320,7 +320,7 @@ def test_pool_chunks_tiny_tasks_and_equals_serial(tmp_path):
 
 def crash_on_seed_5(chunk, out):
     """Pool call for the test below: runs the chunk, but the task of seed 5 kills its worker."""
-    from bullet_salt.sweep import run_task
+    from bullet_salt.studies.sweep import run_task
     done = []
     for t in chunk:
         if t["payload"]["seed"] == 5:
@@ -330,7 +330,7 @@ def crash_on_seed_5(chunk, out):
 
 
 def test_dead_worker_fails_its_tasks_keeps_written_ones(tmp_path):
-    from bullet_salt.sweep import is_done, run_pool
+    from bullet_salt.studies.sweep import is_done, run_pool
     path = sweep_file(tmp_path, TINY)
     tasks = make_tasks(read_sweep(path))
     out = tmp_path / "out"

@@ -73,7 +73,7 @@ def test_wheel_installs_and_runs_the_default_commands_from_an_empty_folder(tmp_p
              "    try:\n        main([name, '--help'])\n"
              "    except SystemExit as exc:\n        assert exc.code == 0, name\n"
              "print('SUBCOMMANDS', sorted(sub.choices))\n"
-             "from bullet_salt.cases import load_cases\n"
+             "from bullet_salt.studies.cases import load_cases\n"
              "print('CASES', len(load_cases()))\n")
     p = _run([py, "-c", helps], work)
     assert p.returncode == 0, p.stderr[-3000:]

@@ -28,13 +28,11 @@ the same seeds, plus the scatter of refits under other seed sets (``n_replicates
 """
 from __future__ import annotations
 
-import argparse
 import datetime as _dt
 import itertools
 import json
 import math
 import re
-import sys
 import time
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
@@ -44,10 +42,11 @@ import numpy as np
 import pandas as pd
 from scipy.optimize import minimize
 
-from . import stats, theory
-from .errors import InputError
-from .params import Scene, load_scene, read_scene_file, scene_particles
-from .simulate import simulate
+from .. import stats, theory
+from ..errors import InputError
+from ..params import Scene, load_scene, read_scene_file, scene_particles
+from ..simulate import simulate
+from .plans import QuickFull
 
 #: Fixed diameters of the paper's size classes [m] (Section 1): D_p50 = 500, 50 µm; D_ag50 = 150 µm.
 PAPER_DIAMETERS = {"A": 500e-6, "B": 50e-6, "C": 150e-6}
@@ -293,6 +292,8 @@ class FitSettings:
 
 QUICK = FitSettings(n_samples=8, grid_e=(0.3, 0.7, 0.9), grid_mu=(0.05, 0.15), grid_density=(300.0, 3000.0),
                     max_evals=30, n_starts=1, n_replicates=0)
+#: --quick and the full fit
+SETTINGS = QuickFull(full=FitSettings(), quick=QUICK)
 
 
 def evaluate(scene: Scene, targets: Sequence[Target], settings: FitSettings,
@@ -689,7 +690,7 @@ def scene_text_with_particles(text: str, particles: dict[str, dict[str, Any]]) -
 
 def write_scene(path: Path, particles: dict[str, dict[str, Any]]) -> None:
     """Rewrite the scene file's particle tables atomically; the result must load as a scene."""
-    from .io import atomic_write
+    from ..io import atomic_write
     text = scene_text_with_particles(path.read_text(encoding="utf-8"), particles)
 
     def write(tmp: Path) -> None:
@@ -700,25 +701,16 @@ def write_scene(path: Path, particles: dict[str, dict[str, Any]]) -> None:
     atomic_write(path, write)
 
 
-# --- command line ------------------------------------------------------------------------------
+# --- the whole calibration --------------------------------------------------------------------
 
 def _write_outputs(out: Path, table: list[dict[str, Any]], residuals: list[dict[str, Any]],
                    meta: dict[str, Any], extra: dict[str, Any]) -> None:
-    from .io import atomic_write, write_json
+    from ..io import atomic_write, write_json
     atomic_write(out / "table1.csv", lambda p: pd.DataFrame(table).to_csv(p, index=False))
     atomic_write(out / "residuals.csv", lambda p: pd.DataFrame(residuals).to_csv(p, index=False))
     write_json(out / "table1.json", {"meta": meta, "table1": table, **extra})
     atomic_write(out / "calibration.md", lambda p: p.write_text(report_markdown(table, residuals, meta),
                                                                  encoding="utf-8"))
-
-
-def _parse_fit(text: str) -> list[str]:
-    alias = {"e": "e", "mu": "mu", "tau": "log10_tau", "log10_tau": "log10_tau"}
-    names = [s.strip() for s in text.split(",") if s.strip()]
-    bad = [n for n in names if n not in alias]
-    if bad or not names:
-        raise InputError(f"--fit takes a comma list of e, mu, tau; got {text!r}")
-    return [alias[n] for n in dict.fromkeys(names)]
 
 
 def apply_result(scene_path: Path, result_json: Path) -> list[str]:
@@ -730,41 +722,36 @@ def apply_result(scene_path: Path, result_json: Path) -> list[str]:
         raise InputError(f"{result_json}: not a calibrate table1.json ({exc})") from None
     if meta.get("quick"):
         raise InputError(f"{result_json}: a --quick result cannot be written into a scene")
-    write_scene(scene_path, _fitted_particles(scene_path, table, meta))
+    write_scene(scene_path, fitted_particles(scene_path, table, meta))
     return [r["particle"] for r in table]
 
 
-def run_calibrate(args: argparse.Namespace) -> int:
-    from .io import prepare_out_dir
+def calibrate(scene_path: str | Path, out: str | Path, settings: FitSettings, *,
+              particle: str | None = None, measured: str | Path | None = None,
+              fit_names: Sequence[str] | None = None, check_resolution: bool = False,
+              rewrite_scene: bool = False, quick: bool = False, command: str = "",
+              log: Callable[[str], None] = lambda s: None) -> tuple[list[dict[str, Any]], dict[str, Any]]:
+    """Fit Table 1 (paper mode) or e, μ from a camera CSV (``measured``, for ``particle``) and
+    write table1.csv/.json, residuals.csv and calibration.md into ``out``; with
+    ``rewrite_scene`` also the fitted values into the scene file. Every input is checked
+    before any output is written. Returns (Table 1 rows, run record ``meta``); ``command`` is
+    recorded in both (the command line that reproduces the run)."""
+    from ..io import prepare_out_dir
     t0 = time.perf_counter()
-    scene_path = Path(args.scene)
-    read_scene_file(scene_path)
-    if args.apply:
-        names = apply_result(scene_path, Path(args.apply) / "table1.json")
-        print(f"rewrote [particles.{', '.join(names)}] of {scene_path} from {args.apply}/table1.json")
-        return 0
+    scene_path = Path(scene_path)
     names_in_file = scene_particles(scene_path)
-    settings = QUICK if args.quick else FitSettings()
-    settings = replace(settings, resolution=stats.Resolution(args.min_flight_time, args.min_rise))
-    if args.seed is not None:
-        settings = replace(settings, seed=args.seed)
-    if args.samples is not None:
-        settings = replace(settings, n_samples=args.samples)
-    if args.write_scene and args.quick:
+    if rewrite_scene and quick:
         raise InputError("--write-scene needs a full calibration (drop --quick)")
-    if args.out is None:
-        raise InputError("--out DIR is required")
-    fit_names = _parse_fit(args.fit) if args.fit else None
-    if args.measured:
-        if not args.particle:
+    if measured:
+        if not particle:
             raise InputError("--measured needs --particle NAME (the scene particle whose e, mu are fitted)")
-        measured = read_measured(args.measured)
-        fit_names = fit_names or ["e", "mu"]
-        jobs = [(args.particle, measured_targets(measured, args.particle))]
-        mode = f"camera CSV {args.measured}"
+        table_in = read_measured(measured)
+        fit_names = list(fit_names or ["e", "mu"])
+        jobs = [(particle, measured_targets(table_in, particle))]
+        mode = f"camera CSV {Path(measured).name}"
     else:
-        fit_names = fit_names or list(PARAMETERS)
-        parts = [args.particle] if args.particle else [p for p in PAPER_DIAMETERS if p in names_in_file]
+        fit_names = list(fit_names or PARAMETERS)
+        parts = [particle] if particle else [p for p in PAPER_DIAMETERS if p in names_in_file]
         for p in parts:
             if p not in PAPER_DIAMETERS:
                 raise InputError(f"paper targets exist for particles A, B, C only, got {p!r}")
@@ -776,42 +763,36 @@ def run_calibrate(args: argparse.Namespace) -> int:
         if p not in names_in_file:
             raise InputError(f"{scene_path}: no particle {p!r} (file has: {', '.join(names_in_file)})")
     scenes = {p: load_scene(scene_path, p) for p, _ in jobs}  # every input checked before any output
-    out = prepare_out_dir(args.out)
-    log = (lambda s: None) if args.quiet else (lambda s: print(s, file=sys.stderr, flush=True))
+    out = prepare_out_dir(out)
     table, residuals, results, checks = [], [], {}, {}
     for p, targets in jobs:
         scene = scenes[p]
-        if not args.measured and not math.isclose(scene.particle.diameter, PAPER_DIAMETERS[p], rel_tol=1e-9):
+        if not measured and not math.isclose(scene.particle.diameter, PAPER_DIAMETERS[p], rel_tol=1e-9):
             scene = scene.replace(**{"particle.diameter": PAPER_DIAMETERS[p]})
         log(f"particle {p}: fitting {', '.join(fit_names)} to {sum(t.fit for t in targets)} targets")
         res = fit(scene, targets, fit_names, settings, log=lambda s, p=p: log(f"  {p} {s}"))
         results[p] = res
         table.append(table1_row(p, scene, res))
         residuals += res["residuals"]
-        if args.resolution_check:
+        if check_resolution:
             checks[p] = resolution_check(Scene.from_dict(res["scene"]), targets, settings)
         log(f"  {p}: e={table[-1]['restitution']:.3f} mu={table[-1]['friction']:.3f} "
             f"tau={table[-1]['tau_s']:.4g} s chi2={res['chi2']:.1f}/{res['dof']}")
-    command = _command(args)
     meta = {"mode": mode, "command": command, "date": _dt.date.today().isoformat(),
             "resolution": asdict(settings.resolution), "n_samples": settings.n_samples,
             "n_bounces": max(t.n_bounces for _, ts in jobs for t in ts), "seed": settings.seed,
-            "quick": bool(args.quick), "scene": str(scene_path), "wall_time_s": time.perf_counter() - t0}
+            "quick": bool(quick), "scene": str(scene_path), "wall_time_s": time.perf_counter() - t0}
     _write_outputs(out, table, residuals, meta, {"fits": results, "resolution_check": checks})
-    if args.write_scene:
-        particles = _fitted_particles(scene_path, table, meta)
-        write_scene(scene_path, particles)
+    if rewrite_scene:
+        write_scene(scene_path, fitted_particles(scene_path, table, meta))
         log(f"rewrote [particles.*] of {scene_path}")
-    for row in table:
-        print(f"{row['particle']}: e = {row['restitution']:.3f} ± {row.get('e_sigma', 0):.3f}, "
-              f"mu = {row['friction']:.3f} ± {row.get('mu_sigma', 0):.3f}, tau = {row['tau_s']:.4g} s "
-              f"(rho = {row['density_kg_m3']:.4g} kg/m3 at D = {row['diameter_m'] * 1e6:.0f} um), "
-              f"chi2 = {row['chi2']:.1f} / dof {row['dof']}")
-    print(f"wrote {out}/table1.csv, table1.json, residuals.csv, calibration.md")
-    return 0
+    return table, meta
 
 
-def _fitted_particles(scene_path: Path, table: list[dict[str, Any]], meta: dict[str, Any]) -> dict[str, dict]:
+def fitted_particles(scene_path: Path, table: list[dict[str, Any]], meta: dict[str, Any]) -> dict[str, dict]:
+    """The scene file's particle tables with the fitted ones replaced, each with its provenance:
+    the command that fitted it (paths relative to the scene file), σ and χ² (no date: the
+    committed scene files carry none)."""
     raw = read_scene_file(scene_path)["particles"]
     fitted = {r["particle"]: r for r in table}
     out = {}
@@ -822,7 +803,7 @@ def _fitted_particles(scene_path: Path, table: list[dict[str, Any]], meta: dict[
         r = fitted[name]
         sig = {k: r.get(f"{k}_sigma", math.nan) for k in PARAMETERS}
         out[name] = {
-            "comment": (f"Fitted {meta['date']} by `{meta['command']}` (docs/table1.md): "
+            "comment": (f"Fitted by `{meta['command']}` (paths relative to this file; docs/table1.md): "
                         f"e = {r['restitution']:.3f} ± {sig['e']:.3f}, mu = {r['friction']:.3f} ± {sig['mu']:.3f},\n"
                         f"tau = {r['tau_s']:.4g} s (log10 sigma {sig['log10_tau']:.2f}); D fixed at the size class, "
                         f"rho = 18 eta tau / D^2.\nchi2 = {r['chi2']:.1f} for dof {r['dof']} "
@@ -830,53 +811,7 @@ def _fitted_particles(scene_path: Path, table: list[dict[str, Any]], meta: dict[
             "diameter": r["diameter_m"], "density": round(r["density_kg_m3"], 6 - int(math.floor(math.log10(r["density_kg_m3"])))),
             "restitution": round(r["restitution"], 4), "friction": round(r["friction"], 4),
             "provenance": f"fitted to the paper's reported numbers with the reference backend ({meta['mode']})",
-            "calibration": (f"{meta['date']}; {meta['command']}; chi2={r['chi2']:.1f} dof={r['dof']}; "
+            "calibration": (f"{meta['command']}; chi2={r['chi2']:.1f} dof={r['dof']}; "
                             f"sigma e={sig['e']:.3f} mu={sig['mu']:.3f} log10_tau={sig['log10_tau']:.2f}"),
         }
     return out
-
-
-def add_parser(sub) -> None:
-    from .cli_simulate import _number
-    from .io import default_scene
-    p = sub.add_parser("calibrate", help="fit e, mu, tau (Table 1) to the paper's numbers or a camera CSV")
-    p.add_argument("--out", default=None, help="output folder, required unless --apply (table1.csv/.json, residuals.csv, calibration.md)")
-    p.add_argument("--scene", default=str(default_scene()), help="scene TOML (default models/paper.toml)")
-    p.add_argument("--particle", default=None, help="calibrate only this particle (required with --measured)")
-    p.add_argument("--measured", default=None, help="camera CSV of observed bounces (see docs/table1.md)")
-    p.add_argument("--fit", default=None, help="parameters to fit: comma list of e, mu, tau "
-                                               "(default e,mu,tau for the paper, e,mu for --measured)")
-    p.add_argument("--quick", action="store_true", help="small samples and grid (smoke tests, CI)")
-    p.add_argument("--samples", type=_number(int, 2, False), default=None, help="samples (particles) per evaluation")
-    p.add_argument("--seed", type=_number(int, 0, False), default=None, help="first seed of the common random numbers")
-    p.add_argument("--min-flight-time", type=_number(float, 0.0, False), default=stats.Resolution().min_flight_time,
-                   help="resolution: shortest resolved flight [s] (default 2.5e-4)")
-    p.add_argument("--min-rise", type=_number(float, 0.0, False), default=stats.Resolution().min_rise,
-                   help="resolution: lowest resolved rise [m] (default 5e-6)")
-    p.add_argument("--resolution-check", action="store_true",
-                   help="also evaluate the fitted values with every flight counted (Resolution(0, 0))")
-    p.add_argument("--write-scene", action="store_true",
-                   help="rewrite the [particles.*] tables of --scene with the fitted values and provenance")
-    p.add_argument("--apply", default=None, metavar="DIR",
-                   help="no fit: rewrite --scene's particles from DIR/table1.json of an earlier full run")
-    p.add_argument("--quiet", action="store_true", help="no progress on stderr")
-    p.set_defaults(func=run_calibrate)
-
-
-def _command(args: argparse.Namespace) -> str:
-    """The command line that reproduces this run (options that were given)."""
-    parts = ["bullet-salt calibrate", f"--out {args.out}", f"--scene {args.scene}"]
-    if getattr(args, "apply", None):
-        parts.append(f"--apply {args.apply}")
-    for opt in ("particle", "measured", "fit", "samples", "seed"):
-        if getattr(args, opt) is not None:
-            parts.append(f"--{opt} {getattr(args, opt)}")
-    res = stats.Resolution()
-    if args.min_flight_time != res.min_flight_time:
-        parts.append(f"--min-flight-time {args.min_flight_time:g}")
-    if args.min_rise != res.min_rise:
-        parts.append(f"--min-rise {args.min_rise:g}")
-    for flag in ("quick", "resolution_check", "write_scene"):
-        if getattr(args, flag):
-            parts.append("--" + flag.replace("_", "-"))
-    return " ".join(parts)

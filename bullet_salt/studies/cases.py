@@ -23,14 +23,14 @@ import numpy as np
 import pandas as pd
 from scipy.optimize import brentq
 
-from . import errors
-from .errors import InputError
-from .backends import names as backend_names
-from .events import check_table
-from .io import MODELS
-from .params import Fluid, Particle, Plate, Scene, read_toml
-from .physics import flight, flight_axis, flight_velocity, impact_law, release_phases
-from .simulate import simulate
+from .. import errors
+from ..errors import InputError
+from ..backends import names as backend_names
+from ..events import check_table
+from ..io import MODELS
+from ..params import Fluid, Particle, Plate, Scene, read_toml
+from ..physics import flight, flight_axis, flight_velocity, impact_law, release_phases
+from ..simulate import simulate
 
 CASES_FILE = MODELS / "hard_cases.toml"
 TWO_PI = 2.0 * math.pi
@@ -342,7 +342,7 @@ def _still_world_steps(scene: Scene, y0: float, vx0: float, n_steps: int, dt: fl
 
     Yields per step (t_n [s], x [m], y_bottom [m], vx [m/s], vy [m/s], in_contact) with
     velocities carried to t_n by the exact flight law (the backend's staggered reading)."""
-    from .backends.bullet import BulletSettings, BulletWorld, choose_units
+    from ..backends.bullet import BulletSettings, BulletWorld, choose_units
     if scene.plate.ax != 0.0 or scene.plate.ay != 0.0:
         raise InputError("the Bullet probes need a still plate (ax = ay = 0)")
     st = BulletSettings()

@@ -11,19 +11,21 @@ reference's attractor; :data:`BULLET_SIZES`), with the same statistics and noise
 """
 from __future__ import annotations
 
-import argparse
 import html
 import math
 import time
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import pandas as pd
 
-from .params import Scene, load_scene
-from .simulate import simulate
-from .stats import Resolution, sampling_spread
+from ..params import Scene, load_scene
+from ..simulate import simulate
+from ..stats import Resolution, sampling_spread
+from .fidelity import settled_starts as fidelity_settled_starts
+from .plans import QuickFull
 
 SOLID_SPHERE = 0.4
 #: statistics compared (sampling-spread column names) and their labels / SI units
@@ -35,19 +37,41 @@ STATS = {
     "resolved.rebound_vx.median": ("median rebound v_px2", "m/s"),
     "resolved.incident_vy.median": ("median incident speed -v_py1", "m/s"),
 }
-#: run sizes: particles (independent seeds) x recorded events, and the e x μ map grid
-SIZES = {
-    "full": {"n_particles": 24, "n_events": 2000, "map_particles": 8, "map_events": 1000,
-             "e": (0.1, 0.3, 0.5, 0.7, 0.9), "mu": (0.05, 0.1, 0.2, 0.4, 0.8)},
-    "quick": {"n_particles": 6, "n_events": 600, "map_particles": 4, "map_events": 400,
-              "e": (0.2, 0.5, 0.9), "mu": (0.05, 0.2, 0.8)},
-}
+#: events per block of the reference's block statistics
 BLOCK = 200
-#: PyBullet runs (fixed stepping, dt = BULLET_DT): particles x simulated seconds per model,
-#: started from reference states after BULLET_SETTLE s; the first BULLET_SKIP events dropped;
-#: block statistics over BULLET_BLOCK-event blocks (shorter runs than the reference's)
-BULLET_SIZES = {"full": {"n_particles": 8, "t_sim": 8.0, "block": 50},
-                "quick": {"n_particles": 3, "t_sim": 2.0, "block": 20}}
+
+
+@dataclass(frozen=True)
+class RotationPlan:
+    """Sizes of the rotation study.
+
+    Reference: ``n_particles`` independent seeds × ``n_events`` recorded events per model and
+    particle; the transport-ratio map over ``e`` × ``mu`` (particle A) with ``map_particles``
+    × ``map_events`` per cell. PyBullet (fixed stepping, dt = ``BULLET_DT``):
+    ``bullet_particles`` × ``bullet_t_sim`` simulated seconds [s] per model, started from
+    reference states after ``BULLET_SETTLE`` s, block statistics over ``bullet_block``-event
+    blocks (shorter runs than the reference's).
+    """
+    n_particles: int
+    n_events: int
+    map_particles: int
+    map_events: int
+    e: tuple[float, ...]
+    mu: tuple[float, ...]
+    bullet_particles: int
+    bullet_t_sim: float
+    bullet_block: int
+
+
+#: --quick and the full study
+PLANS = QuickFull(
+    full=RotationPlan(n_particles=24, n_events=2000, map_particles=8, map_events=1000,
+                      e=(0.1, 0.3, 0.5, 0.7, 0.9), mu=(0.05, 0.1, 0.2, 0.4, 0.8),
+                      bullet_particles=8, bullet_t_sim=8.0, bullet_block=50),
+    quick=RotationPlan(n_particles=6, n_events=600, map_particles=4, map_events=400,
+                       e=(0.2, 0.5, 0.9), mu=(0.05, 0.2, 0.8),
+                       bullet_particles=3, bullet_t_sim=2.0, bullet_block=20))
+#: PyBullet runs: time step [s], reference settling time of the starts [s], events dropped
 BULLET_DT = 1e-5
 BULLET_SETTLE = 1.0
 BULLET_SKIP = 5
@@ -107,19 +131,9 @@ def run_model(scene: Scene, rotating: bool, n_particles: int, n_events: int, see
 
 def settled_starts(scene: Scene, rotating: bool, n: int, settle: float = BULLET_SETTLE,
                    seed: int = 0) -> pd.DataFrame:
-    """``n`` reference states (with ``spin`` if rotating) at t = ``settle`` [s] of particles
-    dropped at random: only particles in flight whose flight back 1.2e-4 s clears the plate
-    (so Bullet's fixed stepping can move them to its grid)."""
-    from .bench import _clear_backwards
-    m = 2 * n + 8
-    df = simulate(scene, backend="reference", n_particles=m, seed=seed, t_end=settle,
-                  n_bounces=int(3000 * settle) + 100, skip=0, **model_options(rotating))
-    rows = [f for f in df.attrs["final_state"]
-            if not f["in_contact"] and _clear_backwards(scene, f["t"], f["y"], f["vy"])]
-    if len(rows) < n:
-        raise RuntimeError(f"only {len(rows)} of {m} settled particles are usable starts")
-    cols = ["t", "x", "y", "vx", "vy"] + (["spin"] if rotating else [])
-    return pd.DataFrame(rows[:n])[cols].reset_index(drop=True)
+    """``n`` reference states (with ``spin`` if rotating) at t = ``settle`` [s]
+    (:func:`bullet_salt.studies.fidelity.settled_starts`)."""
+    return fidelity_settled_starts(scene, n, settle, seed, **model_options(rotating))
 
 
 def run_bullet(scene: Scene, rotating: bool, n_particles: int, t_sim: float, seed: int = 0
@@ -247,29 +261,33 @@ def conclusion_table(claims: list[dict[str, Any]]) -> list[dict[str, Any]]:
 
 # ------------------------------------------------------------------------------ study + output
 
-def study(scene_path: str | Path, quick: bool = False) -> dict[str, Any]:
-    """Run the whole study (particles A, B, C of ``scene_path``, map on particle A)."""
-    size = SIZES["quick" if quick else "full"]
+def study(scene_path: str | Path, quick: bool = False, plan: RotationPlan | None = None) -> dict[str, Any]:
+    """Run the whole study (particles A, B, C of ``scene_path``, map on particle A) with
+    ``plan`` (default: :data:`PLANS` ``.pick(quick)``)."""
+    plan = plan or PLANS.pick(quick)
     scenes = {p: load_scene(scene_path, p) for p in "ABC"}
-    res = compare_particles(scenes, size["n_particles"], size["n_events"])
+    res = compare_particles(scenes, plan.n_particles, plan.n_events)
     claims = paper_conclusions(res)
-    cmap = ratio_map(scenes["A"], size["e"], size["mu"], size["map_particles"], size["map_events"])
-    bsize = BULLET_SIZES["quick" if quick else "full"]
+    cmap = ratio_map(scenes["A"], plan.e, plan.mu, plan.map_particles, plan.map_events)
     t_wall = time.perf_counter()
-    bul = compare_bullet(scenes, bsize["n_particles"], bsize["t_sim"], bsize["block"])
+    bul = compare_bullet(scenes, plan.bullet_particles, plan.bullet_t_sim, plan.bullet_block)
     bullet = {"particles": bul, "conclusions": conclusion_table(paper_conclusions(bul)),
               "agreement": backend_agreement(res, bul),
-              "sizes": {**bsize, "dt": BULLET_DT, "settle_s": BULLET_SETTLE, "skip": BULLET_SKIP},
+              "sizes": {"n_particles": plan.bullet_particles, "t_sim": plan.bullet_t_sim,
+                        "block": plan.bullet_block, "dt": BULLET_DT, "settle_s": BULLET_SETTLE,
+                        "skip": BULLET_SKIP},
               "wall_time_s": time.perf_counter() - t_wall}
+    sizes = {"n_particles": plan.n_particles, "n_events": plan.n_events, "map_particles": plan.map_particles,
+             "map_events": plan.map_events, "e": list(plan.e), "mu": list(plan.mu)}
     return {"scene": str(scene_path), "quick": quick, "inertia_factor": SOLID_SPHERE,
-            "sizes": {k: (list(v) if isinstance(v, tuple) else v) for k, v in size.items()},
+            "sizes": sizes,
             "block_events": BLOCK, "particles": res, "conclusions": conclusion_table(claims),
             "map": cmap, "map_particle": "A", "backends": ["reference", "bullet"], "bullet": bullet}
 
 
 def figure_comparison(res: dict[str, Any], path: Path) -> None:
     """Bars: rotating / mass-point ratio of each statistic per particle, ±1 standard error."""
-    from .io import pyplot
+    from ..io import pyplot
     plt = pyplot()
     keys, labels = _ratio_keys()
     fig, ax = plt.subplots(figsize=(9, 4))
@@ -308,7 +326,7 @@ def _ratios(r: dict[str, Any], keys: list[str]) -> tuple[list[float], list[float
 
 def figure_backends(ref: dict[str, Any], bul: dict[str, Any], path: Path) -> None:
     """Rotating / mass-point ratios per particle: exact reference next to PyBullet, ±1 s.e."""
-    from .io import pyplot
+    from ..io import pyplot
     plt = pyplot()
     keys, labels = _ratio_keys()
     fig, axes = plt.subplots(1, len(ref), figsize=(4 * len(ref), 4), sharey=True, squeeze=False)
@@ -330,7 +348,7 @@ def figure_backends(ref: dict[str, Any], bul: dict[str, Any], path: Path) -> Non
 
 def figure_map(cmap: dict[str, Any], path: Path) -> None:
     """Heat map of the transport-velocity ratio rotating / mass point over e × μ."""
-    from .io import pyplot
+    from ..io import pyplot
     plt = pyplot()
     r = np.asarray(cmap["ratio"], dtype=float)
     fig, ax = plt.subplots(figsize=(5.5, 4.2))
@@ -418,7 +436,7 @@ def bullet_markdown(bullet: dict[str, Any]) -> list[str]:
 
 def write_outputs(result: dict[str, Any], out_dir: Path) -> dict[str, Path]:
     """rotation.json, rotation.md and the two figures in ``out_dir`` (atomic writes)."""
-    from .io import atomic_write, write_json
+    from ..io import atomic_write, write_json
     paths = {"json": out_dir / "rotation.json", "md": out_dir / "rotation.md",
              "comparison": out_dir / "rotation_comparison.png", "map": out_dir / "rotation_map.png",
              "backends": out_dir / "rotation_backends.png"}
@@ -468,29 +486,3 @@ def report_section(scene_path, quick: bool, out_dir) -> tuple[str, str, dict[str
             f"<img src='{paths['map'].name}' alt='rotation map'>"
             f"<img src='{paths['backends'].name}' alt='rotation in both backends'>")
     return "Rotation vs the mass-point assumption", frag, summary(result)
-
-
-def _main(args: argparse.Namespace) -> int:
-    from .io import default_scene, prepare_out_dir
-    scene = Path(args.scene) if args.scene else default_scene()
-    for p in "ABC":  # every input checked before any output exists
-        load_scene(scene, p)
-    out = prepare_out_dir(args.out)
-    result = study(scene, args.quick)
-    paths = write_outputs(result, out)
-    s = summary(result)
-    for p, r in s["transport_ratio"].items():
-        print(f"particle {p}: transport velocity rotating/mass point = {r['ratio']:.3f} ± {r['sem']:.3f}")
-    for p, r in s["bullet_transport_ratio"].items():
-        print(f"particle {p} (PyBullet): transport velocity rotating/mass point = {r['ratio']:.3f} ± {r['sem']:.3f}")
-    print(f"map ratio range {s['map_ratio_min']:.2f} .. {s['map_ratio_max']:.2f}; wrote {paths['md']}")
-    return 0
-
-
-def add_parser(subparsers) -> None:
-    """Register ``bullet-salt rotation --out DIR [--scene FILE] [--quick]``."""
-    p = subparsers.add_parser("rotation", help="rotating sphere vs mass point: statistics, map, conclusions")
-    p.add_argument("--out", required=True, help="output folder")
-    p.add_argument("--scene", default=None, help="scene TOML with particles A, B, C (default: paper)")
-    p.add_argument("--quick", action="store_true", help="small run (about a tenth of the events)")
-    p.set_defaults(func=_main)

@@ -18,12 +18,10 @@ The exact reference is measured the same way (its cost is the floor of the plot)
 """
 from __future__ import annotations
 
-import argparse
 import json
 import math
 import os
 import statistics
-import sys
 import time
 from dataclasses import asdict, dataclass
 from pathlib import Path
@@ -32,8 +30,10 @@ from typing import Any, Callable, Sequence
 import numpy as np
 import pandas as pd
 
-from .errors import InputError
-from .params import Scene, load_scene
+from ..errors import InputError
+from ..params import Scene, load_scene
+from .fidelity import settled_starts
+from .plans import QuickFull
 
 #: resolved-bounce quantities compared by KS distance
 KS_QUANTITIES = ("height", "distance", "rebound_vx", "incident_vy", "mean_vx")
@@ -70,7 +70,7 @@ class Setting:
         """Keyword options of :func:`bullet_salt.simulate` for this setting."""
         if self.backend == "reference":
             return {}
-        from .backends.bullet import BulletSettings
+        from ..backends.bullet import BulletSettings
         st = BulletSettings(solver_iterations=self.solver_iterations,
                             plate_velocity_lag=self.plate_velocity_lag)
         return {"dt": self.dt, "settings": st, "drag_coupling": self.drag_coupling,
@@ -104,6 +104,8 @@ FULL_PLAN = Plan(batch=32, t_batch={"A": 0.4, "B": 0.2, "C": 0.15},
 QUICK_PLAN = Plan(settle=0.3, t_single=0.03, t_single_event=0.2, repeats=2, batch=4,
                   t_batch={"A": 1.0, "B": 0.3, "C": 0.3}, n_phases=2, normal_speeds=(1.0,),
                   ref_spheres=16, ref_time={"A": 2.0, "B": 1.0, "C": 1.0})
+#: --quick and the full bench
+PLANS = QuickFull(full=FULL_PLAN, quick=QUICK_PLAN)
 
 
 def default_grid(quick: bool = False) -> list[Setting]:
@@ -164,7 +166,7 @@ def ks_distances(sample: pd.DataFrame, reference: pd.DataFrame, resolution=None)
     """KS distance of each resolved-bounce quantity of ``sample`` from ``reference``, and their
     max (``ks_max``) and the sample's resolved-bounce count (``n_resolved``)."""
     from scipy.stats import ks_2samp
-    from .stats import Resolution, quantity_values
+    from ..stats import Resolution, quantity_values
     res = resolution or Resolution()
     a = quantity_values(sample, res, True)
     b = quantity_values(reference, res, True)
@@ -179,33 +181,6 @@ def ks_distances(sample: pd.DataFrame, reference: pd.DataFrame, resolution=None)
 
 
 # --- measurements ---------------------------------------------------------------------------
-
-def _clear_backwards(scene: Scene, t: float, y: float, vy: float, span: float = 1.2e-4) -> bool:
-    """True if the exact flight from (t, y, vy) run back by ``span`` stays above the plate (so
-    fixed stepping can move the start to its grid point)."""
-    from .physics import flight
-    p = scene.plate
-    for j in range(1, 25):
-        s = -span * j / 24
-        yy = flight(s, 0.0, y, 0.0, vy, scene.gravity, scene.kdrag)[1]
-        if yy <= p.ay * math.sin(p.omega * (t + s) + p.phase) + 1e-9:
-            return False
-    return True
-
-
-def attractor_starts(scene: Scene, n: int, settle: float, seed: int) -> pd.DataFrame:
-    """``n`` states at t = ``settle`` of reference particles dropped at random (seed): only
-    particles in flight whose flight back 1.2e-4 s clears the plate are kept."""
-    from .simulate import simulate
-    m = 2 * n + 8
-    df = simulate(scene, backend="reference", n_particles=m, seed=seed, t_end=settle,
-                  n_bounces=int(3000 * settle) + 100, skip=0)
-    rows = [f for f in df.attrs["final_state"]
-            if not f["in_contact"] and _clear_backwards(scene, f["t"], f["y"], f["vy"])]
-    if len(rows) < n:
-        raise RuntimeError(f"only {len(rows)} of {m} settled particles are usable starts")
-    return pd.DataFrame(rows[:n])[["t", "x", "y", "vx", "vy"]].reset_index(drop=True)
-
 
 #: start leads [steps] tried per single-impact case: at dt = 1e-4 s the exact incoming flight
 #: of a slow approach is below the plate 3.37 steps before some impacts
@@ -248,7 +223,7 @@ def _timed(fn: Callable[[], pd.DataFrame]) -> tuple[float, float, pd.DataFrame]:
 def measure(scene: Scene, setting: Setting, plan: Plan, particle: str, starts: pd.DataFrame,
             reference: pd.DataFrame) -> dict[str, Any]:
     """One CSV row: costs, single-impact errors and KS distances of ``setting``."""
-    from .simulate import simulate
+    from ..simulate import simulate
     opts = setting.options()
     t0 = float(starts["t"].iloc[0])
     ref = setting.backend == "reference"
@@ -300,9 +275,9 @@ def run_bench(particles: Sequence[str], quick: bool = False, scene_path: str | P
               grid: Sequence[Setting] | None = None, plan: Plan | None = None
               ) -> tuple[pd.DataFrame, dict[str, Any]]:
     """Measure every setting of ``grid`` for every particle; returns (table, metadata)."""
-    from .io import default_scene
-    from .simulate import simulate
-    plan = plan or (QUICK_PLAN if quick else FULL_PLAN)
+    from ..io import default_scene
+    from ..simulate import simulate
+    plan = plan or PLANS.pick(quick)
     grid = list(grid or default_grid(quick))
     path = scene_path or default_scene()
     meta = {"loadavg_start": list(os.getloadavg()), "plan": asdict(plan), "quick": quick,
@@ -314,8 +289,8 @@ def run_bench(particles: Sequence[str], quick: bool = False, scene_path: str | P
     for pname in particles:
         scene = load_scene(path, pname)
         n = plan.repeats * plan.batch
-        starts = attractor_starts(scene, n, plan.settle, seed)
-        big_starts = attractor_starts(scene, plan.ref_spheres, plan.settle, seed + 1000)
+        starts = settled_starts(scene, n, plan.settle, seed)
+        big_starts = settled_starts(scene, plan.ref_spheres, plan.settle, seed + 1000)
         tr = plan.reference_time(pname)
         reference = simulate(scene, backend="reference", n_particles=len(big_starts),
                              initial_state=big_starts, t_end=float(big_starts.t.iloc[0]) + tr,
@@ -351,7 +326,7 @@ def plot_pareto(table: pd.DataFrame, path: Path, default_label: str | None = Non
     """Three rows of panels per particle: max single-impact error against 1-sphere cost and
     against batch cost, and max KS distance against batch cost (log-log); the front is joined,
     the exact reference's cost is the dashed line, the issue's MuJoCo figure a grey star."""
-    from .io import pyplot
+    from ..io import pyplot
     plt = pyplot()
     parts = sorted(table.particle.unique())
     fig, axes = plt.subplots(3, len(parts), figsize=(5.2 * len(parts), 12), squeeze=False)
@@ -403,61 +378,12 @@ def plot_pareto(table: pd.DataFrame, path: Path, default_label: str | None = Non
 
 def write_outputs(out: Path, table: pd.DataFrame, meta: dict[str, Any]) -> None:
     """bench.csv, bench.json, pareto.png and pareto.svg in ``out`` (atomic writes)."""
-    from .io import atomic_write, write_json
+    from ..io import atomic_write, write_json
     atomic_write(out / "bench.csv", lambda p: table.to_csv(p, index=False))
     write_json(out / "bench.json", {**meta, "rows": table.to_dict(orient="records")})
     for ext in ("png", "svg"):
         # the temporary name ends in .<ext>, from which matplotlib takes the format
         atomic_write(out / f"pareto.{ext}", lambda p: plot_pareto(table, p, meta["default"]["label"]))
-
-
-def parse_particles(text: str) -> list[str]:
-    """"A,B,C" -> ["A", "B", "C"] (InputError on an empty list or duplicates)."""
-    names = [s.strip() for s in text.split(",") if s.strip()]
-    if not names or len(set(names)) != len(names):
-        raise InputError(f"--particles must be a comma-separated list of distinct names, got {text!r}")
-    return names
-
-
-def _main(args: argparse.Namespace) -> int:
-    from .io import default_scene, prepare_out_dir
-    particles = parse_particles(args.particles)
-    scene_path = args.scene or default_scene()
-    for p in particles:  # fail early on a bad scene or particle name
-        load_scene(scene_path, p)
-    out = prepare_out_dir(args.out)
-
-    def progress(msg: str) -> None:
-        print(msg, file=sys.stderr, flush=True)
-
-    table, meta = run_bench(particles, quick=args.quick, scene_path=scene_path, progress=progress,
-                            seed=args.seed)
-    write_outputs(out, table, meta)
-    d = meta["default"]
-    progress(f"bench: default by rule: {d['label']} ({d['rule']}); wrote {out}/bench.csv, "
-             f"bench.json, pareto.png, pareto.svg in {meta['wall_s']:.0f} s")
-    return 0
-
-
-def add_parser(subparsers) -> None:
-    """Register ``bullet-salt bench``."""
-    p = subparsers.add_parser("bench", help="PyBullet speed against error (CSV, Pareto plot)",
-                              description=__doc__.splitlines()[0])
-    p.add_argument("--out", required=True, help="output folder")
-    p.add_argument("--quick", action="store_true", help="tiny sweep for tests (< 60 s)")
-    p.add_argument("--particles", default=None, help="comma-separated particle names "
-                   "(default A,B,C; A with --quick)")
-    p.add_argument("--scene", default=None, help="scene TOML (default: models/paper.toml)")
-    p.add_argument("--seed", type=int, default=0, help="seed of the start states")
-    p.set_defaults(func=lambda a: _main(_fill(a)))
-
-
-def _fill(args: argparse.Namespace) -> argparse.Namespace:
-    if args.particles is None:
-        args.particles = "A" if args.quick else "A,B,C"
-    if args.seed < 0:
-        raise InputError(f"--seed must be >= 0, got {args.seed}")
-    return args
 
 
 def markdown_table(table: pd.DataFrame) -> str:

@@ -7,8 +7,11 @@ message on stderr and exit code 2, never a traceback, and never leaves a partial
 bullet-salt: exit code 1 with its traceback and a line asking the user to report it.
 Interrupted: 130. (``sweep`` also exits 1 when some task failed.)
 
-Subcommands live in their own modules and register themselves here through
-``add_parser(subparsers)`` returning nothing; each sets ``func`` (args -> exit code).
+Each subcommand is one module of this package (``simulate``, ``report`` for reproduce and
+validate, ``calibrate``, ``bench``, ``sweep``, ``rotation``) that parses its options, checks
+the combinations and calls the study it runs; it registers itself through
+``add_parser(subparsers)``, setting ``func`` (args -> exit code). The argparse value types
+shared by the subcommands are here.
 """
 from __future__ import annotations
 
@@ -17,15 +20,39 @@ import importlib
 import sys
 import traceback
 
-from .errors import InputError
+from .. import errors
+from ..errors import InputError
 
 #: modules providing ``add_parser(subparsers)``; missing ones are skipped
-SUBCOMMAND_MODULES = ("bullet_salt.cli_simulate", "bullet_salt.report", "bullet_salt.calibrate",
-                      "bullet_salt.bench", "bullet_salt.sweep", "bullet_salt.rotation")
+SUBCOMMAND_MODULES = tuple(f"bullet_salt.cli.{name}" for name in
+                           ("simulate", "report", "calibrate", "bench", "sweep", "rotation"))
 
 #: Printed after the traceback of an unexpected exception (exit code 1).
 BUG_LINE = ("bullet-salt: internal error: this is a bug in bullet-salt, not a problem with your "
             "input; please report it with the traceback above and the command you ran")
+
+
+def number_type(kind: type, lo: float, strict: bool):
+    """argparse type: a finite ``kind`` (int or float) >= lo (> lo if ``strict``), checked by
+    :mod:`bullet_salt.errors` (argparse then prints the one-line usage error)."""
+    def parse(text: str):
+        try:
+            v = kind(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected {'an integer' if kind is int else 'a number'}, "
+                                             f"got {text!r}") from None
+        try:
+            if kind is int:
+                return errors.integer("value", v, int(lo) + int(strict))
+            return errors.number("value", v, lo, lo_open=strict)
+        except InputError as exc:
+            raise argparse.ArgumentTypeError(str(exc)) from None
+    return parse
+
+
+positive_int = number_type(int, 1, False)
+nonneg_int = number_type(int, 0, False)
+positive_float = number_type(float, 0.0, True)
 
 
 class _Parser(argparse.ArgumentParser):

@@ -4,32 +4,10 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from . import backends, errors
-from .io import default_scene, write_table
-from .errors import InputError
-
-
-def _number(kind: type, lo: float, strict: bool):
-    """argparse type: a finite ``kind`` (int or float) >= lo (> lo if ``strict``), checked by
-    :mod:`bullet_salt.errors` (argparse then prints the one-line usage error)."""
-    def parse(text: str):
-        try:
-            v = kind(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"expected {'an integer' if kind is int else 'a number'}, "
-                                             f"got {text!r}") from None
-        try:
-            if kind is int:
-                return errors.integer("value", v, int(lo) + int(strict))
-            return errors.number("value", v, lo, lo_open=strict)
-        except InputError as exc:
-            raise argparse.ArgumentTypeError(str(exc)) from None
-    return parse
-
-
-_positive_int = _number(int, 1, False)
-_nonneg_int = _number(int, 0, False)
-_positive_float = _number(float, 0.0, True)
+from .. import backends
+from ..errors import InputError
+from ..io import default_scene, write_table
+from . import nonneg_int, positive_float, positive_int
 
 
 def summary_lines(df) -> list[str]:
@@ -66,8 +44,8 @@ def _has_time_step(name: str) -> bool:
 
 
 def run_simulate(args: argparse.Namespace) -> int:
-    from .params import load_scene
-    from .simulate import simulate
+    from ..params import load_scene
+    from ..simulate import simulate
     out = Path(args.out)
     if out.suffix.lower() not in (".parquet", ".csv"):
         raise InputError(f"--out must end in .parquet or .csv, got {out.name!r}")
@@ -97,12 +75,12 @@ def add_parser(sub) -> None:
     p.add_argument("--particle", default="A", help="particle name in the scene file (default A)")
     p.add_argument("--backend", default="reference", choices=backends.names(),
                    help="simulation backend (default reference)")
-    p.add_argument("--bounces", type=_positive_int, default=2000, help="events per particle (default 2000)")
-    p.add_argument("--particles", type=_positive_int, default=1, help="independent particles (default 1)")
-    p.add_argument("--seed", type=_nonneg_int, default=0)
-    p.add_argument("--skip", type=_nonneg_int, default=None, help="transient events discarded (default 100)")
-    p.add_argument("--t-end", dest="t_end", type=_positive_float, default=None, help="stop at this time [s]")
-    p.add_argument("--dt", type=_positive_float, default=None,
+    p.add_argument("--bounces", type=positive_int, default=2000, help="events per particle (default 2000)")
+    p.add_argument("--particles", type=positive_int, default=1, help="independent particles (default 1)")
+    p.add_argument("--seed", type=nonneg_int, default=0)
+    p.add_argument("--skip", type=nonneg_int, default=None, help="transient events discarded (default 100)")
+    p.add_argument("--t-end", dest="t_end", type=positive_float, default=None, help="stop at this time [s]")
+    p.add_argument("--dt", type=positive_float, default=None,
                    help="time step [s] of a time-stepping backend (bullet)")
     p.add_argument("--out", default="events.parquet", help="output .parquet or .csv (default events.parquet)")
     p.set_defaults(func=run_simulate)

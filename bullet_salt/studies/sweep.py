@@ -12,12 +12,11 @@ Plain dicts travel to the workers. Pool workers write their task files themselve
 workers (which need not share the folder) send the tables back as Parquet bytes and the main
 process writes them. Every file is written to a temporary name and renamed.
 
-Exit codes: 0 every task has a table; 1 some task failed (the others ran); 2 bad input;
-130 interrupted.
+Command line (:mod:`bullet_salt.cli.sweep`) exit codes: 0 every task has a table; 1 some task
+failed (the others ran); 2 bad input; 130 interrupted.
 """
 from __future__ import annotations
 
-import argparse
 import hashlib
 import json
 import math
@@ -31,12 +30,12 @@ from typing import Any, Callable, Iterable, Iterator
 import numpy as np
 import pandas as pd
 
-from .io import atomic_write, dumps, null_to_nan, prepare_out_dir, table_meta
-from . import errors
-from .errors import InputError
-from .backends import get as get_backend, names as backend_names
-from .params import Scene, load_scene, read_toml
-from .stats import Resolution, flatten, subset_statistics
+from ..io import atomic_write, dumps, null_to_nan, prepare_out_dir, table_meta
+from .. import errors
+from ..errors import InputError
+from ..backends import get as get_backend, names as backend_names
+from ..params import Scene, load_scene, read_toml
+from ..stats import Resolution, flatten, subset_statistics
 
 #: Version of the task payload; part of every task id.
 TASK_FORMAT = 1
@@ -296,7 +295,7 @@ def task_id(payload: dict[str, Any]) -> str:
     """Stable content hash (16 hex digits) of a task payload (canonical JSON, sorted keys) and
     of the bullet-salt version, so a release whose backends compute differently never reuses
     an older release's tables."""
-    from . import __version__
+    from .. import __version__
     text = json.dumps({"format": TASK_FORMAT, "version": __version__, **payload}, sort_keys=True,
                       separators=(",", ":"))
     return hashlib.sha256(text.encode()).hexdigest()[:16]
@@ -357,14 +356,14 @@ def summary_row(df: pd.DataFrame, resolution: Resolution = Resolution()) -> dict
 def table_bytes(df: pd.DataFrame, attrs: dict[str, Any] | None = None) -> bytes:
     """The table as Parquet bytes with ``attrs`` (default ``df.attrs``), as
     :func:`bullet_salt.io.write_table` writes it."""
-    from .io import encode_table
+    from ..io import encode_table
     return encode_table(df, attrs)
 
 
 def warm_worker() -> float:
     """Load/compile the numba kernels in this process; returns the seconds it took."""
-    from .params import Particle, Plate
-    from .simulate import simulate
+    from ..params import Particle, Plate
+    from ..simulate import simulate
     t = time.perf_counter()
     simulate(Scene(Plate(35e-6, 35e-6, 280.0), Particle(500e-6, 2500.0, 0.9, 0.1)), n_bounces=2, skip=0)
     return time.perf_counter() - t
@@ -377,7 +376,7 @@ def run_task(task: dict[str, Any], out: str | None = None) -> dict[str, Any]:
     result carries ``written=True`` instead of the bytes. Times: ``sim_s`` (the ``simulate``
     call; ``sim_cpu_s`` its CPU time in this process), ``backend_s`` (the backend's own
     ``wall_time_s``), ``task_s`` (this call up to writing the file)."""
-    from .simulate import simulate
+    from ..simulate import simulate
     t0 = time.perf_counter()
     p = task["payload"]
     res: dict[str, Any] = {"id": task["id"], "pid": os.getpid(), "start": time.time()}
@@ -656,7 +655,7 @@ def map_table(summary: pd.DataFrame, tasks: list[dict[str, Any]], grid: str, axe
 
 def plot_map(maps: pd.DataFrame, grid: str, axes: list[str], path: Path) -> None:
     """Heat maps (2 axes) or curves (1 axis) of the seed-mean map quantities, one row per backend."""
-    from .io import pyplot
+    from ..io import pyplot
     plt = pyplot()
     backends = list(dict.fromkeys(maps["backend"]))
     nq = len(MAP_QUANTITIES)
@@ -795,54 +794,3 @@ def _cpu_count() -> int:
 def _progress(total: int, enabled: bool):
     from tqdm import tqdm
     return tqdm(total=total, desc="tasks", unit="task", disable=not enabled or total == 0, dynamic_ncols=True)
-
-
-# --- command line -----------------------------------------------------------------------------------
-
-def run_cli(args: argparse.Namespace) -> int:
-    if args.dry_run:
-        sweep = read_sweep(args.sweep)
-        tasks = make_tasks(sweep)
-        out = Path(args.out)
-        done = sum(is_done(out, t["id"]) for t in tasks) if out.is_dir() else 0
-        print(f"{len(tasks)} tasks ({', '.join(f'{g}: {len(p)} points' for g, p in sweep.grids.items())}; "
-              f"backends {', '.join(sweep.backends)}; {len(sweep.seeds)} seed(s)); {done} already done in {out}")
-        return 0
-    res = run_sweep(args.sweep, args.out, workers=args.workers, scheduler=args.scheduler,
-                    progress=not args.quiet)
-    print(f"{res['n_tasks']} tasks: {res['n_skipped']} already done, {res['n_ok']} ran, "
-          f"{res['n_failed']} failed ({res['executor']}, {res['wall_s']:.3g} s); results in {res['out']}")
-    for r in res["results"]:
-        if not r["ok"]:
-            print(f"  failed {r['id']}: {r['error']}")
-    return 1 if res["n_failed"] else 0
-
-
-def _workers(text: str) -> int:
-    try:
-        v = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
-    if v < 0:
-        raise argparse.ArgumentTypeError(f"must be >= 0, got {v}")
-    return v
-
-
-def add_parser(sub) -> None:
-    p = sub.add_parser("sweep", help="run a parameter sweep (resumable) and map the paper statistics",
-                       description="Run the tasks of SWEEP.toml that have no result yet in --out; "
-                                   "exit 1 if a task failed (see docs/sweep.md).")
-    p.add_argument("sweep", help="sweep TOML file")
-    p.add_argument("--out", default=None, help="output folder (default: <sweep file stem>_sweep in the cwd)")
-    p.add_argument("--workers", type=_workers, default=None,
-                   help="local worker processes (default: CPU count; 0 = run in this process)")
-    p.add_argument("--scheduler", default=None, help="Dask scheduler address (tcp://host:port)")
-    p.add_argument("--quiet", action="store_true", help="no progress bar")
-    p.add_argument("--dry-run", action="store_true", help="count the tasks and those already done; run nothing")
-    p.set_defaults(func=_with_default_out)
-
-
-def _with_default_out(args: argparse.Namespace) -> int:
-    if args.out is None:
-        args.out = f"{Path(args.sweep).stem}_sweep"
-    return run_cli(args)

@@ -26,9 +26,9 @@ from typing import Any, Iterable
 import numpy as np
 import pandas as pd
 
-from .params import Scene
-from .physics import flight, impact_law, impact_law_spin, rotation_rates
-from .simulate import simulate
+from ..params import Scene
+from ..physics import flight, impact_law, impact_law_spin, rotation_rates
+from ..simulate import simulate
 
 SLIPS = {"forward": 3.0, "backward": -3.0, "cap": 0.5}
 #: default relative normal approach speeds, in units of Aω
@@ -180,3 +180,33 @@ def first_impacts(scene: Scene, n: int = 3, dt: float = 1e-5, drop: float = 0.5e
         "dvy_out": (b["vy_out"].to_numpy()[:m] - r["vy_out"].to_numpy()[:m]) / aw,
         "kind_match": b["kind"].to_numpy()[:m] == r["kind"].to_numpy()[:m],
     })
+
+
+# --- starts on the attractor -------------------------------------------------------------------
+
+def clears_plate_backwards(scene: Scene, t: float, y: float, vy: float, span: float = 1.2e-4) -> bool:
+    """True if the exact flight from (t, y, vy) [s, m, m/s] run back by ``span`` [s] stays
+    above the plate (so fixed stepping can move the start back to its grid point)."""
+    p = scene.plate
+    for j in range(1, 25):
+        s = -span * j / 24
+        yy = flight(s, 0.0, y, 0.0, vy, scene.gravity, scene.kdrag)[1]
+        if yy <= p.ay * math.sin(p.omega * (t + s) + p.phase) + 1e-9:
+            return False
+    return True
+
+
+def settled_starts(scene: Scene, n: int, settle: float, seed: int, **options: Any) -> pd.DataFrame:
+    """``n`` reference states at t = ``settle`` [s] of particles dropped at random (``seed``;
+    ``options`` go to the reference, e.g. rotation, which adds a ``spin`` column): only
+    particles in flight whose exact flight back 1.2e-4 s clears the plate are kept
+    (:func:`clears_plate_backwards`), so that PyBullet can start there on its time grid."""
+    m = 2 * n + 8
+    df = simulate(scene, backend="reference", n_particles=m, seed=seed, t_end=settle,
+                  n_bounces=int(3000 * settle) + 100, skip=0, **options)
+    rows = [f for f in df.attrs["final_state"]
+            if not f["in_contact"] and clears_plate_backwards(scene, f["t"], f["y"], f["vy"])]
+    if len(rows) < n:
+        raise RuntimeError(f"only {len(rows)} of {m} settled particles are usable starts")
+    cols = ["t", "x", "y", "vx", "vy"] + (["spin"] if options.get("rotation") else [])
+    return pd.DataFrame(rows[:n])[cols].reset_index(drop=True)

@@ -1,0 +1,52 @@
+"""``bullet-salt bench``: PyBullet speed against error (:mod:`bullet_salt.studies.bench`)."""
+from __future__ import annotations
+
+import argparse
+import sys
+
+from ..errors import InputError
+from ..io import default_scene, prepare_out_dir
+from ..params import load_scene
+from ..studies import bench
+
+
+def parse_particles(text: str) -> list[str]:
+    """"A,B,C" -> ["A", "B", "C"] (InputError on an empty list or duplicates)."""
+    names = [s.strip() for s in text.split(",") if s.strip()]
+    if not names or len(set(names)) != len(names):
+        raise InputError(f"--particles must be a comma-separated list of distinct names, got {text!r}")
+    return names
+
+
+def run(args: argparse.Namespace) -> int:
+    if args.seed < 0:
+        raise InputError(f"--seed must be >= 0, got {args.seed}")
+    particles = parse_particles(args.particles or ("A" if args.quick else "A,B,C"))
+    scene_path = args.scene or default_scene()
+    for p in particles:  # fail early on a bad scene or particle name
+        load_scene(scene_path, p)
+    out = prepare_out_dir(args.out)
+
+    def progress(msg: str) -> None:
+        print(msg, file=sys.stderr, flush=True)
+
+    table, meta = bench.run_bench(particles, quick=args.quick, scene_path=scene_path, progress=progress,
+                                  seed=args.seed)
+    bench.write_outputs(out, table, meta)
+    d = meta["default"]
+    progress(f"bench: default by rule: {d['label']} ({d['rule']}); wrote {out}/bench.csv, "
+             f"bench.json, pareto.png, pareto.svg in {meta['wall_s']:.0f} s")
+    return 0
+
+
+def add_parser(subparsers) -> None:
+    """Register ``bullet-salt bench``."""
+    p = subparsers.add_parser("bench", help="PyBullet speed against error (CSV, Pareto plot)",
+                              description=bench.__doc__.splitlines()[0])
+    p.add_argument("--out", required=True, help="output folder")
+    p.add_argument("--quick", action="store_true", help="tiny sweep for tests (< 60 s)")
+    p.add_argument("--particles", default=None, help="comma-separated particle names "
+                   "(default A,B,C; A with --quick)")
+    p.add_argument("--scene", default=None, help="scene TOML (default: models/paper.toml)")
+    p.add_argument("--seed", type=int, default=0, help="seed of the start states")
+    p.set_defaults(func=run)

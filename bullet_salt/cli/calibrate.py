@@ -1,0 +1,111 @@
+"""``bullet-salt calibrate``: Table 1 as an inverse problem (:mod:`bullet_salt.studies.calibrate`)."""
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+from dataclasses import replace
+from pathlib import Path
+
+from ..errors import InputError
+from ..io import default_scene
+from ..params import read_scene_file
+from ..stats import Resolution
+from ..studies import calibrate as C
+from . import nonneg_int, number_type
+
+
+def parse_fit(text: str) -> list[str]:
+    """``--fit``: a comma list of e, mu, tau -> fitted parameter names."""
+    alias = {"e": "e", "mu": "mu", "tau": "log10_tau", "log10_tau": "log10_tau"}
+    names = [s.strip() for s in text.split(",") if s.strip()]
+    bad = [n for n in names if n not in alias]
+    if bad or not names:
+        raise InputError(f"--fit takes a comma list of e, mu, tau; got {text!r}")
+    return [alias[n] for n in dict.fromkeys(names)]
+
+
+def command_line(args: argparse.Namespace) -> str:
+    """The command line that reproduces this run (options that were given), with the paths
+    relative to the scene file's folder, so that what is recorded in the scene file holds on
+    any machine."""
+    base = Path(args.scene).resolve().parent
+
+    def rel(path: str) -> str:
+        return os.path.relpath(Path(path).resolve(), base)
+
+    parts = ["bullet-salt calibrate"]
+    if args.out is not None:
+        parts.append(f"--out {rel(args.out)}")
+    parts.append(f"--scene {rel(args.scene)}")
+    if getattr(args, "apply", None):
+        parts.append(f"--apply {rel(args.apply)}")
+    for opt in ("particle", "measured", "fit", "samples", "seed"):
+        v = getattr(args, opt)
+        if v is not None:
+            parts.append(f"--{opt} {rel(v) if opt == 'measured' else v}")
+    res = Resolution()
+    if args.min_flight_time != res.min_flight_time:
+        parts.append(f"--min-flight-time {args.min_flight_time:g}")
+    if args.min_rise != res.min_rise:
+        parts.append(f"--min-rise {args.min_rise:g}")
+    for flag in ("quick", "resolution_check", "write_scene"):
+        if getattr(args, flag):
+            parts.append("--" + flag.replace("_", "-"))
+    return " ".join(parts)
+
+
+def run(args: argparse.Namespace) -> int:
+    scene_path = Path(args.scene)
+    read_scene_file(scene_path)
+    if args.apply:
+        names = C.apply_result(scene_path, Path(args.apply) / "table1.json")
+        print(f"rewrote [particles.{', '.join(names)}] of {scene_path} from {args.apply}/table1.json")
+        return 0
+    settings = C.SETTINGS.pick(args.quick)
+    settings = replace(settings, resolution=Resolution(args.min_flight_time, args.min_rise))
+    if args.seed is not None:
+        settings = replace(settings, seed=args.seed)
+    if args.samples is not None:
+        settings = replace(settings, n_samples=args.samples)
+    if args.write_scene and args.quick:
+        raise InputError("--write-scene needs a full calibration (drop --quick)")
+    if args.out is None:
+        raise InputError("--out DIR is required")
+    log = (lambda s: None) if args.quiet else (lambda s: print(s, file=sys.stderr, flush=True))
+    table, _ = C.calibrate(scene_path, args.out, settings, particle=args.particle, measured=args.measured,
+                           fit_names=parse_fit(args.fit) if args.fit else None,
+                           check_resolution=args.resolution_check, rewrite_scene=args.write_scene,
+                           quick=args.quick, command=command_line(args), log=log)
+    for row in table:
+        print(f"{row['particle']}: e = {row['restitution']:.3f} ± {row.get('e_sigma', 0):.3f}, "
+              f"mu = {row['friction']:.3f} ± {row.get('mu_sigma', 0):.3f}, tau = {row['tau_s']:.4g} s "
+              f"(rho = {row['density_kg_m3']:.4g} kg/m3 at D = {row['diameter_m'] * 1e6:.0f} um), "
+              f"chi2 = {row['chi2']:.1f} / dof {row['dof']}")
+    print(f"wrote {args.out}/table1.csv, table1.json, residuals.csv, calibration.md")
+    return 0
+
+
+def add_parser(sub) -> None:
+    p = sub.add_parser("calibrate", help="fit e, mu, tau (Table 1) to the paper's numbers or a camera CSV")
+    p.add_argument("--out", default=None, help="output folder, required unless --apply (table1.csv/.json, residuals.csv, calibration.md)")
+    p.add_argument("--scene", default=str(default_scene()), help="scene TOML (default models/paper.toml)")
+    p.add_argument("--particle", default=None, help="calibrate only this particle (required with --measured)")
+    p.add_argument("--measured", default=None, help="camera CSV of observed bounces (see docs/table1.md)")
+    p.add_argument("--fit", default=None, help="parameters to fit: comma list of e, mu, tau "
+                                               "(default e,mu,tau for the paper, e,mu for --measured)")
+    p.add_argument("--quick", action="store_true", help="small samples and grid (smoke tests, CI)")
+    p.add_argument("--samples", type=number_type(int, 2, False), default=None, help="samples (particles) per evaluation")
+    p.add_argument("--seed", type=nonneg_int, default=None, help="first seed of the common random numbers")
+    p.add_argument("--min-flight-time", type=number_type(float, 0.0, False), default=Resolution().min_flight_time,
+                   help="resolution: shortest resolved flight [s] (default 2.5e-4)")
+    p.add_argument("--min-rise", type=number_type(float, 0.0, False), default=Resolution().min_rise,
+                   help="resolution: lowest resolved rise [m] (default 5e-6)")
+    p.add_argument("--resolution-check", action="store_true",
+                   help="also evaluate the fitted values with every flight counted (Resolution(0, 0))")
+    p.add_argument("--write-scene", action="store_true",
+                   help="rewrite the [particles.*] tables of --scene with the fitted values and provenance")
+    p.add_argument("--apply", default=None, metavar="DIR",
+                   help="no fit: rewrite --scene's particles from DIR/table1.json of an earlier full run")
+    p.add_argument("--quiet", action="store_true", help="no progress on stderr")
+    p.set_defaults(func=run)

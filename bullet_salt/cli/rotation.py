@@ -1,0 +1,34 @@
+"""``bullet-salt rotation``: rotating sphere vs the paper's mass point (:mod:`bullet_salt.studies.rotation`)."""
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from ..io import default_scene, prepare_out_dir
+from ..params import load_scene
+from ..studies import rotation
+
+
+def run(args: argparse.Namespace) -> int:
+    scene = Path(args.scene) if args.scene else default_scene()
+    for p in "ABC":  # every input checked before any output exists
+        load_scene(scene, p)
+    out = prepare_out_dir(args.out)
+    result = rotation.study(scene, args.quick)
+    paths = rotation.write_outputs(result, out)
+    s = rotation.summary(result)
+    for p, r in s["transport_ratio"].items():
+        print(f"particle {p}: transport velocity rotating/mass point = {r['ratio']:.3f} ± {r['sem']:.3f}")
+    for p, r in s["bullet_transport_ratio"].items():
+        print(f"particle {p} (PyBullet): transport velocity rotating/mass point = {r['ratio']:.3f} ± {r['sem']:.3f}")
+    print(f"map ratio range {s['map_ratio_min']:.2f} .. {s['map_ratio_max']:.2f}; wrote {paths['md']}")
+    return 0
+
+
+def add_parser(subparsers) -> None:
+    """Register ``bullet-salt rotation --out DIR [--scene FILE] [--quick]``."""
+    p = subparsers.add_parser("rotation", help="rotating sphere vs mass point: statistics, map, conclusions")
+    p.add_argument("--out", required=True, help="output folder")
+    p.add_argument("--scene", default=None, help="scene TOML with particles A, B, C (default: paper)")
+    p.add_argument("--quick", action="store_true", help="small run (about a tenth of the events)")
+    p.set_defaults(func=run)
