@@ -39,6 +39,48 @@ FLIGHT_QUANTITIES = ("height", "rise", "distance", "flight_time", "mean_vx", "re
 IMPACT_QUANTITIES = ("incident_vy", "phase")
 QUANTITIES = FLIGHT_QUANTITIES + IMPACT_QUANTITIES
 SUBSETS = ("resolved", "all")
+#: the fields of one quantity's summary (:func:`summarize`)
+SUMMARY_FIELDS = ("n", "min", "q05", "median", "q95", "max", "mean")
+#: the Table 3 counts and ratios of a subset (:func:`ratios`)
+RATIO_NAMES = ("n_bounces", "n_backward", "backward_fraction", "n_impacts", "n_down", "down_fraction",
+               "forward_fraction")
+
+
+def key(subset: str, name: str, field: str | None = None) -> str:
+    """The flat key of one statistic of :func:`bounce_statistics` (the column names of
+    :func:`sample_table`, the keys of :func:`sampling_spread`'s ``stats``), checked:
+    ``key("resolved", "incident_vy", "median")`` is ``"resolved.incident_vy.median"``,
+    ``key("resolved", "backward_fraction")`` is ``"resolved.backward_fraction"``. A misspelled
+    part raises :class:`bullet_salt.errors.InputError` at once (not a NaN after a long run)."""
+    if subset not in SUBSETS:
+        raise InputError(f"statistic subset must be one of {SUBSETS}, got {subset!r}")
+    if name in RATIO_NAMES and field is None:
+        return f"{subset}.{name}"
+    if name not in QUANTITIES:
+        raise InputError(f"unknown statistic {name!r} (quantities: {', '.join(QUANTITIES)}; "
+                         f"ratios: {', '.join(RATIO_NAMES)})")
+    if field not in SUMMARY_FIELDS:
+        raise InputError(f"statistic {subset}.{name} needs a field of {SUMMARY_FIELDS}, got {field!r}")
+    return f"{subset}.{name}.{field}"
+
+
+#: every flat statistic key (:func:`key`)
+STAT_KEYS = frozenset([key(s, q, f) for s in SUBSETS for q in QUANTITIES for f in SUMMARY_FIELDS]
+                      + [key(s, r) for s in SUBSETS for r in RATIO_NAMES])
+
+
+def check_key(k: str) -> str:
+    """``k`` if it is a flat statistic key (:data:`STAT_KEYS`), else InputError."""
+    if k not in STAT_KEYS:
+        raise InputError(f"{k!r} is not a statistic key (e.g. {key('resolved', 'height', 'median')!r})")
+    return k
+
+
+def spread_of(spread: dict[str, Any], k: str) -> dict[str, float]:
+    """The sampling spread {n, mean, std, q05, q95} of statistic ``k`` in a
+    :func:`sampling_spread` result (n = 0 and NaN when no sample had it); ``k`` is checked."""
+    return dict(spread["stats"].get(check_key(k), {"n": 0, "mean": math.nan, "std": math.nan,
+                                                   "q05": math.nan, "q95": math.nan}))
 
 
 @dataclass(frozen=True)

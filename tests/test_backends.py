@@ -168,7 +168,7 @@ def test_register_refuses_what_is_not_a_backend(registry):
 
 def test_figure_styles_fall_back_for_unknown_backends():
     from bullet_salt.stats import Resolution
-    from bullet_salt.figures import backend_style, ecdf_figure
+    from bullet_salt.report.figures import backend_style, ecdf_figure
     assert backend_style("bullet")["label"] == "PyBullet"
     a, b = backend_style("engine_one"), backend_style("engine_two")
     assert a["label"] == "engine_one" and a["color"] != b["color"]
@@ -177,3 +177,28 @@ def test_figure_styles_fall_back_for_unknown_backends():
                       Resolution(), "test")
     labels = [t.get_text() for t in fig.axes[0].get_legend().get_texts()]
     assert any(lab.startswith("engine_one") for lab in labels)
+
+
+def test_user_backend_goes_through_the_validation_report(tmp_path, capsys, registry):
+    """validate --quick with a registered engine instead of PyBullet (in this process: spawned
+    workers would not see the registration): every section, table and figure iterates over the
+    study's backends, none is hard-coded."""
+    import json
+    registry.register("mirrored", Mirrored())
+    out = tmp_path / "v"
+    rc = main(["validate", "--quick", "--scene", str(PAPER), "--out", str(out), "--workers", "1",
+               "--no-sections", "--backends", "mirrored"])
+    assert rc == 0, capsys.readouterr().err[-2000:]
+    summ = json.loads((out / "summary.json").read_text())
+    assert summ["backends"] == ["reference", "mirrored"] and summ["plan"]["engines"] == ["mirrored"]
+    assert {r["backend"] for r in summ["ks"]} == {"mirrored"} and "ks_mirrored_reference" in summ["ks"][0]
+    row = next(r for r in summ["reported"] if r["key"] == "resolved.backward_fraction")
+    assert "mirrored" in row and "z_mirrored_reference" in row and "bullet" not in row
+    # mirrored x: a backward bounce of the reference is a forward one here
+    assert row["mirrored"]["mean"] == pytest.approx(1.0 - row["reference"]["mean"], abs=0.15)
+    page = (out / "report.html").read_text(encoding="utf-8")
+    assert "mirrored" in page and "PyBullet" not in page
+    assert len(list((out / "figures").glob("*.png"))) == 8
+    rc = main(["validate", "--quick", "--scene", str(PAPER), "--out", str(tmp_path / "w"),
+               "--backends", "reference"])
+    assert rc == 2 and not (tmp_path / "w").exists()

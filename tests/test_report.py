@@ -17,7 +17,8 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from bullet_salt import figures, report
+from bullet_salt import report
+from bullet_salt.report import figures, sections
 from bullet_salt.cli import main
 from bullet_salt.physics import flight
 from bullet_salt.stats import Resolution
@@ -51,7 +52,7 @@ def quick_run(tmp_path_factory):
     with pytest.MonkeyPatch.context() as mp:
         mp.setitem(sys.modules, FAKE_OK, _fake_provider(FAKE_OK, False))
         mp.setitem(sys.modules, FAKE_BAD, _fake_provider(FAKE_BAD, True))
-        mp.setattr(report, "SECTION_PROVIDERS", report.SECTION_PROVIDERS + (FAKE_OK, FAKE_BAD))
+        mp.setattr(sections, "SECTION_PROVIDERS", sections.SECTION_PROVIDERS + (FAKE_OK, FAKE_BAD))
         rc = main(["validate", "--quick", "--scene", str(PAPER), "--out", str(out), "--workers", "1"])
     assert rc == 0
     return out
@@ -128,8 +129,9 @@ def test_summary_json_keys_and_finite_numbers(quick_run):
     assert len(summ["ks"]) == 3 * len(report.QUANTITIES)
     for r in summ["ks"]:
         assert 0 <= r["ks_bullet_reference"] <= 1 and 0 <= r["noise_q95"] <= 1
+    assert summ["backends"] == ["reference", "bullet"]
     for p in "ABC":
-        f = summ["particles"][p]["fidelity"]["summary"]
+        f = summ["particles"][p]["bullet"]["fidelity"]["summary"]
         assert f["n_cases"] == 4 and f["max_dvy"] < 0.05     # docs/bullet.md: max 0.016 Aω at dt = 1e-5
         assert summ["particles"][p]["bullet"]["attrs"]["solver"]["settings"]
     assert summ["versions"]["pybullet_api"] and summ["wall_times_s"]["total_s"] > 0

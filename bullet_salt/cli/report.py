@@ -5,60 +5,70 @@ from __future__ import annotations
 import argparse
 import sys
 import time
+from dataclasses import asdict, replace
 from pathlib import Path
 
+from .. import backends
 from .. import report as R
 from ..errors import InputError
 from ..io import atomic_write, default_scene, prepare_out_dir, write_json
 from . import nonneg_int, positive_int
 
 
-def _prepare(args: argparse.Namespace) -> tuple[Path, Path]:
+def _prepare(args: argparse.Namespace) -> tuple[Path, Path, R.RunPlan]:
+    """Every input checked (scene, workers, engines) before the output folder is made."""
     scene = Path(args.scene)
     R.load_particles(scene)                       # bad scene: InputError before anything is written
     if args.workers < 1:
         raise InputError(f"--workers must be >= 1, got {args.workers}")
-    return scene, prepare_out_dir(args.out)
+    engines = tuple(dict.fromkeys(s.strip() for s in args.backends.split(",") if s.strip()))
+    if not engines or "reference" in engines:
+        raise InputError(f"--backends names the engines compared with the reference, got {args.backends!r}")
+    for e in engines:
+        backends.get(e)                           # unknown, or its optional extra missing: one line
+    plan = replace(R.PLANS.pick(args.quick), engines=engines)
+    return scene, prepare_out_dir(args.out), plan
 
 
 def run_reproduce(args: argparse.Namespace) -> int:
     t0 = time.perf_counter()
-    scene, out = _prepare(args)
+    scene, out, plan = _prepare(args)
     study = R.run_study(scene, quick=args.quick, workers=args.workers, seed=args.seed, fidelity=False,
-                      sections=False, out_dir=out)
+                        sections=False, out_dir=out, plan=plan)
     t1 = time.perf_counter()
     paths = R.write_figures(study, out)
-    study["walls"]["figures_s"] = time.perf_counter() - t1
-    study["walls"]["total_s"] = time.perf_counter() - t0
-    write_json(out / "numbers.json", ({"scene_file": str(scene), "quick": args.quick,
-                                                   "resolution": study["resolution"], "reported": study["reported"],
-                                                   "wall_times_s": study["walls"]}))
+    study.walls["figures_s"] = time.perf_counter() - t1
+    study.walls["total_s"] = time.perf_counter() - t0
+    write_json(out / "numbers.json", {"scene_file": str(scene), "quick": args.quick,
+                                      "backends": list(study.backends),
+                                      "resolution": asdict(study.resolution), "reported": study.reported,
+                                      "wall_times_s": study.walls})
     for line in R.headline_lines(study):
         print(line)
     print(f"wrote {len(paths)} figures (PNG + SVG) to {out / 'figures'} and {out / 'numbers.json'} "
-          f"in {study['walls']['total_s']:.1f} s")
+          f"in {study.walls['total_s']:.1f} s")
     return 0
 
 
 def run_validate(args: argparse.Namespace) -> int:
     t0 = time.perf_counter()
-    scene, out = _prepare(args)
+    scene, out, plan = _prepare(args)
     study = R.run_study(scene, quick=args.quick, workers=args.workers, seed=args.seed, fidelity=True,
-                      sections=not args.no_sections, out_dir=out)
+                        sections=not args.no_sections, out_dir=out, plan=plan)
     t1 = time.perf_counter()
     figs = R.write_figures(study, out)
-    study["walls"]["figures_s"] = time.perf_counter() - t1
-    study["walls"]["total_s"] = time.perf_counter() - t0
+    study.walls["figures_s"] = time.perf_counter() - t1
+    study.walls["total_s"] = time.perf_counter() - t0
     summ = R.summary(study)
     write_json(out / "summary.json", summ)
     page = R.build_html(study, summ, figs, out)
     atomic_write(out / "report.html", lambda tmp: tmp.write_text(page, encoding="utf-8"))
     for line in R.headline_lines(study):
         print(line)
-    for s in study["sections"]:
-        if s.get("error"):
-            print(f"warning: section {s['module']} failed: {s['error']}", file=sys.stderr)
-    print(f"wrote {out / 'report.html'}, {out / 'summary.json'} and figures in {study['walls']['total_s']:.1f} s")
+    for s in study.sections:
+        if s.error:
+            print(f"warning: section {s.module} failed: {s.error}", file=sys.stderr)
+    print(f"wrote {out / 'report.html'}, {out / 'summary.json'} and figures in {study.walls['total_s']:.1f} s")
     return 0
 
 
@@ -67,14 +77,16 @@ def _common(p: argparse.ArgumentParser) -> None:
     p.add_argument("--out", required=False, default="report", help="output folder (default: report)")
     p.add_argument("--quick", action="store_true", help="small samples (smoke tests and CI; not for conclusions)")
     p.add_argument("--workers", type=positive_int, default=2, help="worker processes (default 2; 1 = in-process)")
-    p.add_argument("--seed", type=nonneg_int, default=0, help="base seed (reference; PyBullet seed+1, pilot seed+2)")
+    p.add_argument("--seed", type=nonneg_int, default=0, help="base seed (reference; engines seed+1, pilot seed+2)")
+    p.add_argument("--backends", default="bullet",
+                   help="comma-separated engines compared with the exact reference (default: bullet)")
 
 
 def add_parser(sub) -> None:
-    p = sub.add_parser("reproduce", help="write the paper's Figures 1-8 for both backends")
+    p = sub.add_parser("reproduce", help="write the paper's Figures 1-8 for the reference and the engines")
     _common(p)
     p.set_defaults(func=run_reproduce)
-    v = sub.add_parser("validate", help="self-contained HTML report + summary.json: paper vs reference vs PyBullet")
+    v = sub.add_parser("validate", help="self-contained HTML report + summary.json: paper vs reference vs engines")
     _common(v)
     v.add_argument("--no-sections", action="store_true", help="skip optional sections (e.g. rotation)")
     v.set_defaults(func=run_validate)

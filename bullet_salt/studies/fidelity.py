@@ -26,6 +26,7 @@ from typing import Any, Iterable
 import numpy as np
 import pandas as pd
 
+from ..backends import get as get_backend
 from ..params import Scene
 from ..physics import flight, impact_law, impact_law_spin, rotation_rates
 from ..simulate import simulate
@@ -83,7 +84,7 @@ def single_impact(scene: Scene, phase: float, normal_speed: float, slip: str,
     adds the spin errors ``dspin``, ``dspin_in`` = Δ(ω r)/(Aω)."""
     case = impact_case(scene, phase, normal_speed, slip, inertia_factor=inertia_factor, spin=spin)
     start = start_before(scene, case, lead_steps * dt)
-    if backend == "bullet":
+    if get_backend(backend).capabilities.time_step:
         options = {"dt": dt, **options}
     rotating = "spin1" in case
     if rotating:

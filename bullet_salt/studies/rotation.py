@@ -459,9 +459,10 @@ def summary(result: dict[str, Any]) -> dict[str, Any]:
                                            for c in result["bullet"]["conclusions"]}}
 
 
-def report_section(scene_path, quick: bool, out_dir) -> tuple[str, str, dict[str, Any]]:
-    """For ``bullet-salt validate``: run the study, write its files into ``out_dir`` and return
-    (title, html fragment, summary dict)."""
+def report_section(scene_path, quick: bool, out_dir):
+    """For ``bullet-salt validate`` (a section provider): run the study, write its files into
+    ``out_dir`` and return the :class:`bullet_salt.report.sections.Section`."""
+    from ..report.sections import Section
     out_dir = Path(out_dir)
     result = study(scene_path, quick)
     paths = write_outputs(result, out_dir)
@@ -485,4 +486,4 @@ def report_section(scene_path, quick: bool, out_dir) -> tuple[str, str, dict[str
             f"<img src='{paths['comparison'].name}' alt='rotation comparison'>"
             f"<img src='{paths['map'].name}' alt='rotation map'>"
             f"<img src='{paths['backends'].name}' alt='rotation in both backends'>")
-    return "Rotation vs the mass-point assumption", frag, summary(result)
+    return Section(id="", title="Rotation vs the mass-point assumption", html=frag, summary=summary(result))

@@ -2,9 +2,11 @@
 
 No pyplot and no global state: every function builds its own ``Figure`` (Agg canvas), so the
 functions are safe in worker processes and tests. Inputs are SI; axes use the paper's units
-(mm, mm/s, rad). Both backends go on the same axes (reference solid, PyBullet dashed), the
+(mm, mm/s, rad). Every backend of a study goes on the same axes, each in its
+:func:`backend_style` (reference solid black, PyBullet dashed red, others a fallback), the
 values the paper's text reports are drawn as a shaded range and a dotted median line, and every
 statistic is over resolved bounces (:class:`bullet_salt.stats.Resolution`), as the captions say.
+:func:`build_figures` / :func:`write_figures` draw a whole :class:`bullet_salt.report.study.Study`.
 
 ``marks`` arguments map a particle name to {"range": (lo, hi), "median": m} in SI (either key
 optional); particles without marks are drawn without them.
@@ -13,16 +15,20 @@ from __future__ import annotations
 
 import math
 from pathlib import Path
-from typing import Any, Mapping, Sequence
+from typing import TYPE_CHECKING, Any, Mapping, Sequence
 
 import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
-from .events import DISTANCE_TIE
-from .physics import flight
-from .stats import Resolution
-from .theory import phase_cdf
+from ..events import DISTANCE_TIE
+from ..physics import flight
+from ..stats import Resolution
+from ..theory import phase_cdf
+from .paper import PAPER
+
+if TYPE_CHECKING:
+    from .study import Study
 
 #: line style and legend label per backend; other backends get :func:`backend_style`'s fallback
 BACKEND_STYLE = {"reference": {"color": "black", "ls": "-", "lw": 1.6, "label": "reference (exact)"},
@@ -332,10 +338,55 @@ def save_figure(fig: Figure, out_dir: str | Path, stem: str, formats: Sequence[s
                 dpi: int = 130) -> dict[str, Path]:
     """Write ``fig`` as ``out_dir/stem.FORMAT`` atomically (:func:`bullet_salt.io.atomic_write`);
     returns paths."""
-    from .io import atomic_write
+    from ..io import atomic_write
     paths = {}
     for fmt in formats:
         path = Path(out_dir) / f"{stem}.{fmt}"
         atomic_write(path, lambda tmp, f=fmt: fig.savefig(tmp, format=f, dpi=dpi))
         paths[fmt] = path
     return paths
+
+
+# --- the figures of a study --------------------------------------------------------------------
+
+#: file stem and title of every figure
+FIGURES = (("fig1_trajectories", "Fig. 1"), ("fig2_height", "Fig. 2"), ("fig3_distance", "Fig. 3"),
+           ("fig4_incident_velocity", "Fig. 4"), ("fig5_phase", "Fig. 5"), ("fig6_rebound_velocity", "Fig. 6"),
+           ("fig7_impulse", "Fig. 7"), ("fig8_mean_velocity", "Fig. 8"))
+#: the ECDF figures: stem -> (quantity, title)
+ECDF_FIGURES = {
+    "fig2_height": ("height", "Fig. 2: cumulative distributions of bounce heights"),
+    "fig3_distance": ("distance", "Fig. 3: cumulative distributions of bounce distances"),
+    "fig4_incident_velocity": ("incident_vy", "Fig. 4: cumulative distributions of vertical incident velocities"),
+    "fig6_rebound_velocity": ("rebound_vx", "Fig. 6: cumulative distributions of horizontal rebound velocities"),
+    "fig8_mean_velocity": ("mean_vx", "Fig. 8: cumulative distributions of mean horizontal velocity per bounce"),
+}
+
+
+def pooled_values(study: Study, quantity: str) -> dict[str, dict[str, np.ndarray]]:
+    """{particle: {backend: all resolved values of ``quantity``}} for every backend of the study."""
+    return {n: {b: p[b].pooled(quantity) for b in study.backends} for n, p in study.particles.items()}
+
+
+def build_figures(study: Study) -> dict[str, Figure]:
+    """The eight figures as ``matplotlib.figure.Figure`` objects keyed by file stem."""
+    from .compare import fig7_data
+    res = study.resolution
+    aw = {n: sc.plate.ay * sc.plate.omega for n, sc in study.scenes.items()}
+    ratios = {n: p["reference"].statistics["resolved"]["incident_vy"]["median"] / aw[n]
+              for n, p in study.particles.items()}
+    any_scene = next(iter(study.scenes.values()))
+    traj = {n: {b: p[b].trajectory for b in study.backends} for n, p in study.particles.items()}
+    out = {"fig1_trajectories": fig1_trajectories(traj, study.scenes, PAPER["fig1"], res)}
+    for stem, (q, title) in ECDF_FIGURES.items():
+        out[stem] = ecdf_figure(pooled_values(study, q), q, PAPER.get(q, {}), res, title)
+    out["fig5_phase"] = fig5_phase(pooled_values(study, "phase"), ratios, any_scene.plate.ay, PAPER["phase"], res)
+    out["fig7_impulse"] = fig7_impulse({b: fig7_data(study, b) for b in study.backends}, PAPER["fig7_threshold"])
+    return {stem: out[stem] for stem, _ in FIGURES}
+
+
+def write_figures(study: Study, out_dir: Path) -> dict[str, dict[str, Path]]:
+    """Build and write every figure as PNG and SVG under ``out_dir/figures``."""
+    fig_dir = Path(out_dir) / "figures"
+    fig_dir.mkdir(exist_ok=True)
+    return {stem: save_figure(fig, fig_dir, stem) for stem, fig in build_figures(study).items()}

@@ -1,0 +1,63 @@
+"""The sample plan of ``validate`` / ``reproduce`` (:class:`RunPlan`), full and quick."""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any, Mapping
+
+from ..studies.plans import QuickFull
+
+
+@dataclass(frozen=True)
+class FidelityGrid:
+    """The single-impact grid (:func:`bullet_salt.studies.fidelity.impact_errors`): plate
+    phases, relative normal approach speeds [Aω] and slip classes."""
+    n_phases: int
+    normal_speeds: tuple[float, ...]
+    slips: tuple[str, ...]
+
+
+@dataclass(frozen=True)
+class RunPlan:
+    """Sample sizes of one validation study.
+
+    Every sample is one particle from a random drop, after ``skip`` transient events, cut to
+    ``target_bounces`` resolved bounces (the paper's "200 simulated datasets"); a pilot
+    reference run (``pilot_particles`` × ``pilot_events``) sizes the runs so that a sample
+    holds ``event_margin`` (engines) or ``ref_event_margin`` (reference) times that many on
+    average, within ``t_end_factor`` times the expected time. Each engine (``engines``:
+    registered backends compared with the exact reference, run with ``engine_options``) runs
+    ``engine_particles`` samples per particle kind in one batch; the reference runs
+    ``ref_groups`` times as many (disjoint groups shaped like an engine's batch: the KS noise
+    floor); ``spread_samples`` reference samples enter the sampling spread and the attractor
+    check (each ``bounce_statistics`` call costs ~20 ms). ``fidelity``: the single-impact
+    grid run on each engine (validate only).
+    """
+    target_bounces: int
+    engine_particles: int
+    ref_groups: int
+    spread_samples: int
+    skip: int
+    event_margin: float
+    ref_event_margin: float
+    pilot_particles: int
+    pilot_events: int
+    t_end_factor: float
+    fidelity: FidelityGrid
+    engines: tuple[str, ...] = ("bullet",)
+    engine_options: Mapping[str, Mapping[str, Any]] = field(
+        default_factory=lambda: {"bullet": {"dt": 1e-5}})
+
+    def options(self, engine: str) -> dict[str, Any]:
+        """The options an engine runs with (its defaults where the plan names none)."""
+        return dict(self.engine_options.get(engine, {}))
+
+
+#: --quick and the full study
+PLANS = QuickFull(
+    full=RunPlan(target_bounces=200, engine_particles=48, ref_groups=40, spread_samples=1024, skip=100,
+                 event_margin=1.1, ref_event_margin=2.0, pilot_particles=64, pilot_events=2000,
+                 t_end_factor=3.0, fidelity=FidelityGrid(12, (0.3, 1.0, 3.0), ("forward", "backward", "cap"))),
+    quick=RunPlan(target_bounces=30, engine_particles=4, ref_groups=8, spread_samples=32, skip=20,
+                  event_margin=1.1, ref_event_margin=2.0, pilot_particles=8, pilot_events=300,
+                  t_end_factor=3.0, fidelity=FidelityGrid(2, (1.0,), ("forward", "cap"))),
+)

@@ -1,0 +1,361 @@
+"""The validation report as HTML: one :class:`Section` shape for the built-in sections and for
+those that provider modules add, and the self-contained page (figures inlined)."""
+from __future__ import annotations
+
+import base64
+import html
+import importlib
+import json
+import math
+import re
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import TYPE_CHECKING, Any, Callable, Mapping, Sequence
+
+import numpy as np
+
+from ..io import json_clean
+from .figures import backend_style
+from .paper import PAPER
+
+if TYPE_CHECKING:
+    from .study import Study
+
+#: Modules that may add a section to the validate report: ``report_section(scene_path, quick,
+#: out_dir)`` returning a :class:`Section` (or the tuple ``(title, html_fragment,
+#: summary_dict)``); skipped when the module or the function is absent.
+SECTION_PROVIDERS = ("bullet_salt.studies.rotation",)
+
+
+@dataclass
+class Section:
+    """One section of the report. ``id``: the HTML anchor (providers' sections get
+    ``extra<i>``); ``title``; ``html``: the fragment (local ``<img src>`` files are inlined);
+    ``summary``: JSON data for summary.json (providers); ``error``: why a provider failed (the
+    section then says so and the report goes on); ``module``: the provider; times [s]."""
+    id: str
+    title: str
+    html: str = ""
+    summary: Any = None
+    error: str | None = None
+    module: str | None = None
+    wall_s: float | None = None
+    cpu_s: float | None = None
+
+    def record(self) -> dict[str, Any]:
+        """The section in summary.json: everything but the HTML, unset fields left out."""
+        return {k: v for k, v in self.__dict__.items() if k != "html" and v is not None}
+
+
+# --- provider sections -----------------------------------------------------------------------
+
+def _provider(name: str):
+    """The provider module ``name`` if it exists and defines ``report_section``, else None (an
+    import error inside an existing module still raises)."""
+    try:
+        mod = importlib.import_module(name)
+    except ModuleNotFoundError as exc:
+        if exc.name == name:
+            return None
+        raise
+    return mod if callable(getattr(mod, "report_section", None)) else None
+
+
+def section_providers(names: Sequence[str] | None = None) -> list[str]:
+    """The provider modules (default :data:`SECTION_PROVIDERS`) that exist and define ``report_section``."""
+    return [n for n in (SECTION_PROVIDERS if names is None else names) if _provider(n) is not None]
+
+
+def provider_section(module: str, scene_path: str, quick: bool, out_dir: str) -> Section:
+    """Run one provider's ``report_section``; a failure becomes a section that says so."""
+    t0, c0 = time.perf_counter(), time.process_time()
+    try:
+        got = _provider(module).report_section(scene_path, quick, out_dir)
+        if isinstance(got, Section):
+            sec = got
+        else:
+            title, frag, summ = got
+            sec = Section(id="", title=str(title), html=str(frag), summary=summ)
+        sec.module, sec.wall_s, sec.cpu_s = module, time.perf_counter() - t0, time.process_time() - c0
+        return sec
+    except Exception as exc:  # the report shows the failure instead of losing everything else
+        return Section(id="", title=f"{module} (failed)", summary={}, module=module,
+                       error=f"{type(exc).__name__}: {exc}", wall_s=time.perf_counter() - t0)
+
+
+# --- HTML helpers ----------------------------------------------------------------------------
+
+CSS = """body{font-family:sans-serif;max-width:1200px;margin:1em auto;padding:0 1em;color:#222}
+table{border-collapse:collapse;margin:0.5em 0;font-size:0.85em}td,th{border:1px solid #bbb;padding:2px 6px;text-align:right}
+th{background:#eee}td.l,th.l{text-align:left}.bad{background:#fdd}.ok{background:#dfd}img{max-width:100%}
+nav a{margin-right:1em}pre{background:#f6f6f6;padding:0.5em;font-size:0.8em;overflow-x:auto}"""
+
+
+def fmt(v: Any, scale: float = 1.0, digits: int = 4) -> str:
+    """A table cell: '–' for None/NaN, yes/no for bools, ``digits`` significant digits."""
+    if v is None or (isinstance(v, float) and not math.isfinite(v)):
+        return "–"
+    if isinstance(v, bool):
+        return "yes" if v else "no"
+    if isinstance(v, (int, np.integer)):
+        return str(int(v))
+    return f"{float(v) * scale:.{digits}g}"
+
+
+def label(backend: str) -> str:
+    """A backend's name in tables: "reference", the engines' display names (PyBullet, ...)."""
+    return "reference" if backend == "reference" else backend_style(backend)["label"]
+
+
+def html_table(header: Sequence[str], rows: Sequence[Sequence[Any]], classes: Sequence[str] | None = None) -> str:
+    """A plain HTML table; cells are escaped strings; ``classes`` one CSS class per row (or '')."""
+    h = "".join(f"<th>{html.escape(str(c))}</th>" for c in header)
+    body = []
+    for i, r in enumerate(rows):
+        cls = f" class='{classes[i]}'" if classes and classes[i] else ""
+        body.append(f"<tr{cls}>" + "".join(f"<td>{html.escape(str(c))}</td>" for c in r) + "</tr>")
+    return f"<table><tr>{h}</tr>{''.join(body)}</table>"
+
+
+def embed_png(path: Path, alt: str) -> str:
+    """An ``<img>`` with the PNG inlined as base64."""
+    data = base64.b64encode(Path(path).read_bytes()).decode()
+    return f"<img alt='{html.escape(alt)}' src='data:image/png;base64,{data}'>"
+
+
+def inline_images(fragment: str, folder: Path) -> str:
+    """Replace ``src`` of ``<img>`` tags that name a local PNG/SVG file in ``folder`` by a data URI,
+    so that a provider's section stays self-contained."""
+    def repl(m: re.Match) -> str:
+        q, src = m.group(1), m.group(2)
+        if src.startswith("data:"):
+            return m.group(0)
+        path = (folder / src)
+        if not path.is_file():
+            return m.group(0)
+        mime = "image/svg+xml" if path.suffix.lower() == ".svg" else "image/png"
+        return f"src={q}data:{mime};base64,{base64.b64encode(path.read_bytes()).decode()}{q}"
+    return re.sub(r"src=(['\"])([^'\"]+)\1", repl, fragment)
+
+
+def _pre(title: str, obj: Any) -> str:
+    return f"<h3>{html.escape(title)}</h3><pre>" + html.escape(json.dumps(json_clean(obj), indent=1)) + "</pre>"
+
+
+def _spread_cell(s: Mapping[str, Any], scale: float) -> str:
+    if not s or not s.get("n"):
+        return "–"
+    return f"{fmt(s['mean'], scale)} ± {fmt(s['std'], scale, 2)} [{fmt(s['q05'], scale, 3)}, {fmt(s['q95'], scale, 3)}]"
+
+
+# --- the built-in sections (study, summary dict, figure paths) -> HTML -------------------------
+
+def section_scene(study: Study, summ: Mapping[str, Any], figs: Mapping[str, Any]) -> str:
+    tables = summ["scene_tables"]
+    pl = tables.get("plate", {})
+    sc0 = next(iter(study.scenes.values()))
+    head = (f"<p>Scene file <code>{html.escape(study.scene_path)}</code>: "
+            f"{html.escape(str(tables.get('description', '')))}</p>"
+            f"<p>Plate: A_x = {fmt(pl.get('ax'), 1e6)} µm, A_y = {fmt(pl.get('ay'), 1e6)} µm, "
+            f"f = {fmt(pl.get('frequency'))} Hz, phase {fmt(pl.get('phase', 0.0))} rad; "
+            f"Aω = {sc0.plate.speed_amplitude * 1e3:.4g} mm/s, Γ = {sc0.plate.gamma(sc0.gravity):.4g}. "
+            f"Fluid η = {sc0.fluid.viscosity:.3g} Pa s, g = {sc0.gravity:g} m/s², drag {'on' if sc0.drag else 'off'}.</p>")
+    rows = []
+    for n, sc in study.scenes.items():
+        q = sc.particle
+        prov = tables["particles"][n].get("provenance", tables["particles"][n].get("calibration", ""))
+        rows.append([n, fmt(q.diameter, 1e6), fmt(q.density), fmt(q.restitution), fmt(q.friction),
+                     fmt(sc.tau, 1e3), str(prov)])
+    res = study.resolution
+    return (head + html_table(["particle", "D [µm]", "ρ [kg/m³]", "e", "μ", "τ [ms]", "provenance"], rows)
+            + f"<p>Resolution (what counts as a bounce, <code>stats.Resolution</code>): flight time ≥ "
+              f"{res.min_flight_time * 1e3:g} ms and rise ≥ {res.min_rise * 1e6:g} µm. Every statistic "
+              f"below is over resolved bounces (impact statistics over impacts ending one).</p>")
+
+
+def section_reported(study: Study, summ: Mapping[str, Any], figs: Mapping[str, Any]) -> str:
+    plan, engines = study.plan, study.engines
+    rows, cls = [], []
+    for r in study.reported:
+        sc = r["scale"]
+        zs = [r[f"z_{e}_reference"] for e in engines]
+        rows.append([r["particle"], r["figure"], r["statistic"], r["unit"], fmt(r["paper"], sc),
+                     _spread_cell(r["reference"], sc), *[_spread_cell(r[e], sc) for e in engines],
+                     *[fmt(z, 1, 2) for z in zs], fmt(r["paper_in_reference_band"])])
+        cls.append("bad" if any(isinstance(z, float) and math.isfinite(z) and abs(z) > 3 for z in zs) else "")
+    n_ref = next(iter(study.particles.values()))["reference"].spread["n_samples"]
+    names = ", ".join(label(e) for e in engines)
+    intro = (f"<p>Each sample is one particle from a random drop after {plan.skip} transient events, "
+             f"cut to exactly {plan.target_bounces} resolved bounces (the paper's 200 datasets; the "
+             f"unresolved chatter between them depends on the backend). Cells: mean ± "
+             f"std over samples [5 %, 95 %]; reference {n_ref} samples, {names} "
+             f"{plan.engine_particles} samples per particle. z = (engine − reference)/"
+             f"standard error of the difference of the means; rows with |z| > 3 are shaded. "
+             f"'paper in band': the paper's number lies within the reference's 5–95 % range of single samples "
+             f"(the paper reports one sample).</p>")
+    return intro + html_table(["particle", "figure", "statistic", "unit", "paper", "reference",
+                               *[label(e) for e in engines], *[f"z {label(e)}" for e in engines],
+                               "paper in band"], rows, cls)
+
+
+def section_distributions(study: Study, summ: Mapping[str, Any], figs: Mapping[str, Any]) -> str:
+    parts = []
+    for stem, title in (("fig1_trajectories", "Fig. 1"), ("fig2_height", "Fig. 2"), ("fig3_distance", "Fig. 3"),
+                        ("fig4_incident_velocity", "Fig. 4"), ("fig6_rebound_velocity", "Fig. 6"),
+                        ("fig8_mean_velocity", "Fig. 8")):
+        parts.append(f"<h3>{title}</h3>{embed_png(figs[stem]['png'], title)}")
+    rows, cls = [], []
+    for r in study.ks:
+        b = r["backend"]
+        lo, hi = r[f"ks_{b}_reference_range"]
+        rows.append([r["particle"], label(b), r["quantity"], r[f"n_{b}"], r["n_reference_group"],
+                     fmt(r[f"ks_{b}_reference"], 1, 3), f"{fmt(lo, 1, 3)}–{fmt(hi, 1, 3)}",
+                     fmt(r["noise_median"], 1, 3), fmt(r["noise_q95"], 1, 3), fmt(r["noise_max"], 1, 3),
+                     r["n_noise_pairs"], fmt(r["exceeds_noise"])])
+        cls.append("bad" if r["exceeds_noise"] else ("ok" if r["exceeds_noise"] is False else ""))
+    n_ex = sum(1 for r in study.ks if r["exceeds_noise"])
+    n_tot = sum(1 for r in study.ks if r["exceeds_noise"] is not None)
+    ks = (f"<h3>Two-sample Kolmogorov–Smirnov distances</h3><p>Each engine vs the reference: median "
+          f"over the {study.plan.ref_groups} reference groups, each shaped like the engine's batch (same "
+          f"number of particles and events). Noise floor: KS distance between disjoint pairs of reference "
+          f"groups. A row is shaded red when the engine's distance exceeds the 95 % quantile of the noise; "
+          f"about 1 row in 20 would do so by chance if the backends agreed. {n_ex} of {n_tot} rows exceed "
+          f"the noise.</p>"
+          + html_table(["particle", "engine", "quantity", "n engine", "n reference group", "KS engine–ref",
+                        "range over groups", "noise median", "noise 95 %", "noise max", "noise pairs",
+                        "exceeds noise"], rows, cls))
+    return "".join(parts) + ks
+
+
+def section_theory(study: Study, summ: Mapping[str, Any], figs: Mapping[str, Any]) -> str:
+    from ..theory import down_fraction_theory
+    from .compare import fig7_data
+    t2 = []
+    for n, p in study.particles.items():
+        for b in study.backends:
+            r = p[b].table2["resolved"]
+            t2.append([n, label(b), fmt(r["speed"], 1e3), fmt(r["reynolds"], 1, 3), fmt(r["drag_force"], 1, 3),
+                       fmt(r["gravity_force"], 1, 3), fmt(r["ratio"], 1, 3)])
+    t3 = []
+    for n, p in study.particles.items():
+        sc = study.scenes[n]
+        r_med = p["reference"].statistics["resolved"]["incident_vy"]["median"] / (sc.plate.ay * sc.plate.omega)
+        th = down_fraction_theory(r_med) if math.isfinite(r_med) and r_med > 0 else math.nan
+        t3.append([n, fmt(PAPER["down_fraction"].get(n)),
+                   *[fmt(p[b].table3["resolved"]["down_fraction"], 1, 3) for b in study.backends], fmt(th, 1, 3),
+                   fmt(PAPER["backward_fraction"].get(n)),
+                   *[fmt(p[b].table3["resolved"]["backward_fraction"], 1, 3) for b in study.backends]])
+    f7 = []
+    for b in (*study.backends, None):
+        for n, v in fig7_data(study, b)["particles"].items():
+            f7.append([n, label(b) if b else "paper's v_py1", fmt(v["vy1"], 1e3), fmt(v["threshold"], 1e3),
+                       fmt(PAPER["fig7_threshold"].get(n), 1e3)])
+    names = [label(b) for b in study.backends]
+    return (f"<h3>Fig. 5</h3>{embed_png(figs['fig5_phase']['png'], 'Fig. 5')}"
+            f"<h3>Fig. 7</h3>{embed_png(figs['fig7_impulse']['png'], 'Fig. 7')}"
+            + html_table(["particle", "v_py1 from", "v_py1 [mm/s]", "threshold [mm/s]", "paper [mm/s]"], f7)
+            + "<h3>Table 2 (at the median |v_py1| of resolved impacts; ρ_air = 1.2 kg/m³)</h3>"
+            + html_table(["particle", "backend", "|v_py1| [mm/s]", "Re_p", "F_d [N]", "F_g [N]", "F_d/F_g"], t2)
+            + "<h3>Table 3 (pooled over all samples, resolved)</h3>"
+            + html_table(["particle", "N_down/N paper", *names, "theory at median r",
+                          "N_back/N paper", *names], t3))
+
+
+def section_fidelity(study: Study, summ: Mapping[str, Any], figs: Mapping[str, Any]) -> str:
+    rows = []
+    for n, p in study.particles.items():
+        for e, f in p.fidelity.items():
+            s = f["summary"]
+            rows.append([n, label(e), "all", s["n_cases"], fmt(s["median_dvx"], 1, 2), fmt(s["max_dvx"], 1, 2),
+                         fmt(s["median_dvy"], 1, 2), fmt(s["max_dvy"], 1, 2), fmt(s["median_dt_impact"], 1, 2),
+                         fmt(s["max_dt_impact"], 1, 2)])
+            for slip, v in f["by_slip"].items():
+                rows.append([n, label(e), slip, v["n"], fmt(v["median_dvx"], 1, 2), fmt(v["max_dvx"], 1, 2),
+                             fmt(v["median_dvy"], 1, 2), fmt(v["max_dvy"], 1, 2), "", ""])
+    if not rows:
+        return "<p>Not run.</p>"
+    g = study.plan.fidelity
+    opts = "; ".join(f"{label(e)}: {json.dumps(json_clean(study.plan.options(e)))}" for e in study.engines)
+    return (f"<p>Each engine's single impacts against the exact impact law (Eqs. 6, 11, 12), options "
+            f"{html.escape(opts)}: {g.n_phases} plate phases × normal approach speeds "
+            f"{list(g.normal_speeds)} Aω × slips {list(g.slips)} (<code>fidelity.impact_errors</code>). "
+            f"Velocity errors in units of Aω; impact time errors in s. docs/bullet.md target: median |Δv_y| ≤ "
+            f"0.005 Aω, max ≤ 0.02 Aω.</p>"
+            + html_table(["particle", "engine", "slip", "cases", "median |Δv_x|", "max |Δv_x|", "median |Δv_y|",
+                          "max |Δv_y|", "median |Δt| [s]", "max |Δt| [s]"], rows))
+
+
+def section_attractors(study: Study, summ: Mapping[str, Any], figs: Mapping[str, Any]) -> str:
+    rows = []
+    for n, p in study.particles.items():
+        for b in study.backends:
+            a = p[b].attractors
+            for c in a["clusters"]:
+                rows.append([n, label(b), a["n_samples"], c["label"], c["n"], fmt(c["share"], 1, 3),
+                             fmt(c["feature_min"], 1e3, 3), fmt(c["feature_max"], 1e3, 3)])
+    return ("<p>Samples clustered by the log10 of their mean flight time (<code>stats.attractors</code>, "
+            "gap 0.5 decade); more than one cluster means coexisting long-time states. Label −1: samples "
+            "without any flight (locked on the plate).</p>"
+            + html_table(["particle", "backend", "samples", "cluster", "n", "share", "mean flight time min [ms]",
+                          "max [ms]"], rows))
+
+
+def section_settings(study: Study, summ: Mapping[str, Any], figs: Mapping[str, Any]) -> str:
+    rows = []
+    for n, p in study.particles.items():
+        for b in study.backends:
+            a = p[b].attrs
+            rb = a.get("resolved_bounces_per_sample", {})
+            rows.append([n, label(b), a.get("seed"), a.get("n_particles"), a.get("n_bounces"), a.get("skip"),
+                         fmt(a.get("t_end"), 1, 3), a.get("n_rows"), a.get("n_rows_used"),
+                         f"{rb.get('min')}/{rb.get('median')}/{rb.get('max')}", rb.get("short_samples"),
+                         json.dumps(a.get("ended_by")),
+                         fmt(p[b].wall_simulate_s, 1, 3), fmt(p[b].wall_analyze_s, 1, 3)])
+    first = next(iter(study.particles.values()))
+    solvers = "".join(_pre(f"{label(b)} settings (df.attrs['solver'])", first[b].attrs["solver"])
+                      for b in study.backends)
+    return (html_table(["particle", "backend", "seed", "particles", "events each", "skip", "t_end [s]", "rows",
+                        "rows used", "resolved bounces/sample min/median/max", "short samples", "ended by",
+                        "simulate [s]", "analyse [s]"], rows)
+            + _pre("Pilot runs (sample sizing)", summ["pilots"]) + _pre("Sample plan", summ["plan"])
+            + solvers + _pre("Versions", summ["versions"]) + _pre("Wall times [s]", summ["wall_times_s"]))
+
+
+#: the built-in sections: (id, title, renderer)
+BUILTIN: tuple[tuple[str, str, Callable[..., str]], ...] = (
+    ("scene", "Scene and parameters", section_scene),
+    ("reported", "Reported numbers: paper vs reference vs engines", section_reported),
+    ("distributions", "Distributions and KS distances", section_distributions),
+    ("theory", "Theory: Fig. 5, Fig. 7, Tables 2 and 3", section_theory),
+    ("fidelity", "Single-impact fidelity", section_fidelity),
+    ("attractors", "Attractors", section_attractors),
+    ("settings", "Settings, versions, seeds and wall times", section_settings),
+)
+#: (id, title) of the built-in sections, in page order
+SECTIONS = tuple((sid, title) for sid, title, _ in BUILTIN)
+
+
+def page_sections(study: Study, summ: Mapping[str, Any], figs: Mapping[str, Any], out_dir: Path) -> list[Section]:
+    """Every section of the page: the built-in ones, then the providers' (``extra<i>``, images
+    inlined; a failed provider's section says why)."""
+    out = [Section(sid, title, render(study, summ, figs)) for sid, title, render in BUILTIN]
+    for i, s in enumerate(study.sections):
+        body = (f"<p class='bad'>Section failed: {html.escape(s.error)}</p>" if s.error
+                else inline_images(s.html, out_dir))
+        out.append(Section(f"extra{i}", s.title, body))
+    return out
+
+
+def build_html(study: Study, summ: Mapping[str, Any], figs: Mapping[str, Any], out_dir: Path) -> str:
+    """The whole report as one HTML string (figures inlined, no external files)."""
+    secs = page_sections(study, summ, figs, out_dir)
+    nav = "".join(f"<a href='#{s.id}'>{html.escape(s.title)}</a>" for s in secs)
+    content = "".join(f"<section id='{s.id}'><h2>{html.escape(s.title)}</h2>{s.html}</section>" for s in secs)
+    mode = "quick (small samples: smoke test only)" if study.quick else "full"
+    engines = ", ".join(label(e) for e in study.engines)
+    return (f"<!DOCTYPE html><html><head><meta charset='utf-8'><title>bullet-salt validation report</title>"
+            f"<style>{CSS}</style></head><body><h1>bullet-salt validation report</h1>"
+            f"<p>Kobayakawa et al., particle saltation on an obliquely oscillating plate: the mass-point model in the "
+            f"exact event-driven reference and in {html.escape(engines)}. Mode: {mode}. Total wall time "
+            f"{summ['wall_times_s'].get('total_s', float('nan')):.1f} s.</p><nav>{nav}</nav>{content}</body></html>")

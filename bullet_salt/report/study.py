@@ -1,0 +1,158 @@
+"""One validation study (:func:`run_study`) and its record (:class:`Study`).
+
+For every particle of a scene file:
+
+1. a short *pilot* reference run measures the share of events that are resolved bounces and
+   the mean time per event, so that each *sample* (one particle from a random drop, after
+   ``skip`` transient events) holds about ``target_bounces`` resolved bounces;
+2. each engine (a registered backend compared with the exact reference; PyBullet by default):
+   ``engine_particles`` samples in one batched run per particle kind;
+3. the reference: ``ref_groups x engine_particles`` samples of the same length, i.e.
+   ``ref_groups`` disjoint groups shaped exactly like an engine's batch (the KS noise floor);
+4. (validate only) the single-impact fidelity grid of each engine
+   (:mod:`bullet_salt.studies.fidelity`), and optional sections from providers
+   (:data:`bullet_salt.report.sections.SECTION_PROVIDERS`).
+
+Independent runs go to a process pool (``workers``).
+"""
+from __future__ import annotations
+
+import math
+import os
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from ..params import Scene, load_scene, scene_particles
+from ..stats import Resolution
+from .compare import ks_table, reported_numbers
+from .plan import PLANS, RunPlan
+from .sections import Section, section_providers
+from .tasks import Analysis, FidelityTask, SectionTask, SimulationTask, events_per_sample, log, run_tasks
+
+#: the backend every engine is compared with
+REFERENCE = "reference"
+
+
+@dataclass(frozen=True)
+class Pilot:
+    """Sample sizing of one particle kind from its pilot run: events per engine and reference
+    sample, the resolved share of events, the mean time per event [s] and the stop times [s]."""
+    n_events: int
+    n_events_reference: int
+    resolved_share: float
+    time_per_event_s: float
+    t_end_s: float
+    t_end_reference_s: float
+
+
+@dataclass
+class ParticleResults:
+    """One particle kind: the :class:`Analysis` per backend (the reference first) and the
+    single-impact fidelity per engine (validate only)."""
+    backends: dict[str, Analysis]
+    fidelity: dict[str, dict[str, Any]] = field(default_factory=dict)
+
+    def __getitem__(self, backend: str) -> Analysis:
+        return self.backends[backend]
+
+
+@dataclass
+class Study:
+    """Everything one ``validate`` / ``reproduce`` run measured (see :func:`run_study`)."""
+    scene_path: str
+    quick: bool
+    seed: int
+    workers: int
+    plan: RunPlan
+    resolution: Resolution
+    pilots: dict[str, Pilot]
+    scenes: dict[str, Scene]
+    particles: dict[str, ParticleResults]
+    sections: list[Section]
+    walls: dict[str, Any]
+    ks: list[dict[str, Any]] = field(default_factory=list)
+    reported: list[dict[str, Any]] = field(default_factory=list)
+
+    @property
+    def engines(self) -> tuple[str, ...]:
+        """The backends compared with the reference."""
+        return self.plan.engines
+
+    @property
+    def backends(self) -> tuple[str, ...]:
+        """The reference, then the engines."""
+        return (REFERENCE,) + self.plan.engines
+
+
+def load_particles(scene_path: str | Path) -> dict[str, Scene]:
+    """Every particle's Scene of a scene file (raises InputError naming the file if it is bad)."""
+    return {name: load_scene(scene_path, name) for name in scene_particles(scene_path)}
+
+
+def run_study(scene_path: str | Path, quick: bool = False, workers: int = 2, seed: int = 0,
+              fidelity: bool = True, sections: bool = True, out_dir: str | Path | None = None,
+              res: Resolution = Resolution(), plan: RunPlan | None = None) -> Study:
+    """Pilot, engines, reference, fidelity and optional sections for every particle of a scene
+    (``plan``: default :data:`PLANS` ``.pick(quick)``).
+
+    Seeds: pilot ``seed + 2``, reference ``seed``, engines ``seed + 1`` (independent drops).
+    """
+    from ..simulate import simulate
+    t0 = time.perf_counter()
+    plan = plan or PLANS.pick(quick)
+    scenes = load_particles(scene_path)
+    walls: dict[str, Any] = {}
+    pilots = {}
+    for name, sc in scenes.items():
+        pilot = simulate(sc, n_bounces=plan.pilot_events, n_particles=plan.pilot_particles,
+                         seed=seed + 2, skip=plan.skip)
+        n_ev, share, per_event = events_per_sample(pilot, res, plan.target_bounces, plan.event_margin)
+        t_end = plan.t_end_factor * (plan.skip + n_ev) * per_event + 20 * sc.plate.period
+        n_ref = int(math.ceil(n_ev * plan.ref_event_margin / plan.event_margin))
+        pilots[name] = Pilot(n_ev, n_ref, share, per_event, t_end, t_end * n_ref / n_ev)
+        log(f"pilot {name}: {share:.3f} of events are resolved bounces -> {n_ev} events per sample, "
+            f"t_end {t_end:.3g} s", t0)
+    walls["pilot_s"] = time.perf_counter() - t0
+    nb, ng = plan.engine_particles, plan.ref_groups
+    tasks: list[tuple[str, Any]] = []
+    order = sorted(scenes, key=lambda n: -pilots[n].t_end_s)
+    for engine in plan.engines:
+        for name in order:
+            p = pilots[name]
+            tasks.append((f"{engine} {name}", SimulationTask(
+                scenes[name].to_dict(), engine, nb, p.n_events, plan.skip, p.t_end_s, seed + 1, res,
+                nb, nb, plan.options(engine), plan.target_bounces)))
+    prov = section_providers() if sections else []
+    for mod in prov:
+        tasks.append((f"section {mod}", SectionTask(mod, str(scene_path), quick, str(out_dir))))
+    for name in order:
+        p = pilots[name]
+        tasks.append((f"{REFERENCE} {name}", SimulationTask(
+            scenes[name].to_dict(), REFERENCE, nb * ng, p.n_events_reference, plan.skip,
+            p.t_end_reference_s, seed, res, nb, plan.spread_samples, {}, plan.target_bounces)))
+    if fidelity:
+        for engine in plan.engines:
+            for name in order:
+                tasks.append((f"fidelity {engine} {name}", FidelityTask(
+                    scenes[name].to_dict(), engine, plan.options(engine), plan.fidelity)))
+    t1 = time.perf_counter()
+    load0 = os.getloadavg()[0]
+    results = run_tasks(tasks, workers, t0)
+    walls["tasks_s"] = time.perf_counter() - t1
+    walls["task_cpu_s"] = {k: v.get("cpu_s") if isinstance(v, dict) else getattr(v, "cpu_s", None)
+                           for k, v in results.items()}
+    walls["load_average_1min"] = {"before_tasks": load0, "after_tasks": os.getloadavg()[0]}
+    particles = {n: ParticleResults(
+        backends={b: results[f"{b} {n}"] for b in (REFERENCE,) + plan.engines},
+        fidelity={e: results[f"fidelity {e} {n}"] for e in plan.engines if f"fidelity {e} {n}" in results})
+        for n in scenes}
+    study = Study(scene_path=str(scene_path), quick=quick, seed=seed, workers=workers, plan=plan,
+                  resolution=res, pilots=pilots, scenes=scenes, particles=particles,
+                  sections=[results[f"section {m}"] for m in prov], walls=walls)
+    t2 = time.perf_counter()
+    study.ks = ks_table(study)
+    study.reported = reported_numbers(study)
+    walls["compare_s"] = time.perf_counter() - t2
+    return study

@@ -1,0 +1,83 @@
+"""The JSON form of a study (summary.json), the versions it records, and the terminal lines."""
+from __future__ import annotations
+
+import os
+import platform
+from dataclasses import asdict
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from ..io import json_clean
+from ..params import read_scene_file
+from .compare import fig7_data
+from .sections import fmt
+
+if TYPE_CHECKING:
+    from .study import Study
+
+
+def versions() -> dict[str, Any]:
+    """Python, numpy, scipy, pandas, matplotlib, numba and pybullet API versions; machine."""
+    import matplotlib
+    import numba
+    import pandas
+    import pybullet
+    import scipy
+    return {"python": platform.python_version(), "numpy": np.__version__, "scipy": scipy.__version__,
+            "pandas": pandas.__version__, "matplotlib": matplotlib.__version__, "numba": numba.__version__,
+            "pybullet_api": pybullet.getAPIVersion(), "platform": platform.platform(),
+            "cpu_count": os.cpu_count()}
+
+
+def scene_info(scene_path: str | Path) -> dict[str, Any]:
+    """The scene file's tables including the free-text provenance strings."""
+    return read_scene_file(scene_path)
+
+
+def summary(study: Study) -> dict[str, Any]:
+    """The JSON form of a study (no raw values): every reported number, KS rows, fidelity,
+    Tables 2-3, attractors, settings, versions, seeds and wall times; per particle one entry
+    per backend (``reference`` and each engine, an engine's with its ``fidelity``)."""
+    parts = {}
+    for n, p in study.particles.items():
+        parts[n] = {}
+        for b in study.backends:
+            a = p[b]
+            parts[n][b] = {"attrs": a.attrs, "statistics": a.statistics, "table2": a.table2,
+                           "table3": a.table3, "attractors": a.attractors,
+                           "spread_samples": a.spread["n_samples"],
+                           "wall_simulate_s": a.wall_simulate_s, "wall_analyze_s": a.wall_analyze_s}
+            if b in p.fidelity:
+                parts[n][b]["fidelity"] = p.fidelity[b]
+        parts[n]["scene"] = study.scenes[n].to_dict()
+    fig7 = {b: {n: v["threshold"] for n, v in fig7_data(study, b)["particles"].items()} for b in study.backends}
+    seeds = {"reference": study.seed, **{e: study.seed + 1 for e in study.engines}, "pilot": study.seed + 2}
+    return json_clean({
+        "scene_file": study.scene_path, "scene_tables": scene_info(study.scene_path),
+        "quick": study.quick, "backends": list(study.backends), "seeds": seeds,
+        "plan": asdict(study.plan), "resolution": asdict(study.resolution),
+        "pilots": {n: asdict(p) for n, p in study.pilots.items()},
+        "reported": study.reported, "ks": study.ks, "fig7_thresholds": fig7, "particles": parts,
+        "sections": [s.record() for s in study.sections],
+        "versions": versions(), "wall_times_s": study.walls,
+    })
+
+
+def headline_lines(study: Study) -> list[str]:
+    """A few lines for the terminal: per particle the backward and down shares and the KS verdict."""
+    lines = []
+    by = {(r["particle"], r["key"]): r for r in study.reported}
+    for n in study.particles:
+        parts = []
+        for key, lab in (("resolved.backward_fraction", "N_back/N"), ("resolved.down_fraction", "N_down/N")):
+            r = by.get((n, key))
+            if r:
+                engines = " ".join(f"{e} {fmt(r[e]['mean'], 1, 3)}" for e in study.engines)
+                parts.append(f"{lab} paper {fmt(r['paper'], 1, 3)} ref {fmt(r['reference']['mean'], 1, 3)} {engines}")
+        ex = [f"{r['quantity']}" + (f" ({r['backend']})" if len(study.engines) > 1 else "")
+              for r in study.ks if r["particle"] == n and r["exceeds_noise"]]
+        parts.append(f"KS above noise: {', '.join(ex) if ex else 'none'}")
+        lines.append(f"particle {n}: " + "; ".join(parts))
+    return lines

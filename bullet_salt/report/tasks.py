@@ -1,0 +1,221 @@
+"""The report's independent runs as task records, what a worker returns (:class:`Analysis`),
+and the pool that runs them (spawn processes, each with its own PyBullet client)."""
+from __future__ import annotations
+
+import math
+import sys
+import time
+from collections import Counter
+from dataclasses import asdict, dataclass, field
+from typing import Any, Sequence
+
+import numpy as np
+
+from .. import stats, theory
+from ..stats import Resolution
+from .paper import QUANTITIES
+from .plan import FidelityGrid
+from .sections import Section, provider_section
+
+
+def log(msg: str, t0: float) -> None:
+    """A progress line on stderr, with the seconds since ``t0``."""
+    print(f"[{time.perf_counter() - t0:7.1f} s] {msg}", file=sys.stderr, flush=True)
+
+
+# --- sample sizing -----------------------------------------------------------------------------
+
+def events_per_sample(pilot, res: Resolution, target_bounces: int, margin: float = 1.0) -> tuple[int, float, float]:
+    """Events per sample so that it holds ``margin`` x ``target_bounces`` resolved bounces on average.
+
+    Returns (n_events, resolved share of events, mean simulated time per event [s]) measured
+    on a pilot event table; the share is floored at 2 % (at most 50x the target).
+    """
+    share = float(stats.resolved_mask(pilot, res).sum()) / max(len(pilot), 1)
+    span = pilot.groupby("particle")["t"].agg(["min", "max"])
+    per_event = float((span["max"] - span["min"]).sum()) / max(len(pilot) - len(span), 1)
+    return int(math.ceil(margin * target_bounces / max(share, 0.02))), share, per_event
+
+
+def group_cumsum(groups: np.ndarray, values: np.ndarray) -> np.ndarray:
+    """Cumulative sum of ``values`` within runs of equal ``groups`` (rows sorted by group)."""
+    c = np.cumsum(values)
+    start = np.r_[True, groups[1:] != groups[:-1]]
+    offset = np.maximum.accumulate(np.where(start, np.arange(len(values)), 0))
+    base = np.where(offset > 0, c[offset - 1], 0)
+    return c - base
+
+
+def truncate_to_bounces(df, res: Resolution, n_bounces: int):
+    """Each particle's rows up to (and including) the row that starts its ``n_bounces``-th
+    resolved bounce, so every sample holds exactly ``n_bounces`` resolved bounces whatever the
+    backend's share of unresolved events; particles with fewer keep all their rows."""
+    rm = stats.resolved_mask(df, res).astype(np.int64)
+    pid = df["particle"].to_numpy()
+    count = group_cumsum(pid, rm)
+    before = count - rm                      # resolved bounces started before this row
+    return df[before < n_bounces].reset_index(drop=True)
+
+
+# --- what a simulation task returns --------------------------------------------------------
+
+@dataclass
+class Analysis:
+    """Everything the report needs from one backend's event table of one particle kind (plain
+    data, picklable). ``groups``: resolved quantity values of consecutive groups of particles
+    (the KS tables); ``spread``: :func:`bullet_salt.stats.sampling_spread` over the first
+    samples (each particle one sample, all its events); ``attractors`` over the same samples;
+    pooled ``statistics``, ``table2``, ``table3``; the first rows of particle 0 for Fig. 1
+    (``trajectory``); the run record (``attrs``: settings, seeds, counts, times)."""
+    groups: list[dict[str, np.ndarray]]
+    spread: dict[str, Any]
+    attractors: dict[str, Any]
+    statistics: dict[str, Any]
+    table2: dict[str, Any]
+    table3: dict[str, Any]
+    trajectory: list[dict[str, Any]]
+    attrs: dict[str, Any]
+    wall_simulate_s: float = math.nan
+    wall_analyze_s: float = math.nan
+    cpu_s: float = math.nan
+
+    def pooled(self, quantity: str) -> np.ndarray:
+        """Every resolved value of ``quantity`` over all groups."""
+        return np.concatenate([g[quantity] for g in self.groups])
+
+
+def _attrs_summary(df) -> dict[str, Any]:
+    a = df.attrs
+    keep = ("backend", "seed", "n_particles", "n_bounces", "t_end", "skip", "wall_time_s", "steps",
+            "loop_time_s", "contact_queries", "forced_roots")
+    out = {k: a[k] for k in keep if k in a}
+    out["ended_by"] = dict(Counter(a.get("ended_by", [])))
+    out["solver"] = a.get("solver")
+    out["n_rows"] = int(len(df))
+    return out
+
+
+def analyze_table(df, scene, res: Resolution, group_size: int, spread_samples: int,
+                  n_bounces: int | None = None) -> Analysis:
+    """The :class:`Analysis` of one backend's event table; with ``n_bounces`` each particle is
+    first cut to that many resolved bounces (:func:`truncate_to_bounces`), ``group_size``
+    particles per KS group, the first ``spread_samples`` particles for spread and attractors."""
+    attrs = _attrs_summary(df)
+    df = df.copy()
+    df.attrs = {}        # pandas deep-copies attrs on every column access: drop them for speed
+    if n_bounces is not None:
+        df = truncate_to_bounces(df, res, n_bounces)
+    per = stats.resolved_mask(df, res).astype(int)
+    counts = np.bincount(df["particle"].to_numpy(), weights=per)[np.sort(df["particle"].unique())]
+    attrs["resolved_bounces_per_sample"] = {"min": int(counts.min()), "median": float(np.median(counts)),
+                                            "max": int(counts.max()),
+                                            "short_samples": int((counts < (n_bounces or 0)).sum())}
+    attrs["n_rows_used"] = int(len(df))
+    ids = np.sort(df["particle"].unique())
+    groups = []
+    for g in range(max(len(ids) // group_size, 1)):
+        sel = df[df["particle"].isin(ids[g * group_size:(g + 1) * group_size])]
+        vals = stats.quantity_values(sel, res, True)
+        groups.append({q: vals[q] for q in QUANTITIES})
+    sub = df[df["particle"].isin(ids[:spread_samples])]
+    first = df[df["particle"] == ids[0]].head(400)
+    return Analysis(groups=groups, spread=stats.sampling_spread(sub, res, n_events=None),
+                    attractors=stats.attractors(sub, res, n_events=None),
+                    statistics=stats.bounce_statistics(df, res),
+                    table2=theory.table2_from_events(scene, df, res), table3=theory.table3(df, res),
+                    trajectory=first.to_dict("records"), attrs=attrs)
+
+
+# --- the tasks ---------------------------------------------------------------------------------
+
+@dataclass(frozen=True)
+class SimulationTask:
+    """Simulate one particle kind (``scene``, as :meth:`Scene.to_dict`) on one backend, cut
+    each particle to ``target`` resolved bounces and analyse it (:func:`analyze_table`)."""
+    scene: dict[str, Any]
+    backend: str
+    n_particles: int
+    n_events: int
+    skip: int
+    t_end: float
+    seed: int
+    resolution: Resolution
+    group_size: int
+    spread_samples: int
+    options: dict[str, Any] = field(default_factory=dict)
+    target: int | None = None
+
+    def run(self) -> Analysis:
+        from ..params import Scene
+        from ..simulate import simulate
+        t0, c0 = time.perf_counter(), time.process_time()
+        scene = Scene.from_dict(self.scene)
+        df = simulate(scene, backend=self.backend, n_bounces=self.n_events, t_end=self.t_end,
+                      n_particles=self.n_particles, seed=self.seed, skip=self.skip, **self.options)
+        t1 = time.perf_counter()
+        out = analyze_table(df, scene, self.resolution, self.group_size, self.spread_samples, self.target)
+        out.wall_simulate_s = t1 - t0
+        out.wall_analyze_s = time.perf_counter() - t1
+        out.cpu_s = time.process_time() - c0
+        return out
+
+
+@dataclass(frozen=True)
+class FidelityTask:
+    """The single-impact grid of one engine against the exact impact law."""
+    scene: dict[str, Any]
+    backend: str
+    options: dict[str, Any]
+    grid: FidelityGrid
+
+    def run(self) -> dict[str, Any]:
+        from ..params import Scene
+        from ..studies.fidelity import impact_errors, summarize
+        t0, c0 = time.perf_counter(), time.process_time()
+        opts = dict(self.options)
+        dt = opts.pop("dt", 1e-5)
+        err = impact_errors(Scene.from_dict(self.scene), backend=self.backend, dt=dt,
+                            n_phases=self.grid.n_phases, normal_speeds=self.grid.normal_speeds,
+                            slips=self.grid.slips, **opts)
+        by_slip = {s: {"median_dvy": float(g["dvy"].abs().median()), "max_dvy": float(g["dvy"].abs().max()),
+                       "median_dvx": float(g["dvx"].abs().median()), "max_dvx": float(g["dvx"].abs().max()),
+                       "n": int(len(g))} for s, g in err.groupby("slip")}
+        return {"summary": summarize(err), "by_slip": by_slip, "dt": dt, "grid": asdict(self.grid),
+                "wall_s": time.perf_counter() - t0, "cpu_s": time.process_time() - c0}
+
+
+@dataclass(frozen=True)
+class SectionTask:
+    """One optional report section from a provider module (failures are returned, not raised)."""
+    module: str
+    scene_path: str
+    quick: bool
+    out_dir: str
+
+    def run(self) -> Section:
+        return provider_section(self.module, self.scene_path, self.quick, self.out_dir)
+
+
+def _run(task):
+    return task.run()
+
+
+def run_tasks(tasks: Sequence[tuple[str, Any]], workers: int, t0: float) -> dict[str, Any]:
+    """Run (key, task) pairs (tasks with ``run()``), in a spawn process pool when ``workers``
+    > 1; log progress. Returns {key: result}."""
+    results: dict[str, Any] = {}
+    n = len(tasks)
+    if workers <= 1:
+        for i, (key, task) in enumerate(tasks):
+            log(f"running {key} ({i + 1}/{n})", t0)
+            results[key] = task.run()
+        return results
+    import multiprocessing as mp
+    from concurrent.futures import ProcessPoolExecutor, as_completed
+    with ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context("spawn")) as pool:
+        futures = {pool.submit(_run, task): key for key, task in tasks}
+        log(f"{n} tasks submitted to {workers} worker processes", t0)
+        for i, fut in enumerate(as_completed(futures)):
+            results[futures[fut]] = fut.result()
+            log(f"done {futures[fut]} ({i + 1}/{n})", t0)
+    return results
