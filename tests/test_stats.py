@@ -218,3 +218,24 @@ def test_sub_nanometre_distances_are_ties():
     assert df.backward.tolist() == [False, False, True, False]
     r = stats.ratios(df, stats.Resolution(), resolved=False)
     assert (r["n_bounces"], r["n_backward"]) == (3, 1) and r["forward_fraction"] == pytest.approx(0.0)
+
+
+def test_statistic_keys_are_checked_and_match_the_tables():
+    """stats.key builds the flat keys every tool uses; STAT_KEYS is exactly the set of columns
+    sample_table produces, and a misspelled key fails at once (not a NaN after a long run)."""
+    from bullet_salt import Particle, Plate, Scene, simulate
+    from bullet_salt.report.paper import Reported
+    df = simulate(Scene(Plate(35e-6, 35e-6, 280.0), Particle(5e-4, 2500.0, 0.9, 0.1)), n_bounces=300, seed=1)
+    assert set(stats.sample_table(stats.split_samples(df, 100)).columns) == stats.STAT_KEYS
+    assert stats.key("resolved", "incident_vy", "median") == "resolved.incident_vy.median"
+    assert stats.key("all", "backward_fraction") == "all.backward_fraction"
+    for bad in (("resolved", "incident_vy", "medain"), ("resolvd", "height", "median"),
+                ("resolved", "hieght", "max"), ("resolved", "height")):
+        with pytest.raises(ValueError):
+            stats.key(*bad)
+    spread = stats.sampling_spread(df, n_events=100, block=True)
+    assert stats.spread_of(spread, "resolved.height.median")["n"] == 3
+    with pytest.raises(ValueError, match="not a statistic key"):
+        stats.spread_of(spread, "resolved.height.meadian")
+    with pytest.raises(ValueError):
+        Reported("Fig. 2", "height", "resolved.heigth.max", ("height", "hi"), "mm", 1e3)

@@ -112,17 +112,17 @@ def test_task_ids_are_content_hashes(tmp_path):
     t1 = make_tasks(read_sweep(sweep_file(tmp_path, body.format(n=50))))
     t2 = make_tasks(read_sweep(sweep_file(tmp_path, body.format(n=50), "copy.toml")))
     t3 = make_tasks(read_sweep(sweep_file(tmp_path, body.format(n=51), "other.toml")))
-    assert [t["id"] for t in t1] == [t["id"] for t in t2]
+    assert [t.id for t in t1] == [t.id for t in t2]
     # grid b's point equals grid a's e = 0.9 point: one task in both grids
-    assert len(t1) == 2 and sorted(map(len, (t["points"] for t in t1))) == [1, 2]
-    assert not {t["id"] for t in t1} & {t["id"] for t in t3}
-    assert task_id(t1[0]["payload"]) == t1[0]["id"]
+    assert len(t1) == 2 and sorted(map(len, (t.points for t in t1))) == [1, 2]
+    assert not {t.id for t in t1} & {t.id for t in t3}
+    assert task_id(t1[0].payload) == t1[0].id
     # another bullet-salt version computes another id (its backends may compute differently)
     import bullet_salt
     old = bullet_salt.__version__
     try:
         bullet_salt.__version__ = old + ".post1"
-        assert task_id(t1[0]["payload"]) != t1[0]["id"]
+        assert task_id(t1[0].payload) != t1[0].id
     finally:
         bullet_salt.__version__ = old
 
@@ -153,13 +153,13 @@ def test_serial_run_writes_tables_summary_manifest_plots(serial_smoke):
     manifest = json.loads((out / "manifest.json").read_text())
     assert manifest["n_done"] == 12 and manifest["n_pending"] == manifest["n_failed"] == 0
     t = tasks[0]
-    df = read_table(task_file(out, t["id"]))
-    assert df.attrs["sweep_task"]["id"] == t["id"] and df.attrs["seed"] == t["payload"]["seed"]
+    df = read_table(task_file(out, t.id))
+    assert df.attrs["sweep_task"]["id"] == t.id and df.attrs["seed"] == t.payload["seed"]
     assert len(df) == sweep.n_bounces * sweep.n_particles
     # transport velocity in the summary is recomputed from the stored table
     g = df.groupby("particle")
     v = (g["x"].last() - g["x"].first()).sum() / (g["t"].max() - g["t"].min()).sum()
-    row = summary.set_index("id").loc[t["id"]]
+    row = summary.set_index("id").loc[t.id]
     assert row["transport_velocity"] == pytest.approx(v, rel=1e-12)
     assert row["plate.gamma"] == pytest.approx(11.0, rel=0.01)
     maps = pd.read_csv(out / "maps.csv")
@@ -323,7 +323,7 @@ def crash_on_seed_5(chunk, out):
     from bullet_salt.studies.sweep import run_task
     done = []
     for t in chunk:
-        if t["payload"]["seed"] == 5:
+        if t.payload["seed"] == 5:
             os._exit(3)
         done.append(run_task(t, out))
     return done
@@ -336,11 +336,11 @@ def test_dead_worker_fails_its_tasks_keeps_written_ones(tmp_path):
     out = tmp_path / "out"
     (out / "tasks").mkdir(parents=True)
     got = list(run_pool(tasks, 2, False, out, call=crash_on_seed_5))
-    assert sorted(r["id"] for r in got) == sorted(t["id"] for t in tasks)   # each task once
-    seed = {t["id"]: t["payload"]["seed"] for t in tasks}
-    by_id = {r["id"]: r for r in got}
+    assert sorted(r.id for r in got) == sorted(t.id for t in tasks)   # each task once
+    seed = {t.id: t.payload["seed"] for t in tasks}
+    by_id = {r.id: r for r in got}
     bad = next(i for i, s in seed.items() if s == 5)
-    assert not by_id[bad]["ok"] and "worker lost" in by_id[bad]["error"]
+    assert not by_id[bad].ok and "worker lost" in by_id[bad].error
     for r in got:                            # ok <=> its table is on disk and reads
-        assert r["ok"] == is_done(out, r["id"])
-    assert any(r["ok"] for r in got)         # tasks finished before the crash are kept
+        assert r.ok == is_done(out, r.id)
+    assert any(r.ok for r in got)         # tasks finished before the crash are kept

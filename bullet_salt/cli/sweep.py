@@ -18,7 +18,7 @@ def run(args: argparse.Namespace) -> int:
         sweep = S.read_sweep(args.sweep)
         tasks = S.make_tasks(sweep)
         out = Path(args.out)
-        done = sum(S.is_done(out, t["id"]) for t in tasks) if out.is_dir() else 0
+        done = sum(S.is_done(out, t.id) for t in tasks) if out.is_dir() else 0
         print(f"{len(tasks)} tasks ({', '.join(f'{g}: {len(p)} points' for g, p in sweep.grids.items())}; "
               f"backends {', '.join(sweep.backends)}; {len(sweep.seeds)} seed(s)); {done} already done in {out}")
         return 0

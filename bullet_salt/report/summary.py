@@ -11,11 +11,14 @@ import numpy as np
 
 from ..io import json_clean
 from ..params import read_scene_file
+from ..stats import key as stat_key
 from .compare import fig7_data
 from .sections import fmt
 
 if TYPE_CHECKING:
     from .study import Study
+
+BACKWARD, DOWN = stat_key("resolved", "backward_fraction"), stat_key("resolved", "down_fraction")
 
 
 def versions() -> dict[str, Any]:
@@ -71,7 +74,7 @@ def headline_lines(study: Study) -> list[str]:
     by = {(r["particle"], r["key"]): r for r in study.reported}
     for n in study.particles:
         parts = []
-        for key, lab in (("resolved.backward_fraction", "N_back/N"), ("resolved.down_fraction", "N_down/N")):
+        for key, lab in ((BACKWARD, "N_back/N"), (DOWN, "N_down/N")):
             r = by.get((n, key))
             if r:
                 engines = " ".join(f"{e} {fmt(r[e]['mean'], 1, 3)}" for e in study.engines)

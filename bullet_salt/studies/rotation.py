@@ -23,19 +23,23 @@ import pandas as pd
 
 from ..params import Scene, load_scene
 from ..simulate import simulate
-from ..stats import Resolution, sampling_spread
+from ..stats import Resolution, sampling_spread, spread_of
+from ..stats import key as stat_key
 from .fidelity import settled_starts as fidelity_settled_starts
 from .plans import QuickFull
 
 SOLID_SPHERE = 0.4
-#: statistics compared (sampling-spread column names) and their labels / SI units
+#: statistics compared (sampling-spread keys, checked by stats.key) and their labels / SI units
+BACKWARD = stat_key("resolved", "backward_fraction")
+DOWN = stat_key("resolved", "down_fraction")
+RISE = stat_key("resolved", "rise", "median")
 STATS = {
-    "resolved.backward_fraction": ("backward-bounce ratio N_back/N_total", "-"),
-    "resolved.down_fraction": ("collisions with the plate moving down N_down/N_total", "-"),
-    "resolved.rise.median": ("median bounce rise", "m"),
-    "resolved.distance.median": ("median bounce distance", "m"),
-    "resolved.rebound_vx.median": ("median rebound v_px2", "m/s"),
-    "resolved.incident_vy.median": ("median incident speed -v_py1", "m/s"),
+    BACKWARD: ("backward-bounce ratio N_back/N_total", "-"),
+    DOWN: ("collisions with the plate moving down N_down/N_total", "-"),
+    RISE: ("median bounce rise", "m"),
+    stat_key("resolved", "distance", "median"): ("median bounce distance", "m"),
+    stat_key("resolved", "rebound_vx", "median"): ("median rebound v_px2", "m/s"),
+    stat_key("resolved", "incident_vy", "median"): ("median incident speed -v_py1", "m/s"),
 }
 #: events per block of the reference's block statistics
 BLOCK = 200
@@ -111,7 +115,7 @@ def case_summary(df: pd.DataFrame, resolution: Resolution = Resolution(), block:
     """Transport velocity, the :data:`STATS` with their spread over ``block``-event blocks,
     and the spin scale."""
     spread = sampling_spread(df, resolution, n_events=block, block=True)
-    stats = {k: spread["stats"].get(k, {"mean": math.nan, "std": math.nan, "n": 0}) for k in STATS}
+    stats = {k: spread_of(spread, k) for k in STATS}
     for s in stats.values():
         s["sem"] = s["std"] / math.sqrt(s["n"]) if s.get("n", 0) > 1 else math.nan
     out = {"transport_velocity": mean_sem(transport_velocities(df)), "stats": stats,
@@ -180,7 +184,7 @@ def backend_agreement(ref: dict[str, Any], bul: dict[str, Any]) -> list[dict[str
         a, b = ref[p]["transport_ratio"], bul[p]["transport_ratio"]
         d = b["ratio"] - a["ratio"]
         s = math.hypot(a["sem"], b["sem"])
-        back = {f"{be}_{m}": r[p][m]["stats"]["resolved.backward_fraction"]["mean"]
+        back = {f"{be}_{m}": r[p][m]["stats"][BACKWARD]["mean"]
                 for be, r in (("reference", ref), ("bullet", bul)) for m in ("mass_point", "rotating")}
         rows.append({"particle": p, "reference_ratio": a, "bullet_ratio": b, "difference": d,
                      "z": d / s if s > 0 else math.nan, **back})
@@ -218,21 +222,21 @@ def paper_conclusions(res: dict[str, Any], z: float = 2.0) -> list[dict[str, Any
         return res[p][model]["stats"][key]
 
     for model in ("mass_point", "rotating"):
-        a_back = stat("A", model, "resolved.backward_fraction")
-        c_back = stat("C", model, "resolved.backward_fraction")
+        a_back = stat("A", model, BACKWARD)
+        c_back = stat("C", model, BACKWARD)
         d, s = _differs(a_back, c_back)
         claims.append({"claim": "A (high e) moves forward and backward; C (low e) only forward "
                                 "(backward ratio A > C, C below 0.02)",
                        "model": model, "holds": bool(d > z * s and c_back["mean"] < 0.02),
                        "evidence": f"backward ratio A {a_back['mean']:.3f}±{a_back['sem']:.3f}, "
                                    f"C {c_back['mean']:.3f}±{c_back['sem']:.3f}"})
-        a_rise, c_rise = stat("A", model, "resolved.rise.median"), stat("C", model, "resolved.rise.median")
+        a_rise, c_rise = stat("A", model, RISE), stat("C", model, RISE)
         d, s = _differs(a_rise, c_rise)
         claims.append({"claim": "A bounces higher than C (median rise)", "model": model,
                        "holds": bool(d > z * s),
                        "evidence": f"A {a_rise['mean'] * 1e6:.1f}±{a_rise['sem'] * 1e6:.1f} µm, "
                                    f"C {c_rise['mean'] * 1e6:.1f}±{c_rise['sem'] * 1e6:.1f} µm"})
-        a_dn, c_dn = stat("A", model, "resolved.down_fraction"), stat("C", model, "resolved.down_fraction")
+        a_dn, c_dn = stat("A", model, DOWN), stat("C", model, DOWN)
         d, s = _differs(a_dn, c_dn)
         claims.append({"claim": "C collides less often with the plate moving down than A",
                        "model": model, "holds": bool(d > z * s),

@@ -8,7 +8,7 @@ summary row in the Parquet metadata), a failure to ``OUT/tasks/<id>.error.json``
 the sweep runs only the tasks without a table. Tasks run in this process (``workers=0``), on a
 local process pool (spawn context, one PyBullet DIRECT client per worker process, numba warmed
 once per worker, tiny tasks sent in chunks) or on an existing Dask cluster (``scheduler``).
-Plain dicts travel to the workers. Pool workers write their task files themselves; Dask
+:class:`Task` and :class:`TaskResult` records travel to and from the workers. Pool workers write their task files themselves; Dask
 workers (which need not share the folder) send the tables back as Parquet bytes and the main
 process writes them. Every file is written to a temporary name and renamed.
 
@@ -36,6 +36,7 @@ from ..errors import InputError
 from ..backends import get as get_backend, names as backend_names
 from ..params import Scene, load_scene, read_toml
 from ..stats import Resolution, flatten, subset_statistics
+from ..stats import key as stat_key
 
 #: Version of the task payload; part of every task id.
 TASK_FORMAT = 1
@@ -55,8 +56,8 @@ _TOP_KEYS = {"base", "particle", "backends", "seeds", "n_seeds", "n_bounces", "n
 _GRID_KEYS = {"vary", "mode", "set", "description", "note"}
 #: Summary columns plotted for each 2-D map: column -> (label, scale to plot units).
 MAP_QUANTITIES = {"transport_velocity": ("transport velocity [mm/s]", 1e3),
-                  "resolved.backward_fraction": ("N_back / N_total (resolved)", 1.0),
-                  "resolved.height.median": ("median height [mm] (resolved)", 1e3)}
+                  stat_key("resolved", "backward_fraction"): ("N_back / N_total (resolved)", 1.0),
+                  stat_key("resolved", "height", "median"): ("median height [mm] (resolved)", 1e3)}
 
 
 @dataclass(frozen=True)
@@ -301,13 +302,59 @@ def task_id(payload: dict[str, Any]) -> str:
     return hashlib.sha256(text.encode()).hexdigest()[:16]
 
 
-def make_tasks(sweep: Sweep) -> list[dict[str, Any]]:
-    """One task per distinct (scene, backend, options, seed, ...); grids sharing a point share it.
+@dataclass(frozen=True)
+class Task:
+    """One sweep task. ``id``: content hash of ``payload`` (:func:`task_id`); ``payload``: what
+    is simulated and hashed, plain JSON data (scene dict, backend, options, seed, n_bounces,
+    n_particles, skip, t_end); ``points``: {grid: the point's nominal parameter values} of
+    every grid that shares this task."""
+    id: str
+    payload: dict[str, Any]
+    points: dict[str, dict[str, Any]] = field(default_factory=dict)
 
-    Each task is a plain dict: ``id``, ``payload`` (what is simulated and hashed) and
-    ``points`` ({grid: the point's nominal parameter values}).
-    """
-    tasks: dict[str, dict[str, Any]] = {}
+    def to_dict(self) -> dict[str, Any]:
+        """Plain data (stored with the task's table)."""
+        return {"id": self.id, "payload": self.payload, "points": self.points}
+
+
+#: what a task result reports besides its table: (key, meaning)
+RESULT_TIMINGS = ("id", "ok", "sim_s", "sim_cpu_s", "backend_s", "task_s", "pid", "chunk", "start",
+                  "end", "error")
+
+
+@dataclass
+class TaskResult:
+    """What running a :class:`Task` gives. ``ok``; the summary row (:func:`summary_row`); the
+    table as Parquet bytes (None when the worker wrote the file itself: ``written``); or the
+    ``error`` and its ``traceback``. Times [s]: ``sim_s`` (the ``simulate`` call;
+    ``sim_cpu_s`` its CPU time), ``backend_s`` (the backend's own ``wall_time_s``),
+    ``task_s`` (the whole task up to writing the file); ``start``/``end`` epoch seconds,
+    ``pid`` of the worker, ``chunk`` size of the pool call that ran it."""
+    id: str
+    ok: bool = False
+    summary: dict[str, Any] | None = None
+    table: bytes | None = None
+    written: bool = False
+    error: str | None = None
+    traceback: str | None = None
+    sim_s: float | None = None
+    sim_cpu_s: float | None = None
+    backend_s: float | None = None
+    task_s: float | None = None
+    pid: int | None = None
+    chunk: int | None = None
+    start: float | None = None
+    end: float | None = None
+
+    def timings(self) -> dict[str, Any]:
+        """The result without its table and summary (``run_sweep``'s ``results``)."""
+        return {k: getattr(self, k) for k in RESULT_TIMINGS}
+
+
+def make_tasks(sweep: Sweep) -> list[Task]:
+    """One :class:`Task` per distinct (scene, backend, options, seed, ...); grids sharing a
+    point share it."""
+    tasks: dict[str, Task] = {}
     for grid, points in sweep.grids.items():
         for point in points:
             scene = apply_point(sweep.base, point).to_dict()
@@ -317,12 +364,11 @@ def make_tasks(sweep: Sweep) -> list[dict[str, Any]]:
                                "seed": seed, "n_bounces": sweep.n_bounces, "n_particles": sweep.n_particles,
                                "skip": sweep.skip, "t_end": sweep.t_end}
                     tid = task_id(payload)
-                    task = tasks.setdefault(tid, {"id": tid, "payload": payload, "points": {}})
-                    task["points"][grid] = point
+                    tasks.setdefault(tid, Task(tid, payload)).points[grid] = point
     return list(tasks.values())
 
 
-# --- the worker: plain data in, plain data out ----------------------------------------------------
+# --- the worker: a Task in, a TaskResult out ----------------------------------------------------
 
 def _particle_spans(df: pd.DataFrame) -> tuple[float, float]:
     """Σ over particles of (t_last − t_first) and of (x_last − x_first); rows sorted by (particle, t)."""
@@ -369,47 +415,47 @@ def warm_worker() -> float:
     return time.perf_counter() - t
 
 
-def run_task(task: dict[str, Any], out: str | None = None) -> dict[str, Any]:
-    """Run one task; return its id, ``ok``, its summary row and the table as Parquet bytes, or
-    the error. Never raises for a task's own failure. With ``out`` (a folder this process can
-    write, the pool's case) the table or error file is written here, atomically, and the
-    result carries ``written=True`` instead of the bytes. Times: ``sim_s`` (the ``simulate``
-    call; ``sim_cpu_s`` its CPU time in this process), ``backend_s`` (the backend's own
-    ``wall_time_s``), ``task_s`` (this call up to writing the file)."""
+def run_task(task: Task, out: str | None = None) -> TaskResult:
+    """Run one task (:class:`TaskResult`). Never raises for a task's own failure. With ``out``
+    (a folder this process can write, the pool's case) the table or error file is written
+    here, atomically, and the result carries ``written=True`` instead of the bytes."""
     from ..simulate import simulate
     t0 = time.perf_counter()
-    p = task["payload"]
-    res: dict[str, Any] = {"id": task["id"], "pid": os.getpid(), "start": time.time()}
+    p = task.payload
+    res = TaskResult(task.id, pid=os.getpid(), start=time.time())
     try:
         scene = Scene.from_dict(p["scene"])
         t1, c1 = time.perf_counter(), time.process_time()
         df = simulate(scene, backend=p["backend"], n_bounces=p["n_bounces"], t_end=p["t_end"],
                       n_particles=p["n_particles"], seed=p["seed"], skip=p["skip"], **p["options"])
-        res["sim_s"], res["sim_cpu_s"] = time.perf_counter() - t1, time.process_time() - c1
+        res.sim_s, res.sim_cpu_s = time.perf_counter() - t1, time.process_time() - c1
         attrs, df.attrs = df.attrs, {}  # a bare table: pandas deep-copies attrs on column access
-        res["backend_s"] = float(attrs.get("wall_time_s", math.nan))
+        res.backend_s = float(attrs.get("wall_time_s", math.nan))
         row = summary_row(df)
-        res.update(ok=True, table=table_bytes(df, {**attrs, "sweep_task": task, "sweep_summary": row}),
-                   summary=row)
+        res.ok, res.summary = True, row
+        res.table = table_bytes(df, {**attrs, "sweep_task": task.to_dict(), "sweep_summary": row})
     except Exception as exc:  # a task's failure is data, not a crash of the sweep
-        res.update(ok=False, error=f"{type(exc).__name__}: {exc}", traceback=traceback.format_exc())
-    res["task_s"] = time.perf_counter() - t0
+        res.ok, res.error, res.traceback = False, f"{type(exc).__name__}: {exc}", traceback.format_exc()
+    res.task_s = time.perf_counter() - t0
     if out is not None:
         record(Path(out), res)
-        res.update(table=None, written=True)
-    res["end"] = time.time()
+        res.table, res.written = None, True
+    res.end = time.time()
     return res
 
 
-def run_chunk(tasks: list[dict[str, Any]], out: str | None = None) -> list[dict[str, Any]]:
+def run_chunk(tasks: list[Task], out: str | None = None) -> list[TaskResult]:
     """:func:`run_task` on each task of a chunk (one pool call for several tiny tasks); each
     result notes its chunk's size (``chunk``)."""
-    return [{**run_task(t, out), "chunk": len(tasks)} for t in tasks]
+    results = [run_task(t, out) for t in tasks]
+    for r in results:
+        r.chunk = len(tasks)
+    return results
 
 
 # --- executors: each yields run_task results as they complete ------------------------------------
 
-def run_serial(tasks: list[dict[str, Any]], warm: bool, out: Path | None = None) -> Iterator[dict[str, Any]]:
+def run_serial(tasks: list[Task], warm: bool, out: Path | None = None) -> Iterator[TaskResult]:
     """In this process, one after the other."""
     if warm:
         warm_worker()
@@ -417,9 +463,9 @@ def run_serial(tasks: list[dict[str, Any]], warm: bool, out: Path | None = None)
         yield run_task(task, None if out is None else str(out))
 
 
-def _failure(task: dict[str, Any], exc: BaseException) -> dict[str, Any]:
-    return {"id": task["id"], "ok": False, "error": f"{type(exc).__name__}: {exc} (worker lost)",
-            "traceback": "".join(traceback.format_exception(exc)), "task_s": math.nan}
+def _failure(task: Task, exc: BaseException) -> TaskResult:
+    return TaskResult(task.id, ok=False, error=f"{type(exc).__name__}: {exc} (worker lost)",
+                      traceback="".join(traceback.format_exception(exc)), task_s=math.nan)
 
 
 #: Pool calls are chunks of tasks sized to take about this long [s] (from the tasks seen so far).
@@ -441,9 +487,9 @@ def chunk_size(durations: list[float], n_pending: int, workers: int) -> int:
     return max(1, min(size, n_pending // (IN_FLIGHT_PER_WORKER * workers)))
 
 
-def run_pool(tasks: list[dict[str, Any]], workers: int, warm: bool, out: Path | None = None,
-             call: Callable[[list[dict[str, Any]], str | None], list[dict[str, Any]]] = run_chunk
-             ) -> Iterator[dict[str, Any]]:
+def run_pool(tasks: list[Task], workers: int, warm: bool, out: Path | None = None,
+             call: Callable[[list[Task], str | None], list[TaskResult]] = run_chunk
+             ) -> Iterator[TaskResult]:
     """On a local ``ProcessPoolExecutor`` (spawn context) of ``workers`` processes.
 
     Tasks go out in chunks (:func:`chunk_size`), at most IN_FLIGHT_PER_WORKER chunks per worker
@@ -460,8 +506,8 @@ def run_pool(tasks: list[dict[str, Any]], workers: int, warm: bool, out: Path | 
     target = None if out is None else str(out)
     pending, inflight, durations = deque(tasks), {}, []
 
-    def lost(chunk: list[dict[str, Any]], exc: BaseException) -> list[dict[str, Any]]:
-        return [{"id": t["id"], "ok": True, "written": True} if out is not None and is_done(out, t["id"])
+    def lost(chunk: list[Task], exc: BaseException) -> list[TaskResult]:
+        return [TaskResult(t.id, ok=True, written=True) if out is not None and is_done(out, t.id)
                 else _failure(t, exc) for t in chunk]
 
     try:
@@ -485,14 +531,14 @@ def run_pool(tasks: list[dict[str, Any]], workers: int, warm: bool, out: Path | 
                 except Exception as exc:  # a dead worker (BrokenProcessPool)
                     results = lost(chunk, exc)
                 for r in results:
-                    if isinstance(r.get("task_s"), float) and math.isfinite(r["task_s"]):
-                        durations.append(r["task_s"])
+                    if isinstance(r.task_s, float) and math.isfinite(r.task_s):
+                        durations.append(r.task_s)
                     yield r
     finally:  # on an interrupt: drop queued tasks, do not wait for running ones
         pool.shutdown(wait=False, cancel_futures=True)
 
 
-def run_dask(tasks: list[dict[str, Any]], address: str, warm: bool) -> Iterator[dict[str, Any]]:
+def run_dask(tasks: list[Task], address: str, warm: bool) -> Iterator[TaskResult]:
     """On the Dask distributed cluster at ``address`` (its workers need bullet-salt installed)."""
     try:
         from distributed import Client, as_completed
@@ -505,7 +551,7 @@ def run_dask(tasks: list[dict[str, Any]], address: str, warm: bool) -> Iterator[
     try:
         if warm:
             client.run(warm_worker)
-        futures = client.map(run_task, tasks, key=[f"bullet-salt-task-{t['id']}" for t in tasks], pure=False)
+        futures = client.map(run_task, tasks, key=[f"bullet-salt-task-{t.id}" for t in tasks], pure=False)
         by_key = {f.key: t for f, t in zip(futures, tasks)}
         try:
             for fut in as_completed(futures):
@@ -542,17 +588,17 @@ def is_done(out: Path, tid: str) -> bool:
     return True
 
 
-def record(out: Path, result: dict[str, Any]) -> None:
+def record(out: Path, result: TaskResult) -> None:
     """Write a result atomically: the table, or the error (a later success removes the error).
     Nothing to do for a result a worker has already written."""
-    if result.get("written"):
+    if result.written:
         return
-    tid = result["id"]
-    if result["ok"]:
-        atomic_write(task_file(out, tid), lambda tmp: tmp.write_bytes(result["table"]))
+    tid = result.id
+    if result.ok:
+        atomic_write(task_file(out, tid), lambda tmp: tmp.write_bytes(result.table))
         error_file(out, tid).unlink(missing_ok=True)
     else:
-        info = {k: result.get(k) for k in ("id", "error", "traceback", "task_s")}
+        info = {k: getattr(result, k) for k in ("id", "error", "traceback", "task_s")}
         text = dumps(info, indent=1)
         atomic_write(error_file(out, tid), lambda tmp: tmp.write_text(text))
 
@@ -589,10 +635,10 @@ def write_manifest(out: Path, sweep: Sweep, tasks: list[dict[str, Any]], status:
     """OUT/manifest.json: the sweep, every task (id, backend, seed, points, status, error), the last run."""
     rows = []
     for t in tasks:
-        p = t["payload"]
-        s = status.get(t["id"], {"status": "pending"})
-        rows.append({"id": t["id"], "backend": p["backend"], "seed": p["seed"], "points": t["points"],
-                     "file": f"tasks/{t['id']}.parquet", **s})
+        p = t.payload
+        s = status.get(t.id, {"status": "pending"})
+        rows.append({"id": t.id, "backend": p["backend"], "seed": p["seed"], "points": t.points,
+                     "file": f"tasks/{t.id}.parquet", **s})
     counts = {k: sum(r["status"] == k for r in rows) for k in ("done", "failed", "pending")}
     doc = {"format": TASK_FORMAT, "sweep_file": str(sweep.path),
            "sweep_sha256": hashlib.sha256(sweep.path.read_bytes()).hexdigest(),
@@ -620,18 +666,18 @@ def summary_table(out: Path, tasks: list[dict[str, Any]],
     known = known or {}
     rows = []
     for t in tasks:
-        if t["id"] in known:
-            summary, wall = known[t["id"]]["summary"], known[t["id"]]["backend_s"]
+        if t.id in known:
+            summary, wall = known[t.id]["summary"], known[t.id]["backend_s"]
         else:
-            path = task_file(out, t["id"])
+            path = task_file(out, t.id)
             if not path.is_file():
                 continue
             meta = task_meta(path)
             summary, wall = null_to_nan(meta["sweep_summary"]), meta.get("wall_time_s")
-        p = t["payload"]
+        p = t.payload
         scene = Scene.from_dict(p["scene"])
-        rows.append({"id": t["id"], "backend": p["backend"], "seed": p["seed"],
-                     "grids": ";".join(sorted(t["points"])), "n_particles": p["n_particles"],
+        rows.append({"id": t.id, "backend": p["backend"], "seed": p["seed"],
+                     "grids": ";".join(sorted(t.points)), "n_particles": p["n_particles"],
                      "n_bounces": p["n_bounces"], **flatten(p["scene"]), **derived_values(scene),
                      **summary, "backend_wall_time_s": wall})
     return pd.DataFrame(rows)
@@ -639,7 +685,7 @@ def summary_table(out: Path, tasks: list[dict[str, Any]],
 
 def map_table(summary: pd.DataFrame, tasks: list[dict[str, Any]], grid: str, axes: list[str]) -> pd.DataFrame:
     """A grid's points (nominal axis values) × backend: mean and std over seeds of the map quantities."""
-    ids = {t["id"]: t["points"][grid] for t in tasks if grid in t["points"]}
+    ids = {t.id: t.points[grid] for t in tasks if grid in t.points}
     sub = summary[summary["id"].isin(list(ids))].copy()
     if sub.empty:
         return pd.DataFrame()
@@ -710,14 +756,15 @@ def write_results(out: Path, sweep: Sweep, tasks: list[dict[str, Any]],
 
 def run_sweep(sweep_path: str | Path, out: str | Path, workers: int | None = None,
               scheduler: str | None = None, progress: bool = True,
-              on_result: Callable[[dict[str, Any]], None] | None = None) -> dict[str, Any]:
+              on_result: Callable[[TaskResult], None] | None = None) -> dict[str, Any]:
     """Run every task of a sweep file that has no table in ``out`` yet; write the results.
 
     ``workers``: 0 = in this process, N >= 1 = local process pool (default: CPU count);
     ``scheduler``: Dask scheduler address (then ``workers`` is ignored). Returns counts
     (``n_tasks, n_skipped, n_ran, n_ok, n_failed``), times [s] (``wall_s``: executor start to
     last result; ``results_s``: summary, maps and plots; ``total_s``: the whole call) and the
-    per-task timings ``results`` (id, ok, sim_s, backend_s, task_s, pid, start/end epoch s, error).
+    per-task timings ``results`` (:meth:`TaskResult.timings`: id, ok, sim_s, backend_s, task_s, pid,
+    start/end epoch s, error).
     """
     t_call = time.perf_counter()
     sweep = read_sweep(sweep_path)
@@ -727,16 +774,16 @@ def run_sweep(sweep_path: str | Path, out: str | Path, workers: int | None = Non
     lock = _lock(out)
     try:
         _remove_temporaries(out)
-        status = {t["id"]: {"status": "done"} for t in tasks if is_done(out, t["id"])}
-        todo = [t for t in tasks if t["id"] not in status]
+        status = {t.id: {"status": "done"} for t in tasks if is_done(out, t.id)}
+        todo = [t for t in tasks if t.id not in status]
         for t in todo:
-            if error_file(out, t["id"]).is_file():
-                status[t["id"]] = {"status": "failed",
-                                   "error": json.loads(error_file(out, t["id"]).read_text())["error"]}
+            if error_file(out, t.id).is_file():
+                status[t.id] = {"status": "failed",
+                                "error": json.loads(error_file(out, t.id).read_text())["error"]}
         workers = _cpu_count() if workers is None else workers
         if workers < 0:
             raise InputError(f"--workers must be >= 0, got {workers}")
-        warm = any(t["payload"]["backend"] == "reference" for t in todo)
+        warm = any(t.payload["backend"] == "reference" for t in todo)
         how = f"dask:{scheduler}" if scheduler else ("serial" if workers == 0 else f"pool:{workers}")
         run = {"started": time.strftime("%Y-%m-%dT%H:%M:%S"), "executor": how, "n_to_run": len(todo)}
         write_manifest(out, sweep, tasks, status, run)
@@ -752,12 +799,11 @@ def run_sweep(sweep_path: str | Path, out: str | Path, workers: int | None = Non
         try:
             for res in (results if todo else ()):
                 record(out, res)
-                status[res["id"]] = ({"status": "done"} if res["ok"] else {"status": "failed", "error": res["error"]})
-                n_failed += not res["ok"]
-                if res["ok"] and "summary" in res:  # (a table recovered from a lost chunk is read back)
-                    known[res["id"]] = {"summary": res["summary"], "backend_s": res["backend_s"]}
-                timings.append({k: res.get(k) for k in ("id", "ok", "sim_s", "sim_cpu_s", "backend_s", "task_s", "pid",
-                                                        "chunk", "start", "end", "error")})
+                status[res.id] = ({"status": "done"} if res.ok else {"status": "failed", "error": res.error})
+                n_failed += not res.ok
+                if res.ok and res.summary is not None:  # (a table recovered from a lost chunk is read back)
+                    known[res.id] = {"summary": res.summary, "backend_s": res.backend_s}
+                timings.append(res.timings())
                 if on_result:
                     on_result(res)
                 bar.update(1)
