@@ -1,6 +1,6 @@
 """Speed of the PyBullet backend: full loop versus the bare ``stepSimulation`` of the same world.
 
-    /tmp/venv/bin/python scripts/bench_bullet.py [--repeats 5] [--json out.json]
+    python scripts/bench_bullet.py [--repeats 5] [--json out.json]
 
 For each batch size N the full loop is ``simulate(scene, backend="bullet", n_particles=N,
 t_end=...)`` (plate driving, drag, contact watch, event extraction; timed inside the backend as

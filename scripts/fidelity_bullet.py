@@ -1,7 +1,7 @@
 """Fidelity of the PyBullet backend against the exact impact law (single impacts), the free-flight
 drift of a 1 mm drop, and the first impacts of a full trajectory against the reference.
 
-    /tmp/venv/bin/python scripts/fidelity_bullet.py [--phases 12] [--dts 5e-6,1e-5,2e-5] [--json out.json]
+    python scripts/fidelity_bullet.py [--phases 12] [--dts 5e-6,1e-5,2e-5] [--json out.json]
 
 Grid: ``--phases`` plate phases × 3 relative normal approach speeds (0.3, 1, 3 Aω) × 3 slip
 classes (forward, backward, no-reversal cap), for particles A, B, C of models/paper.toml.

@@ -1,7 +1,7 @@
 """Fidelity of the PyBullet rotating sphere (rotation=True, solid sphere c = 0.4) against the
 rotating reference's impact law: single impacts, errors of v_x, v_y and ω r in units of Aω.
 
-    /tmp/venv/bin/python scripts/fidelity_rotation.py [--phases 12] [--dts 5e-6,1e-5,2e-5] [--json out.json]
+    python scripts/fidelity_rotation.py [--phases 12] [--dts 5e-6,1e-5,2e-5] [--json out.json]
 
 Grid per row: ``--phases`` plate phases × 3 relative normal approach speeds (0.3, 1, 3 Aω) ×
 3 slip classes (forward, backward, cap; slip scaled by 1 + Q) × incident ω r = 0, +Aω, -Aω,

@@ -1,7 +1,7 @@
 """Run the hard-case suite (models/hard_cases.toml) on both backends and print what each
 check measured, as a Markdown table (the numbers quoted in docs/hard_cases.md).
 
-    /tmp/venv/bin/python scripts/hard_cases_report.py [--case NAME ...] [--backend bullet]
+    python scripts/hard_cases_report.py [--case NAME ...] [--backend bullet]
         [--json out.json] [--long]
 
 ``--long`` also runs cases whose Bullet run is disabled for the test suite because of its cost

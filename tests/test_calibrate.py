@@ -157,3 +157,24 @@ def test_cli_bad_scene_and_options_exit_2(tmp_path, capsys):
     assert main(["calibrate", "--quick", "--fit", "e,rho", "--out", str(tmp_path / "o"), "--scene", str(PAPER)]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 5 and all(line.startswith("bullet-salt: error:") for line in err)
+
+
+def test_recorded_command_has_paths_relative_to_the_scene_file(tmp_path):
+    """What calibrate writes into a scene file holds on any machine: no absolute paths, no date."""
+    import argparse
+    from bullet_salt.cli.calibrate import command_line
+    scene = tmp_path / "models" / "paper.toml"
+    args = argparse.Namespace(scene=str(scene), out=str(tmp_path / "runs" / "t1"), apply=None, particle="A",
+                              measured=str(tmp_path / "models" / "cam.csv"), fit=None, samples=None, seed=None,
+                              min_flight_time=stats.Resolution().min_flight_time,
+                              min_rise=stats.Resolution().min_rise, quick=False, resolution_check=True,
+                              write_scene=True)
+    cmd = command_line(args)
+    assert cmd == ("bullet-salt calibrate --out ../runs/t1 --scene paper.toml --particle A --measured cam.csv "
+                   "--resolution-check --write-scene")
+    fitted = C.fitted_particles(PAPER, [{"particle": "A", "diameter_m": 5e-4, "density_kg_m3": 500.0,
+                                         "tau_s": 0.4, "restitution": 0.9, "friction": 0.1, "chi2": 1.0, "dof": 3}],
+                                {"command": cmd, "mode": "paper targets", "date": "2000-01-01",
+                                 "resolution": {"min_flight_time": 2.5e-4, "min_rise": 5e-6}})
+    text = fitted["A"]["comment"] + fitted["A"]["calibration"]
+    assert cmd in text and "2000-01-01" not in text and str(tmp_path) not in text

@@ -177,9 +177,11 @@ def check_choice(name: str, choices: tuple) -> Callable[[Any], Any]:
 
 def check_inertia_factor(v: Any) -> float:
     """c of I = c m r²: a number > 0 (inf: the mass point)."""
-    if errors._is_real(v) and not math.isnan(v) and v > 0:
-        return float(v)
-    raise InputError(f"inertia_factor must be a number > 0 (I = c m r², inf: mass point), got {v!r}")
+    try:
+        return errors.number("inertia_factor", v, 0.0, lo_open=True, finite=False)
+    except InputError:
+        raise InputError(f"inertia_factor must be a number > 0 (I = c m r², inf: mass point), "
+                         f"got {v!r}") from None
 
 
 def check_initial_spin(v: Any) -> Any:

@@ -29,10 +29,10 @@ def command_line(args: argparse.Namespace) -> str:
     """The command line that reproduces this run (options that were given), with the paths
     relative to the scene file's folder, so that what is recorded in the scene file holds on
     any machine."""
-    base = Path(args.scene).resolve().parent
+    base = os.path.dirname(os.path.abspath(args.scene))
 
     def rel(path: str) -> str:
-        return os.path.relpath(Path(path).resolve(), base)
+        return os.path.relpath(os.path.abspath(path), base)
 
     parts = ["bullet-salt calibrate"]
     if args.out is not None:
