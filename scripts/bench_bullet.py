@@ -38,7 +38,7 @@ def bare_step_time(scene, n: int, n_steps: int, dt: float = DT) -> float:
     units = choose_units(scene, dt, st)
     starts = random_starts(scene, n, 0)
     with BulletWorld(scene, n, dt, st, units) as w:
-        L, T, V = units.length, units.time, units.velocity
+        L, V = units.length, units.velocity
         for i, r in enumerate(starts.itertuples(index=False)):
             x, y, vx, vy = flight(0.0, r.x / L, r.y / L, r.vx / V, r.vy / V, w.g, w.k)
             vxh, vyh = flight_velocity(-0.5 * w.dt, vx, vy, w.g, w.k)

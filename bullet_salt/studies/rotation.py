@@ -1,4 +1,5 @@
-"""Rotation vs the paper's mass-point assumption (``bullet-salt rotation``; a ``validate`` section).
+"""Rotation vs the paper's mass-point assumption (``bullet-salt rotation``; a ``validate`` section
+through :mod:`bullet_salt.report.rotation_section`).
 
 For particles A, B, C the same scene runs twice in the exact reference: as the paper's mass
 point and as a rotating solid sphere (I = c m r², c = 0.4; docs/rotation.md). Each statistic
@@ -11,7 +12,6 @@ reference's attractor; :data:`BULLET_SIZES`), with the same statistics and noise
 """
 from __future__ import annotations
 
-import html
 import math
 import time
 from dataclasses import dataclass
@@ -461,33 +461,3 @@ def summary(result: dict[str, Any]) -> dict[str, Any]:
             "bullet_transport_ratio": {p: v["transport_ratio"] for p, v in result["bullet"]["particles"].items()},
             "bullet_conclusions_survive": {c["claim"]: c["survives_rotation"]
                                            for c in result["bullet"]["conclusions"]}}
-
-
-def report_section(scene_path, quick: bool, out_dir):
-    """For ``bullet-salt validate`` (a section provider): run the study, write its files into
-    ``out_dir`` and return the :class:`bullet_salt.report.sections.Section`."""
-    from ..report.sections import Section
-    out_dir = Path(out_dir)
-    result = study(scene_path, quick)
-    paths = write_outputs(result, out_dir)
-    esc = html.escape
-    rows = "".join(f"<tr>{''.join(f'<td>{esc(c)}</td>' for c in r)}</tr>" for r in summary_rows(result["particles"]))
-    concl = "".join(f"<tr><td>{esc(c['claim'])}</td><td>{c['mass_point']}</td><td>{c['rotating']}</td>"
-                    f"<td><b>{c['survives_rotation']}</b></td><td>{esc(c['mass_point_evidence'])}; "
-                    f"{esc(c['rotating_evidence'])}</td></tr>" for c in result["conclusions"])
-    bul = result["bullet"]
-    agree = "".join(f"<tr><td>{a['particle']}</td><td>{a['reference_ratio']['ratio']:.3f} ± "
-                    f"{a['reference_ratio']['sem']:.3f}</td><td>{a['bullet_ratio']['ratio']:.3f} ± "
-                    f"{a['bullet_ratio']['sem']:.3f}</td><td>{a['z']:+.1f}</td></tr>" for a in bul["agreement"])
-    frag = (f"<p>Exact reference, rotating solid sphere (I = 0.4 m r²) vs mass point; the same in "
-            f"PyBullet (dt = {bul['sizes']['dt']:g} s, {bul['sizes']['n_particles']} particles × "
-            f"{bul['sizes']['t_sim']:g} s per model).</p>"
-            f"<table><tr><th>particle</th><th>quantity</th><th>mass point</th><th>rotating</th></tr>{rows}</table>"
-            f"<h4>The paper's conclusions with rotation</h4><table><tr><th>claim</th><th>mass point</th>"
-            f"<th>rotating</th><th>survives</th><th>evidence</th></tr>{concl}</table>"
-            f"<h4>Transport ratio rotating / mass point in both backends</h4><table><tr><th>particle</th>"
-            f"<th>reference</th><th>PyBullet</th><th>difference / s.e.</th></tr>{agree}</table>"
-            f"<img src='{paths['comparison'].name}' alt='rotation comparison'>"
-            f"<img src='{paths['map'].name}' alt='rotation map'>"
-            f"<img src='{paths['backends'].name}' alt='rotation in both backends'>")
-    return Section(id="", title="Rotation vs the mass-point assumption", html=frag, summary=summary(result))
