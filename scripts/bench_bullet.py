@@ -14,7 +14,6 @@ figure is the median of the repeats, measured in one process (the machine is sha
 from __future__ import annotations
 
 import argparse
-import json
 import statistics
 import sys
 import time
@@ -24,6 +23,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 import pybullet as pb  # noqa: E402
 
+from bullet_salt.io import dumps  # noqa: E402
 from bullet_salt import load_scene, simulate  # noqa: E402
 from bullet_salt.backends.bullet import BulletSettings, BulletWorld, choose_units  # noqa: E402
 from bullet_salt.physics import flight, flight_velocity  # noqa: E402
@@ -101,7 +101,7 @@ def main(argv=None) -> int:
         print(f"| {n} | {fb * 1e6:.2f} | {ff * 1e6:.2f} | {rr:.2f} | {n / fb:.3g} | {n / ff:.3g} | "
               f"{info['contact_queries']}/{info['steps']} |", flush=True)
     if args.json:
-        args.json.write_text(json.dumps(results, indent=1))
+        args.json.write_text(dumps(results, indent=1))
     return 0
 
 

@@ -9,7 +9,6 @@ Reports the one-off numba JIT/cache load time separately, then the median over r
 from __future__ import annotations
 
 import argparse
-import json
 import statistics
 import time
 from pathlib import Path
@@ -48,7 +47,8 @@ def main() -> None:
                                   "kernel_s": kern, "end_to_end_s": full}
         print(f"{name:>8} {k:18.3e} {f:22.3e}")
     if args.json:
-        Path(args.json).write_text(json.dumps(out, indent=2))
+        from bullet_salt.io import dumps
+        Path(args.json).write_text(dumps(out, indent=2))
 
 
 if __name__ == "__main__":

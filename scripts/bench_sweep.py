@@ -9,7 +9,6 @@ The machine may be shared: ``os.getloadavg()`` is recorded before and after each
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import statistics
 import sys
@@ -19,6 +18,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from bullet_salt.io import dumps
 from bullet_salt.studies.sweep import run_sweep
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -181,7 +181,7 @@ def main(argv: list[str] | None = None) -> int:
                                                                             args.tiny_bounces)
             report["overhead_bullet_256x50"] = overhead(work, args.repeats, "bullet", 256, 50)
             report["overhead_reference_256x2000"] = overhead(work, args.repeats, "reference", 256, 2000)
-    text = json.dumps(report, indent=1, default=str)
+    text = dumps(report, indent=1)
     print(text)
     if args.json:
         Path(args.json).write_text(text)

@@ -9,12 +9,12 @@ classes (forward, backward, no-reversal cap), for particles A, B, C of models/pa
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
+from bullet_salt.io import dumps  # noqa: E402
 from bullet_salt import load_scene  # noqa: E402
 from bullet_salt.studies import fidelity as F  # noqa: E402
 
@@ -62,7 +62,7 @@ def main(argv=None) -> int:
                 print(f"| {name} | {dt:g} | {r.impact} | {r.t_ref:.6f} | {r.dt_impact_steps:.3f} | "
                       f"{r.dvx_out:.4f} | {r.dvy_out:.4f} |")
     if args.json:
-        args.json.write_text(json.dumps(out, indent=1, default=float))
+        args.json.write_text(dumps(out, indent=1))
     return 0
 
 

@@ -11,13 +11,13 @@ are printed next to them for comparison.
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 import time
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
+from bullet_salt.io import dumps  # noqa: E402
 from bullet_salt import load_scene  # noqa: E402
 from bullet_salt.studies import fidelity as F  # noqa: E402
 
@@ -52,7 +52,7 @@ def main(argv=None) -> int:
                       flush=True)
     print(f"\n{time.perf_counter() - t0:.0f} s wall")
     if args.json:
-        args.json.write_text(json.dumps(rows, indent=1))
+        args.json.write_text(dumps(rows, indent=1))
     return 0
 
 

@@ -11,10 +11,10 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import json
 import sys
 from pathlib import Path
 
+from bullet_salt.io import dumps
 from bullet_salt import backends as registry
 from bullet_salt.studies.cases import CASES_FILE, evaluate, load_cases, run_case
 
@@ -54,7 +54,7 @@ def main(argv: list[str] | None = None) -> int:
                       f"{'yes' if r.ok else '**NO**'} | {r.detail} |")
             sys.stdout.flush()
     if args.json:
-        Path(args.json).write_text(json.dumps(results, indent=1))
+        Path(args.json).write_text(dumps(results, indent=1))
     return 0 if all(r["ok"] for r in results) else 1
 
 
