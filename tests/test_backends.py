@@ -86,6 +86,14 @@ def test_missing_extra_is_one_line_naming_it(tmp_path, monkeypatch, capsys, regi
                "--out", str(tmp_path / "e.parquet")])
     err = capsys.readouterr().err.strip().splitlines()
     assert rc == 2 and len(err) == 1 and "pip install 'bullet-salt[fake]'" in err[0]
+    # a module that turns the missing engine into its own ImportError (naming the extra)
+    (tmp_path / "says_missing.py").write_text(
+        "try:\n    import no_such_engine_package_xyz\nexcept ImportError as exc:\n"
+        "    raise ImportError(\"backend 'other' needs the optional extra: pip install 'bullet-salt[other]'\") from exc\n")
+    registry.register("other_engine", LazyBackend("says_missing", extra="other"))
+    with pytest.raises(InputError) as exc:
+        backends.get("other_engine")
+    assert str(exc.value).count("pip install 'bullet-salt[other]'") == 1
 
 
 @pytest.mark.skipif(importlib.util.find_spec("mujoco") is not None

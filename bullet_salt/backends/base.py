@@ -144,19 +144,24 @@ class ModuleBackend(Backend):
 @dataclass(frozen=True)
 class LazyBackend:
     """A registry entry resolved on first :func:`bullet_salt.backends.get`: the module's
-    ``BACKEND`` object, or a :class:`ModuleBackend` around its ``run``. A missing module, or
-    a missing dependency of it, is an :class:`InputError` naming the pip ``extra``."""
+    ``BACKEND`` object, or a :class:`ModuleBackend` around its ``run``. With an ``extra``, an
+    ImportError of the module (it is missing, or so is the engine it imports) is a one-line
+    :class:`InputError` naming ``pip install 'bullet-salt[extra]'``."""
     module: str
     extra: str | None = None
 
     def resolve(self, name: str) -> Backend:
         try:
             mod = importlib.import_module(self.module)
-        except ModuleNotFoundError as exc:
+        except ImportError as exc:        # the module, or the engine it needs, is not installed
             if self.extra is None:
                 raise
-            raise InputError(f"backend {name!r} is not available: it needs the optional extra, "
-                             f"pip install 'bullet-salt[{self.extra}]' (no module {exc.name!r})") from None
+            hint = f"pip install 'bullet-salt[{self.extra}]'"
+            text = str(exc).strip().splitlines()[0] if str(exc).strip() else ""
+            if hint in text:
+                raise InputError(text) from None
+            raise InputError(f"backend {name!r} is not available: it needs the optional extra, {hint} "
+                             f"({f'no module {exc.name!r}' if exc.name else text})") from None
         backend = getattr(mod, "BACKEND", None)
         if backend is None:
             backend = ModuleBackend(mod, name, self.extra)
