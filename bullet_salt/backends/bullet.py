@@ -467,6 +467,20 @@ class BulletWorld:
 
         return drive_plate, partial(pb.stepSimulation, cid), solved_contacts
 
+    def driven_step(self) -> Callable:
+        """``drive_plate`` then ``step`` of :meth:`hot_calls` as one call,
+        ``driven_step(x, z, vx, vz)``, for a loop with nothing to do between them (one Python
+        call per step instead of two)."""
+        cid, plate, hz = self.cid, self.plate, self.plate_half_thickness
+
+        def driven_step(x, z, vx, vz, _pose=pb.resetBasePositionAndOrientation,
+                        _vel=pb.resetBaseVelocity, _step=pb.stepSimulation, _q=QUAT, _z=ZERO3):
+            _pose(plate, (x, 0.0, z - hz), _q, cid)
+            _vel(plate, (vx, 0.0, vz), _z, cid)
+            _step(cid)
+
+        return driven_step
+
     def dynamics_info(self, body: int) -> tuple:
         return pb.getDynamicsInfo(body, -1, physicsClientId=self.cid)
 
@@ -906,6 +920,8 @@ class _FixedRun:
         rotating = world.rotating
         sin, cos = math.sin, math.cos
         drive_plate, step, solved_contacts = world.hot_calls()
+        driven_step = world.driven_step()
+        between = rotating or force_drag          # engine calls between plate driving and step
         heap, gen, mode, watched = self.heap, self.gen, self.mode, self.watched
         heap.extend(sorted((watch_from[i], 0, 0, i) for i in range(n)))
         heapq.heapify(heap)
@@ -924,12 +940,15 @@ class _FixedRun:
             th = w * t + ph
             sn, cs = sin(th), cos(th)
             cs_l = cs * cl + sn * sl       # cos(th - w lag dt)
-            drive_plate(ax * sn, ay * sn, axw * cs_l, ayw * cs_l + dz)
-            if rotating:
-                world.upright(watched)
-            if force_drag:
-                world.apply_force_drag()
-            step()
+            if between:
+                drive_plate(ax * sn, ay * sn, axw * cs_l, ayw * cs_l + dz)
+                if rotating:
+                    world.upright(watched)
+                if force_drag:
+                    world.apply_force_drag()
+                step()
+            else:
+                driven_step(ax * sn, ay * sn, axw * cs_l, ayw * cs_l + dz)
             while heap and heap[0][0] <= step_n:
                 _, gi, kind, i = heapq.heappop(heap)
                 if gi != gen[i]:
