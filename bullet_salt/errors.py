@@ -13,6 +13,7 @@ key or option name), gives the value and the allowed range.
 from __future__ import annotations
 
 import math
+import os
 from typing import Any, Iterable
 
 import numpy as np
@@ -74,3 +75,29 @@ def choice(where: str, value: Any, choices: Iterable[Any]) -> Any:
     if value not in options:
         raise InputError(f"{where} must be one of {options}, got {value!r}")
     return value
+
+
+def available_memory() -> int | None:
+    """Memory this machine can still give [bytes]: MemAvailable of /proc/meminfo (Linux), else
+    the free physical pages; None when neither is known."""
+    try:
+        with open("/proc/meminfo") as fh:
+            for line in fh:
+                if line.startswith("MemAvailable:"):
+                    return int(line.split()[1]) * 1024
+    except (OSError, ValueError, IndexError):
+        pass
+    try:
+        return int(os.sysconf("SC_AVPHYS_PAGES")) * int(os.sysconf("SC_PAGE_SIZE"))
+    except (ValueError, OSError, AttributeError):
+        return None
+
+
+def memory(where: str, need: float, hint: str) -> None:
+    """Refuse (:class:`InputError`) a request of ``need`` bytes that the machine cannot meet
+    (more than :func:`available_memory`); the message starts with ``where`` and ends with
+    ``hint``, the way out."""
+    avail = available_memory()
+    if avail is not None and need > avail:
+        raise InputError(f"{where} needs about {need / 1e9:.3g} GB, more than the {avail / 1e9:.3g} GB "
+                         f"of memory available; {hint}")

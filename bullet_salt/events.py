@@ -121,6 +121,32 @@ def build_table(data: dict[str, np.ndarray], attrs: dict[str, Any]) -> pd.DataFr
     return df
 
 
+#: peak resident memory per event of building an event table in one call [bytes]: a backend's
+#: rows (e.g. the reference kernel's 15 float64), their concatenation and the 21-column
+#: DataFrame (measured on the reference: the finished table holds about 225 B per event, its
+#: construction peaks near 500)
+TABLE_BYTES_PER_EVENT = 500
+
+#: the per-event columns a backend gives :func:`build_table`, as the float64 rows of one
+#: particle (the reference kernel's output layout; kind_code 0 impact / 1 release, contact
+#: 1.0 / 0.0, height [m] the highest y until the next event)
+ROW_COLUMNS = ("kind_code", "t", "phase", "x", "y", "vx_in", "vy_in", "vx_out", "vy_out", "vsx",
+               "vsy", "contact", "height")
+
+
+def table_rows(df: pd.DataFrame, n_particles: int) -> list[np.ndarray]:
+    """The inverse of :func:`build_table` for the streaming statistics: per particle
+    0..n_particles-1, its events as float64 rows [m, len(ROW_COLUMNS)] in time order (m = 0
+    for a particle without events)."""
+    arr = np.empty((len(df), len(ROW_COLUMNS)))
+    arr[:, 0] = (df["kind"].to_numpy() == "release").astype(np.float64)
+    for j, col in enumerate(ROW_COLUMNS[1:], start=1):
+        arr[:, j] = df[col].to_numpy(dtype=np.float64)
+    pid = df["particle"].to_numpy()
+    cuts = np.searchsorted(pid, np.arange(n_particles + 1))
+    return [arr[cuts[i]:cuts[i + 1]] for i in range(n_particles)]
+
+
 def check_table(df: pd.DataFrame) -> None:
     """Raise ``ValueError`` if ``df`` does not follow :data:`EVENT_SCHEMA` (columns, dtypes, ranges)."""
     missing = [c for c in EVENT_COLUMNS if c not in df.columns]

@@ -7,13 +7,16 @@ backend's options, builds the initial states, runs the backend and records the r
 """
 from __future__ import annotations
 
+import sys
+import threading
 from typing import Any, Mapping
 
 import numpy as np
 import pandas as pd
 
 from . import backends
-from .errors import InputError, integer, number
+from .errors import InputError, integer, memory, number
+from .events import TABLE_BYTES_PER_EVENT
 from .params import Scene
 
 #: Events discarded per particle before recording when starting from a random state.
@@ -73,26 +76,32 @@ def check_starts(scene: Scene, initial_state: Any, n_particles: int | None) -> p
     return df
 
 
-def simulate(scene: Scene, backend: str = "reference", n_bounces: int = 200,
-             t_end: float | None = None, n_particles: int = 1, seed: int = 0,
-             skip: int | None = None, initial_state: Any = None, **backend_options: Any) -> pd.DataFrame:
-    """Simulate ``n_particles`` independent particles and return their impact-event table.
+def check_table_memory(n_events: int, what: str) -> None:
+    """Refuse (:class:`InputError`) a table of ``n_events`` rows that cannot fit in the
+    available memory at :data:`TABLE_BYTES_PER_EVENT`; ``what`` names the request."""
+    memory(f"{what}: an event table of {n_events:.3g} rows", n_events * TABLE_BYTES_PER_EVENT,
+           "record fewer events, stop at a t_end, or stream the statistics (bullet_salt.run_statistics)")
 
-    Stops after ``n_bounces`` recorded events per particle, or at simulated time ``t_end`` [s]
-    if given (whichever comes first). Without ``initial_state`` each particle starts from a
-    seeded random drop (:func:`random_starts`) and its first ``skip`` events (default
-    ``DEFAULT_SKIP``) are discarded as transient; with ``initial_state`` the particles start
-    exactly there and ``skip`` defaults to 0. ``backend`` names a registered backend
-    (:func:`bullet_salt.backends.names`); ``backend_options`` are its declared options (e.g.
-    the PyBullet ``dt``), checked before the run.
+
+def prepare_run(scene: Scene, backend: str, n_bounces: int | None, t_end: float | None,
+                n_particles: int, seed: int, skip: int | None, initial_state: Any,
+                backend_options: Mapping[str, Any]):
+    """Check the arguments shared by :func:`simulate` and :func:`bullet_salt.run_statistics`.
+
+    Returns (engine, options, starts, n_bounces, t_end, skip): the backend object, its
+    checked options, the start states (random or given), the event cap (None: none), t_end
+    [s] or None, and the events skipped per particle.
     """
     if not isinstance(scene, Scene):
         raise InputError(f"scene must be a Scene, got {type(scene).__name__}")
     engine = backends.get(backend)
     options = engine.check_options(backend_options)
-    n_bounces = integer("n_bounces", n_bounces, 1)
+    if n_bounces is not None:
+        n_bounces = integer("n_bounces", n_bounces, 1)
     if t_end is not None:
         t_end = number("t_end [s]", t_end, 0.0, lo_open=True)
+    elif n_bounces is None:
+        raise InputError("n_bounces=None (no event cap) needs t_end [s], the time to stop at")
     n_particles = integer("n_particles", n_particles, 1)
     seed = integer("seed", seed, 0)
     if initial_state is None:
@@ -102,13 +111,69 @@ def simulate(scene: Scene, backend: str = "reference", n_bounces: int = 200,
         starts = check_starts(scene, initial_state, int(n_particles))
         skip = 0 if skip is None else skip
     skip = integer("skip", skip, 0)
-    df = engine.run(scene, starts, int(n_bounces), t_end, int(skip), **options)
+    return engine, options, starts, n_bounces, t_end, skip
+
+
+class progress_bar:
+    """A progress bar (tqdm, on stderr, shown once a run has taken 1 s) that several threads
+    may advance; a no-op when not ``enabled``. ``total`` in ``unit`` (simulated "s" or
+    "events")."""
+
+    def __init__(self, total: float, unit: str, enabled: bool):
+        self.enabled = bool(enabled)
+        self._lock = threading.Lock()
+        if self.enabled:
+            from tqdm import tqdm
+            self._bar = tqdm(total=total, unit=unit, delay=1.0, leave=False, dynamic_ncols=True,
+                             file=sys.stderr, desc="simulating")
+
+    def update(self, amount: float) -> None:
+        if self.enabled:
+            with self._lock:
+                self._bar.update(amount)
+
+    def close(self) -> None:
+        if self.enabled:
+            self._bar.close()
+
+
+def simulate(scene: Scene, backend: str = "reference", n_bounces: int | None = 200,
+             t_end: float | None = None, n_particles: int = 1, seed: int = 0,
+             skip: int | None = None, initial_state: Any = None, progress: bool = False,
+             **backend_options: Any) -> pd.DataFrame:
+    """Simulate ``n_particles`` independent particles and return their impact-event table.
+
+    Stops after ``n_bounces`` recorded events per particle, or at simulated time ``t_end`` [s]
+    if given (whichever comes first); ``n_bounces=None`` means no event cap (then ``t_end`` is
+    required). Backends allocate their rows as they come, so a large cap costs nothing up
+    front; without ``t_end`` a cap whose table cannot fit in the available memory is refused
+    before the run (:func:`check_table_memory`). Without ``initial_state`` each particle
+    starts from a seeded random drop (:func:`random_starts`) and its first ``skip`` events
+    (default ``DEFAULT_SKIP``) are discarded as transient; with ``initial_state`` the
+    particles start exactly there and ``skip`` defaults to 0. ``backend`` names a registered
+    backend (:func:`bullet_salt.backends.names`); ``backend_options`` are its declared options
+    (e.g. the PyBullet ``dt``), checked before the run. ``progress``: a progress bar on stderr
+    for runs longer than a second (backends with a ``progress`` option report as they go).
+    """
+    engine, options, starts, n_bounces, t_end, skip = prepare_run(
+        scene, backend, n_bounces, t_end, n_particles, seed, skip, initial_state, backend_options)
+    if t_end is None:
+        check_table_memory(n_bounces * len(starts), f"n_bounces = {n_bounces} for {len(starts)} particle(s)")
+    by_time = t_end is not None
+    bar = progress_bar(sum(t_end - float(t) for t in starts["t"]) if by_time else n_bounces * len(starts),
+                       "s" if by_time else "events", progress and "progress" in options)
+    if bar.enabled:
+        options["progress"] = lambda events, seconds: bar.update(seconds if by_time else events)
+    try:
+        df = engine.run(scene, starts, n_bounces, t_end, int(skip), **options)
+    finally:
+        bar.close()
     df.attrs.update({
         "scene": scene.to_dict(),
         "backend": backend,
         "seed": int(seed),
         "n_particles": int(len(starts)),
-        "n_bounces": int(n_bounces),
+        "n_bounces": None if n_bounces is None else int(n_bounces),
         "t_end": t_end,
         "skip": int(skip),
         "initial_state": "given" if initial_state is not None else "random",

@@ -34,6 +34,7 @@ import pandas as pd
 
 from .errors import InputError, number
 from .events import DISTANCE_TIE, paper_phase
+from .lattice import exact_sum
 
 FLIGHT_QUANTITIES = ("height", "rise", "distance", "flight_time", "mean_vx", "rebound_vx")
 IMPACT_QUANTITIES = ("incident_vy", "phase")
@@ -154,7 +155,10 @@ def summarize(values: Any) -> dict[str, float]:
     """n, min, 5 %, median, 95 %, max and mean of finite values (NaN when there are none).
 
     The quantiles are those of ``np.quantile`` (method "linear"), bit for bit, from one sort:
-    np.quantile's per-call overhead made it most of the cost of a sweep task's summary.
+    np.quantile's per-call overhead made it most of the cost of a sweep task's summary. The
+    mean is the correctly rounded sum divided by n (:func:`bullet_salt.lattice.exact_sum`), so
+    it does not depend on the order of the values: the streaming statistics
+    (:func:`bullet_salt.run_statistics`) give the same double.
     """
     v = np.asarray(values, dtype=float)
     v = v[np.isfinite(v)]
@@ -162,7 +166,7 @@ def summarize(values: Any) -> dict[str, float]:
         return {"n": 0, **{k: math.nan for k in ("min", "q05", "median", "q95", "max", "mean")}}
     q05, med, q95 = _linear_quantiles(np.sort(v), (0.05, 0.5, 0.95))
     return {"n": int(len(v)), "min": float(v.min()), "q05": q05, "median": med,
-            "q95": q95, "max": float(v.max()), "mean": float(v.mean())}
+            "q95": q95, "max": float(v.max()), "mean": exact_sum(v) / len(v)}
 
 
 def _linear_quantiles(sorted_v: np.ndarray, qs: Sequence[float]) -> list[float]:

@@ -60,9 +60,11 @@ def test_builtins_are_registered_without_importing_engines():
 def test_get_resolves_builtins_with_declared_options_and_capabilities():
     ref, bul = backends.get("reference"), backends.get("bullet")
     assert isinstance(ref, Backend) and ref.name == "reference" and backends.get("reference") is ref
-    assert ref.option_names() == ("lock_velocity", "rotation", "inertia_factor", "initial_spin")
+    assert ref.option_names() == ("lock_velocity", "rotation", "inertia_factor", "initial_spin",
+                                  "threads", "progress")
     assert "dt" in bul.option_names() and bul.capabilities.time_step and not ref.capabilities.time_step
     assert ref.capabilities.rotation and bul.capabilities.rotation
+    assert ref.capabilities.streams and not bul.capabilities.streams
     assert bul.check_options({})["dt"] == 1e-5              # defaults filled in
     with pytest.raises(InputError, match="no option 'dtt'.*options: dt, settings"):
         bul.check_options({"dtt": 1e-5})

@@ -10,20 +10,21 @@ from pathlib import Path
 
 PACKAGE = Path(__file__).resolve().parent.parent / "bullet_salt"
 
-GROUND = {"errors", "events", "physics", "params", "stats", "theory"}
+GROUND = {"errors", "events", "physics", "params", "lattice", "stats", "theory"}
 #: top-level part of a module -> the top-level parts it may import (docs/architecture.md)
 ALLOWED = {
-    "errors": set(), "events": set(), "physics": set(),
+    "errors": set(), "events": set(), "physics": set(), "lattice": set(),
     "params": {"errors"},
-    "stats": {"errors", "events"},
+    "stats": {"errors", "events", "lattice"},
     "theory": {"errors", "events", "params", "stats"},
-    "backends": {"errors", "events", "params", "physics", "backends"},
-    "simulate": {"errors", "params", "backends"},
+    "backends": {"errors", "events", "lattice", "params", "physics", "backends"},
+    "simulate": {"errors", "events", "params", "backends"},
+    "stream": {"errors", "events", "lattice", "params", "stats", "simulate", "backends"},
     "io": {"errors"},
-    "studies": GROUND | {"backends", "simulate", "io", "studies", "__init__"},
-    "report": GROUND | {"backends", "simulate", "io", "studies", "report"},
-    "cli": GROUND | {"backends", "simulate", "io", "studies", "report", "cli"},
-    "__init__": {"events", "params", "simulate"},
+    "studies": GROUND | {"backends", "simulate", "stream", "io", "studies", "__init__"},
+    "report": GROUND | {"backends", "simulate", "stream", "io", "studies", "report"},
+    "cli": GROUND | {"backends", "simulate", "stream", "io", "studies", "report", "cli"},
+    "__init__": {"events", "params", "simulate", "stream"},
     "__main__": {"cli"},
 }
 #: engine modules a study may import directly because it is about that engine
@@ -82,6 +83,8 @@ def test_every_module_imports_only_from_the_layers_below():
                     bad.append(f"{me}:{line} imports the engine module {t} (use the registry)")
                 if mine == "simulate" and sub.startswith("backends."):
                     bad.append(f"{me}:{line} imports {t} (simulate reads the registry only)")
+                if mine == "stream" and sub.startswith("backends.") and sub != "backends.tally":
+                    bad.append(f"{me}:{line} imports {t} (stream reads the registry and the tally only)")
     assert not bad, "\n".join(bad)
 
 
@@ -94,7 +97,7 @@ def test_no_module_imports_another_modules_private_names():
 
 def test_the_contract_and_analysis_layers_load_no_engine():
     code = ("import sys, bullet_salt, bullet_salt.backends, bullet_salt.events, bullet_salt.stats, "
-            "bullet_salt.theory, bullet_salt.io; "
+            "bullet_salt.theory, bullet_salt.io, bullet_salt.lattice, bullet_salt.stream; "
             "print(sorted(m for m in ('numba', 'pybullet', 'scipy', 'matplotlib') if m in sys.modules))")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
     assert out.strip() == "[]"

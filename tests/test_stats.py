@@ -186,9 +186,10 @@ def test_rising_particle_caught_by_plate_has_negative_incident_speed():
 
 
 def test_summarize_quantiles_are_numpys_bit_for_bit():
-    """summarize() sorts once instead of calling np.quantile: same numbers, any length/scale/ties."""
+    """summarize() sorts once instead of calling np.quantile: same numbers, any length/scale/ties;
+    its mean is the correctly rounded sum over n."""
     rng = np.random.default_rng(7)
-    for n in list(range(1, 40)) + [199, 200, 2001]:
+    for n in list(range(1, 40)) + [199, 200, 2001, 5000]:
         for _ in range(10):
             v = rng.standard_normal(n) * 10.0 ** rng.uniform(-9, 3)
             if rng.random() < 0.4:
@@ -201,7 +202,8 @@ def test_summarize_quantiles_are_numpys_bit_for_bit():
                 continue
             q = np.quantile(f, [0.05, 0.5, 0.95])
             assert (s["q05"], s["median"], s["q95"]) == tuple(float(x) for x in q)
-            assert (s["min"], s["max"], s["mean"], s["n"]) == (f.min(), f.max(), f.mean(), len(f))
+            assert (s["min"], s["max"], s["n"]) == (f.min(), f.max(), len(f))
+            assert s["mean"] == math.fsum(f.tolist()) / len(f)      # correctly rounded sum / n
 
 
 def test_subset_statistics_is_bounce_statistics_part():

@@ -18,6 +18,7 @@ import numpy as np
 
 from .. import errors
 from ..errors import InputError
+from ..events import table_rows
 
 
 @dataclass(frozen=True)
@@ -40,10 +41,12 @@ class Capabilities:
 
     rotation: accepts ``rotation=True`` (a rotating sphere; tables gain ``spin_in``,
     ``spin_out`` [rad/s]); time_step: has a physical time step option ``dt`` [s] (the
-    command line's ``--dt``).
+    command line's ``--dt``); streams: :meth:`Backend.run_chunks` hands out rows while it
+    runs, in fixed-size chunks (memory O(chunk)); otherwise it builds the whole table first.
     """
     rotation: bool = False
     time_step: bool = False
+    streams: bool = False
 
 
 class Backend:
@@ -71,9 +74,12 @@ class Backend:
         ``scene``: :class:`bullet_salt.Scene` (SI). ``starts``: DataFrame, one row per
         particle, columns ``t, x, y, vx, vy`` [s, m, m/s] (and ``spin`` [rad/s] if given), each
         on or above the plate at its start time (checked by ``simulate``). ``n_bounces``:
-        events to record per particle (>= 1); ``t_end``: absolute stop time [s] or None;
-        ``skip``: events per particle discarded before recording. ``options``: every declared
-        option, already checked by :meth:`check_options` (defaults filled in).
+        events to record per particle (>= 1), or None: no cap (``t_end`` is then given);
+        rows are allocated as they come (growing lists or chunks), never ``n_bounces`` of
+        them up front, so a huge cap with a short ``t_end`` costs nothing. ``t_end``:
+        absolute stop time [s] or None; ``skip``: events per particle discarded before
+        recording. ``options``: every declared option, already checked by
+        :meth:`check_options` (defaults filled in).
 
         Returns the event table made by :func:`bullet_salt.events.build_table`: the
         ``EVENT_SCHEMA`` columns sorted by (particle, t), particle ids 0..n-1 in the order of
@@ -84,6 +90,20 @@ class Backend:
 
         Raises :class:`bullet_salt.errors.InputError` for a setting it cannot run accurately
         (name the limit and the way out); any other exception is a bug.
+
+    run_chunks(scene, starts, n_bounces, t_end, skip, sink, chunk_rows, **options) -> dict
+        The same run, handing its rows to ``sink(particle, rows, final)`` instead of
+        building a table (:func:`bullet_salt.run_statistics` reads them this way). ``rows``:
+        float64 ``[m, len(events.ROW_COLUMNS)]`` (the :func:`bullet_salt.events.build_table`
+        inputs of one particle, in time order; extra columns may follow); all but the last
+        row are final; the last row is final only when ``final`` is True (the particle's
+        run has ended), otherwise it comes again as ``rows[0]`` of the particle's next chunk
+        (its ``height`` is known only at its next event). The sink must copy what it keeps;
+        chunks of different particles may arrive from different threads (never two of one
+        particle at once). Returns the attrs ``run`` would give the table. The default runs
+        :meth:`run` and hands each particle's rows as one final chunk (memory O(table));
+        a backend with ``Capabilities(streams=True)`` overrides it with chunks of at most
+        ``chunk_rows`` rows (memory O(chunk)).
     """
     name: str = ""
     options: tuple[Option, ...] = ()
@@ -110,8 +130,17 @@ class Backend:
                 out[o.name] = o.default
         return out
 
-    def run(self, scene, starts, n_bounces: int, t_end: float | None, skip: int, **options):
+    def run(self, scene, starts, n_bounces: int | None, t_end: float | None, skip: int, **options):
         raise NotImplementedError
+
+    def run_chunks(self, scene, starts, n_bounces: int | None, t_end: float | None, skip: int,
+                   sink: Callable[[int, np.ndarray, bool], None], chunk_rows: int, **options) -> dict:
+        """The run's rows through ``sink`` (the contract above); this default builds the table
+        with :meth:`run` and hands each particle's rows as one final chunk."""
+        df = self.run(scene, starts, n_bounces, t_end, skip, **options)
+        for i, rows in enumerate(table_rows(df, len(starts))):
+            sink(i, rows, True)
+        return dict(df.attrs)
 
     def __repr__(self) -> str:
         return f"<{type(self).__name__} {self.name!r}>"

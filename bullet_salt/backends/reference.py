@@ -29,13 +29,17 @@ the mass-point code unchanged (bit-identical tables, tests/test_rotation.py).
 from __future__ import annotations
 
 import math
+import os
+import threading
 import time as _time
+from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
 from numba import njit
 
 from .. import errors
-from ..events import build_table
+from ..errors import InputError
+from ..events import TABLE_BYTES_PER_EVENT, build_table
 from ..physics import SPIN_CONVENTION, apex_time, flight_axis, impact_law, impact_law_spin
 from ..physics import rotation_rates  # noqa: F401  (public here since rotation was added)
 from ..params import Scene
@@ -427,6 +431,28 @@ def _check_lock_velocity(v):
     return errors.number("lock_velocity [m/s]", v, 0.0)
 
 
+def _check_threads(v):
+    return None if v is None else errors.integer("threads", v, 1)
+
+
+def _check_progress(v):
+    if v is not None and not callable(v):
+        raise InputError(f"progress must be None or a callable (events, seconds), got {v!r}")
+    return v
+
+
+#: rows per kernel call of the chunked driver (8 MB of float64 rows per running particle)
+CHUNK_ROWS = 1 << 16
+
+
+def cpu_count() -> int:
+    """CPUs this process may use (its affinity mask where the OS has one)."""
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:
+        return os.cpu_count() or 1
+
+
 class ReferenceBackend(Backend):
     """The exact event-driven reference (this module's docstring): no time step, every event
     time a rigorous root, mass point or rotating sphere.
@@ -437,79 +463,167 @@ class ReferenceBackend(Backend):
     sphere) instead of the mass point, adding columns ``spin_in``, ``spin_out`` [rad/s]
     (ω > 0 clockwise with x right and y up, i.e. forward rolling for v_x > 0; docs/rotation.md);
     ``initial_spin`` [rad/s]: scalar or per particle (a ``spin`` column of the starts wins).
+    Not physics: ``threads``, particles run at once in threads (None: every CPU this process
+    may use; each particle's rows are the same whatever the number); ``progress``, a callable
+    ``(events, seconds)`` told after every chunk of a particle how many events it recorded and
+    how much simulated time it advanced.
     attrs: ``solver``, ``ended_by``, ``final_state`` (per particle, at its last event, t_end or
-    rest), ``forced_roots``, ``forced_transition_steps``, ``rotation``, ``wall_time_s``.
+    rest), ``forced_roots``, ``forced_transition_steps``, ``rotation``, ``wall_time_s``,
+    ``kernel_s`` (time inside the kernel, summed over threads).
+
+    Rows are made in chunks of at most :data:`CHUNK_ROWS` (:func:`run_particle` returns when its
+    buffer is full and resumes from its saved state), so memory grows with the rows recorded,
+    and :meth:`run_chunks` streams them in O(chunk) memory.
     """
     name = "reference"
-    capabilities = Capabilities(rotation=True, time_step=False)
+    capabilities = Capabilities(rotation=True, time_step=False, streams=True)
     options = (Option("lock_velocity", None, _check_lock_velocity,
                       "[m/s] lock speed of the chatter collapse (None: 1e-6 Aω, floor 1e-9 m/s)"),
-               *ROTATION_OPTIONS)
+               *ROTATION_OPTIONS,
+               Option("threads", None, _check_threads,
+                      "particles run in parallel threads (None: every CPU; results identical)"),
+               Option("progress", None, _check_progress,
+                      "callable(events, seconds) told after every chunk (None: no reports)"))
 
-    def run(self, scene: Scene, starts, n_bounces: int, t_end: float | None, skip: int, *,
-            lock_velocity: float | None, rotation: bool, inertia_factor: float, initial_spin):
+    def run(self, scene: Scene, starts, n_bounces: int | None, t_end: float | None, skip: int,
+            **options):
         """Run the exact reference for every start row (the contract: :class:`Backend`)."""
+        collect = _Collector(len(starts))
+        attrs = self.run_chunks(scene, starts, n_bounces, t_end, skip, collect, CHUNK_ROWS, **options)
+        return collect.table(attrs, 0.5 * scene.particle.diameter)
+
+    def run_chunks(self, scene: Scene, starts, n_bounces: int | None, t_end: float | None,
+                   skip: int, sink, chunk_rows: int, *, lock_velocity: float | None,
+                   rotation: bool, inertia_factor: float, initial_spin, threads: int | None,
+                   progress) -> dict:
+        """The run's rows through ``sink`` in chunks of at most ``chunk_rows`` (>= 2) rows
+        (the contract: :class:`Backend`); returns the table's attrs."""
         c = inertia_of(rotation, inertia_factor)
         P = params_vector(scene, lock_velocity, c)
         radius = 0.5 * scene.particle.diameter
         spins = initial_spins(starts, len(starts), initial_spin, rotation)
-        return _run(scene, starts, n_bounces, t_end, skip, P, c, radius, spins, rotation)
+        return _drive(scene, starts, n_bounces, t_end, skip, P, c, radius, spins, rotation, sink,
+                      max(int(chunk_rows), 2), threads, progress)
 
 
 #: the registry's object (``bullet_salt.backends.get("reference")``)
 BACKEND = ReferenceBackend()
 
 
-def run(scene: Scene, starts, n_bounces: int, t_end: float | None, skip: int, **options):
+def run(scene: Scene, starts, n_bounces: int | None, t_end: float | None, skip: int, **options):
     """:meth:`ReferenceBackend.run` with ``options`` checked (the module-level contract)."""
     return BACKEND.run(scene, starts, n_bounces, t_end, skip, **BACKEND.check_options(options))
 
 
-def _run(scene: Scene, starts, n_bounces: int, t_end: float | None, skip: int, P: np.ndarray,
-         c: float, radius: float, spins: np.ndarray, rotation: bool):
-    """Every start row through :func:`run_particle`; the event table with its attrs."""
-    te = -1.0 if t_end is None else float(t_end)
-    cols: list[np.ndarray] = []
-    pids: list[np.ndarray] = []
-    ends: list[str] = []
-    finals: list[dict] = []
+def _particle(P, phase0, start, wr0, n_bounces, te, skip, chunk_rows, sink, i, progress, stop):
+    """One particle through :func:`run_particle`, chunk after chunk, each handed to ``sink``.
+
+    Returns (end reason, counters, final state, seconds inside the kernel)."""
     counters = np.zeros(3, dtype=np.int64)
     fin = np.zeros(7)
+    size = n_bounces  # (adapter until run_particle resumes: one chunk per particle)
+    buf = np.full((size, N_OUT), np.nan)
+    t0 = _time.perf_counter()
+    n, reason = run_particle(P, phase0, float(start.t), float(start.x), float(start.y),
+                             float(start.vx), float(start.vy), wr0, n_bounces, te, skip, buf,
+                             counters, fin)
+    kernel_s = _time.perf_counter() - t0
+    sink(i, buf[:n], True)
+    if progress is not None:
+        progress(n, float(fin[0]) - float(start.t))
+    return reason, counters, fin, kernel_s
+
+
+def _drive(scene: Scene, starts, n_bounces: int | None, t_end: float | None, skip: int,
+           P: np.ndarray, c: float, radius: float, spins: np.ndarray, rotation: bool, sink,
+           chunk_rows: int, threads: int | None, progress) -> dict:
+    """Every start row through :func:`_particle` (in ``threads`` threads); the attrs."""
+    te = -1.0 if t_end is None else float(t_end)
+    rows = list(starts.itertuples(index=False))
+    n = len(rows)
+    stop = threading.Event()
+    phase0 = scene.plate.phase
+
+    def one(i):
+        if stop.is_set():
+            return None
+        try:
+            return _particle(P, phase0, rows[i], float(spins[i]) * radius, n_bounces, te, skip,
+                             chunk_rows, sink, i, progress, stop)
+        except BaseException:
+            stop.set()
+            raise
+
     t_start = _time.perf_counter()
-    for i, row in enumerate(starts.itertuples(index=False)):
-        out = np.full((n_bounces, N_OUT), np.nan)
-        n, reason = run_particle(P, scene.plate.phase, float(row.t), float(row.x), float(row.y),
-                                 float(row.vx), float(row.vy), float(spins[i]) * radius, n_bounces,
-                                 te, skip, out, counters, fin)
+    workers = min(cpu_count() if threads is None else threads, n)
+    try:
+        if workers <= 1:
+            results = [one(i) for i in range(n)]
+        else:
+            with ThreadPoolExecutor(max_workers=workers) as pool:
+                results = list(pool.map(one, range(n)))
+    finally:
+        stop.set()
+    wall = _time.perf_counter() - t_start
+    finals = []
+    for _, _, fin, _ in results:
         final = dict(zip(("t", "x", "y", "vx", "vy"), map(float, fin[:5])), in_contact=bool(fin[5]))
         if rotation:
             final["spin"] = float(fin[6]) / radius
         finals.append(final)
-        cols.append(out[:n])
-        pids.append(np.full(n, i, dtype=np.int64))
-        ends.append(END_NAMES[reason])
-    wall = _time.perf_counter() - t_start
-    arr = np.concatenate(cols) if cols else np.empty((0, N_OUT))
-    data = {
-        "particle": np.concatenate(pids) if pids else np.empty(0, dtype=np.int64),
-        "kind_code": arr[:, 0].astype(np.int64),
-        "t": arr[:, 1], "phase": arr[:, 2], "x": arr[:, 3], "y": arr[:, 4],
-        "vx_in": arr[:, 5], "vy_in": arr[:, 6], "vx_out": arr[:, 7], "vy_out": arr[:, 8],
-        "vsx": arr[:, 9], "vsy": arr[:, 10], "contact": arr[:, 11] > 0.5, "height": arr[:, 12],
-    }
-    attrs = {
+    counters = sum((r[1] for r in results), np.zeros(3, dtype=np.int64))
+    return {
         "solver": {"name": "reference", "method": "event-driven closed form",
                    "xtol_s": XTOL, "lock_velocity": float(P[ULOCK]), "max_iter": MAX_ITER},
-        "ended_by": ends,
+        "ended_by": [END_NAMES[r[0]] for r in results],
         "final_state": finals,
         "forced_roots": int(counters[1]),
         "forced_transition_steps": int(counters[2]),
         "rotation": {"enabled": bool(rotation), "inertia_factor": c if rotation else None,
                      "spin_convention": SPIN_CONVENTION},
         "wall_time_s": wall,
+        "kernel_s": float(sum(r[3] for r in results)),
     }
-    df = build_table(data, attrs)
-    if rotation:
-        df["spin_in"] = arr[:, 13] / radius
-        df["spin_out"] = arr[:, 14] / radius
-    return df
+
+
+class _Collector:
+    """The sink of :meth:`ReferenceBackend.run`: keeps every final row, per particle; refuses
+    (InputError) to grow a table that could no longer be built in the available memory."""
+
+    #: bytes per event still needed to build the table from the kept rows
+    BUILD_BYTES = TABLE_BYTES_PER_EVENT - 8 * N_OUT
+
+    def __init__(self, n: int):
+        self.parts: list[list[np.ndarray]] = [[] for _ in range(n)]
+        self.rows = 0
+        self.lock = threading.Lock()
+
+    def __call__(self, i: int, rows: np.ndarray, final: bool) -> None:
+        keep = rows if final else rows[:-1]
+        self.parts[i].append(keep.copy())
+        with self.lock:
+            before = self.rows
+            self.rows = total = before + len(keep)
+        if total // CHUNK_ROWS != before // CHUNK_ROWS:      # every CHUNK_ROWS rows
+            errors.memory(f"the event table ({total} rows so far, still growing)",
+                          total * self.BUILD_BYTES,
+                          "stop at an earlier t_end, record fewer events or particles, or stream "
+                          "the statistics (bullet_salt.run_statistics)")
+
+    def table(self, attrs: dict, radius: float):
+        """The event table of the collected rows, with ``attrs``."""
+        arrs = [np.concatenate(p) if p else np.empty((0, N_OUT)) for p in self.parts]
+        arr = np.concatenate(arrs) if arrs else np.empty((0, N_OUT))
+        pid = np.repeat(np.arange(len(arrs), dtype=np.int64), [len(a) for a in arrs])
+        data = {
+            "particle": pid,
+            "kind_code": arr[:, 0].astype(np.int64),
+            "t": arr[:, 1], "phase": arr[:, 2], "x": arr[:, 3], "y": arr[:, 4],
+            "vx_in": arr[:, 5], "vy_in": arr[:, 6], "vx_out": arr[:, 7], "vy_out": arr[:, 8],
+            "vsx": arr[:, 9], "vsy": arr[:, 10], "contact": arr[:, 11] > 0.5, "height": arr[:, 12],
+        }
+        df = build_table(data, attrs)
+        if attrs["rotation"]["enabled"]:
+            df["spin_in"] = arr[:, 13] / radius
+            df["spin_out"] = arr[:, 14] / radius
+        return df

@@ -1,0 +1,352 @@
+"""Statistics of long runs without the event table: :func:`run_statistics` and its partial.
+
+``run_statistics(scene, backend, t_end=T, ...)`` returns the mapping of
+:func:`bullet_salt.stats.bounce_statistics` on the table that ``simulate(..., n_bounces=None,
+t_end=T)`` with the same arguments would return, without building that table: the backend
+hands its rows out in chunks (:meth:`bullet_salt.backends.Backend.run_chunks`) and each chunk
+is tallied (:func:`bullet_salt.backends.tally.tally`) into a :class:`PartialStatistics`:
+
+- counts, fractions, min and max: exact, the same numbers as the table's;
+- means: the correctly rounded sum over n (:mod:`bullet_salt.lattice`), the same double as
+  :func:`bullet_salt.stats.summarize` gives on the table;
+- quantiles (q05, median, q95): from fine histograms, within :data:`QUANTILE_RELATIVE_ERROR`
+  (2^-8 = 0.39 %) of the exact value (1.1e-19 absolute near zero); ``result["quantiles"]``
+  also reports the rank error bound reached (the largest share of the values in a bucket
+  that was read).
+
+Memory: one chunk buffer and one partial (about 7 MB) per thread, whatever the run length.
+Partials of disjoint particle sets merge (:meth:`PartialStatistics.merge`; exact and
+order-independent), so workers of a pool or a Dask cluster can each run some particles
+(``partial_statistics(..., particles=[...])``) and the merged result equals one run.
+
+Backends without ``Capabilities(streams=True)`` (PyBullet, MuJoCo) build their table (memory
+O(table), as ``simulate`` does) and hand it over as one chunk per particle: at their speed
+(10^3-10^4 events per second) a run's table is small.
+"""
+from __future__ import annotations
+
+import math
+import threading
+from dataclasses import asdict
+from typing import Any, Iterable
+
+import numpy as np
+import pandas as pd
+
+from . import lattice as L
+from .errors import InputError, integer
+from .events import DISTANCE_TIE
+from .params import Scene
+from .simulate import prepare_run, progress_bar
+from .stats import QUANTITIES, RATIO_NAMES, SUBSETS, Resolution
+
+#: relative error bound of a streamed quantile (one fine-histogram bucket)
+QUANTILE_RELATIVE_ERROR = L.RELATIVE_ERROR
+#: rows per chunk of a streaming backend (the reference's default)
+CHUNK_ROWS = 1 << 16
+_QS = (0.05, 0.5, 0.95)
+#: attrs added up over partials (the others are per particle or must agree)
+_SUMMED = ("forced_roots", "forced_transition_steps", "wall_time_s", "kernel_s")
+_PER_PARTICLE = ("ended_by", "final_state")
+
+
+def _zeros() -> dict[str, np.ndarray]:
+    nq = len(QUANTITIES)
+    return {"counts": np.zeros((2, 5), dtype=np.int64),
+            "n": np.zeros((2, nq), dtype=np.int64),
+            "vmin": np.full((2, nq), math.inf),
+            "vmax": np.full((2, nq), -math.inf),
+            "acc": np.zeros((2, nq, 2, L.EXP_BINS), dtype=np.int64),
+            "hist": np.zeros((2, nq, L.N_BUCKETS), dtype=np.int64)}
+
+
+class PartialStatistics:
+    """The bounce statistics of some particles' events so far: mergeable, picklable.
+
+    Arrays (subset 0 "resolved", 1 "all"; quantities in :data:`bullet_salt.stats.QUANTITIES`
+    order): ``counts`` [2, 5] (flights, backward, forward, impacts, impacts on a descending
+    plate), ``n`` [2, 8] finite values, ``vmin`` / ``vmax`` [2, 8], ``acc`` [2, 8, 2, 2048]
+    exact sums, ``hist`` [2, 8, N_BUCKETS] fine histograms. ``particles``: {particle id:
+    {t_first, t_last, x_first, x_last [s, m], n_events, ended_by, final_state}}; ``attrs``:
+    the run record (:func:`partial_statistics`); ``resolved_rows``: {particle id: DataFrame}
+    of resolved bounces when kept.
+    """
+
+    def __init__(self, resolution: Resolution = Resolution()):
+        if not isinstance(resolution, Resolution):
+            raise InputError(f"resolution must be a stats.Resolution, got {type(resolution).__name__}")
+        self.resolution = resolution
+        self.arrays = _zeros()
+        self.particles: dict[int, dict[str, Any]] = {}
+        self.attrs: dict[str, Any] = {}
+        self.resolved_rows: dict[int, pd.DataFrame] = {}
+
+    # --- combining --------------------------------------------------------------------------
+    def merge(self, other: "PartialStatistics") -> "PartialStatistics":
+        """Add ``other`` (other particles) into this partial; returns self. Exact: the result
+        does not depend on how the particles were split or in which order partials merge."""
+        if other.resolution != self.resolution:
+            raise InputError(f"cannot merge statistics of resolution {other.resolution} into {self.resolution}")
+        both = set(self.particles) & set(other.particles)
+        if both:
+            raise InputError(f"cannot merge partial statistics that share particles {sorted(both)[:5]}")
+        a, b = self.arrays, other.arrays
+        for k in ("counts", "n", "acc", "hist"):
+            a[k] += b[k]
+        np.minimum(a["vmin"], b["vmin"], out=a["vmin"])
+        np.maximum(a["vmax"], b["vmax"], out=a["vmax"])
+        self.particles.update(other.particles)
+        self.resolved_rows.update(other.resolved_rows)
+        self.attrs = _merge_attrs(self.attrs, other.attrs)
+        return self
+
+    @classmethod
+    def combine(cls, parts: Iterable["PartialStatistics"]) -> "PartialStatistics":
+        """One partial from several (a new object; the parts are left as they are)."""
+        parts = list(parts)
+        if not parts:
+            raise InputError("nothing to combine: no partial statistics given")
+        out = cls(parts[0].resolution)
+        for p in parts:
+            out.merge(p)
+        return out
+
+    # --- reading ----------------------------------------------------------------------------
+    def result(self) -> dict[str, Any]:
+        """The :func:`bullet_salt.stats.bounce_statistics` mapping (``resolution``,
+        ``resolved``, ``all``) plus ``quantiles`` (method and error bounds) and ``run``
+        (events, simulated time, transport velocity and the run's attrs)."""
+        a = self.arrays
+        out: dict[str, Any] = {"resolution": asdict(self.resolution)}
+        rank_err = 0.0
+        for s, name in enumerate(SUBSETS):
+            sub: dict[str, Any] = {}
+            for q, qname in enumerate(QUANTITIES):
+                summary, r = _summary(int(a["n"][s, q]), a["vmin"][s, q], a["vmax"][s, q],
+                                      a["acc"][s, q], a["hist"][s, q])
+                sub[qname] = summary
+                rank_err = max(rank_err, r)
+            sub.update(_ratios(a["counts"][s]))
+            out[name] = sub
+        out["quantiles"] = {"method": "fine histogram on the float lattice (bullet_salt.lattice)",
+                            "relative_error": QUANTILE_RELATIVE_ERROR,
+                            "absolute_error_near_zero": L.ABSOLUTE_ERROR_NEAR_ZERO,
+                            "rank_error": rank_err}
+        out["run"] = self.run_summary()
+        return out
+
+    def run_summary(self) -> dict[str, Any]:
+        """n_events, simulated_time [s] (Σ over particles of t_last - t_first), transport_velocity
+        [m/s] (Σ (x_last - x_first) / simulated_time) as the sweep summary computes them, and
+        the run's attrs (those of the table ``simulate`` would return, per-particle lists in
+        particle order)."""
+        ids = sorted(self.particles)
+        seen = [self.particles[i] for i in ids if self.particles[i]["n_events"] > 0]
+        span = float(np.array([p["t_last"] - p["t_first"] for p in seen]).sum()) if seen else 0.0
+        disp = float(np.array([p["x_last"] - p["x_first"] for p in seen]).sum()) if seen else 0.0
+        attrs = dict(self.attrs)
+        for k in _PER_PARTICLE:
+            if any(k in self.particles[i] for i in ids):
+                attrs[k] = [self.particles[i].get(k) for i in ids]
+        return {"n_events": int(sum(self.particles[i]["n_events"] for i in ids)),
+                "n_particles": len(ids), "particles": ids, "simulated_time": span,
+                "transport_velocity": disp / span if span > 0 else math.nan, "attrs": attrs}
+
+    def resolved_table(self) -> pd.DataFrame:
+        """The kept resolved bounces of every particle (``keep_resolved``), particle order."""
+        parts = [self.resolved_rows[i] for i in sorted(self.resolved_rows)]
+        return pd.concat(parts, ignore_index=True) if parts else _resolved_frame(np.empty((0, 9)), 0)
+
+    # --- pickling: the histograms are mostly empty ---------------------------------------------
+    def __getstate__(self) -> dict[str, Any]:
+        state = dict(self.__dict__)
+        arrays = dict(self.arrays)
+        for k in ("acc", "hist"):
+            flat = arrays[k].ravel()
+            idx = np.flatnonzero(flat)
+            arrays[k] = (arrays[k].shape, idx, flat[idx])
+        state["arrays"] = arrays
+        return state
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        arrays = state["arrays"]
+        for k in ("acc", "hist"):
+            shape, idx, vals = arrays[k]
+            full = np.zeros(int(np.prod(shape)), dtype=np.int64)
+            full[idx] = vals
+            arrays[k] = full.reshape(shape)
+        self.__dict__.update(state)
+
+
+def _summary(n: int, vmin: float, vmax: float, acc: np.ndarray, hist: np.ndarray) -> tuple[dict, float]:
+    """One quantity's summary (the fields of stats.summarize) and the rank error reached."""
+    if n == 0:
+        return {"n": 0, **{k: math.nan for k in ("min", "q05", "median", "q95", "max", "mean")}}, 0.0
+    (q05, med, q95), rank_err = L.quantile_from_histogram(hist, n, float(vmin), float(vmax), _QS)
+    return {"n": n, "min": float(vmin), "q05": q05, "median": med, "q95": q95, "max": float(vmax),
+            "mean": L.exact_total(acc) / n}, rank_err
+
+
+def _ratios(c: np.ndarray) -> dict[str, Any]:
+    """Table 3 from the counts (as stats.ratios computes them)."""
+    nb, back, fwd, ni, down = (int(v) for v in c)
+    out = {"n_bounces": nb, "n_backward": back, "backward_fraction": back / nb if nb else math.nan,
+           "n_impacts": ni, "n_down": down, "down_fraction": down / ni if ni else math.nan,
+           "forward_fraction": float(fwd) / nb if nb else math.nan}
+    assert tuple(out) == RATIO_NAMES
+    return out
+
+
+def _merge_attrs(a: dict[str, Any], b: dict[str, Any]) -> dict[str, Any]:
+    if not a:
+        return dict(b)
+    out = dict(a)
+    for k, v in b.items():
+        if k in _SUMMED and k in out:
+            out[k] = out[k] + v
+        elif k not in out:
+            out[k] = v
+    return out
+
+
+def _resolved_frame(rows: np.ndarray, particle: int) -> pd.DataFrame:
+    from .backends.tally import RESOLVED_COLUMNS
+    df = pd.DataFrame({"particle": np.full(len(rows), particle, dtype=np.int32),
+                       "t": rows[:, 0].astype(np.float64)})
+    for j, c in enumerate(RESOLVED_COLUMNS[1:], start=1):
+        df[c] = rows[:, j].astype(np.float32)
+    return df
+
+
+class StatisticsSink:
+    """The sink of :meth:`bullet_salt.backends.Backend.run_chunks` that tallies every chunk.
+
+    One partial per thread (the tally writes its arrays without locks), one small record per
+    particle (where its last chunk ended). ``ids``: the particle id of each run index;
+    ``keep_resolved``: also keep the resolved bounces' rows (float32); ``progress``: a
+    :func:`bullet_salt.simulate.progress_bar` (or None), advanced by simulated seconds or
+    events.
+    """
+
+    def __init__(self, resolution: Resolution, ids: list[int], keep_resolved: bool = False,
+                 progress=None, by_time: bool = True):
+        from .backends.tally import tally
+        self._tally = tally
+        self.resolution = resolution
+        self.ids = ids
+        self.keep_resolved = keep_resolved
+        self.progress, self.by_time = progress, by_time
+        self._local = threading.local()
+        self._partials: list[PartialStatistics] = []
+        self._lock = threading.Lock()
+        self.tracks: dict[int, dict[str, Any]] = {}
+        self._params = (float(resolution.min_flight_time), float(resolution.min_rise), float(DISTANCE_TIE))
+
+    def _mine(self) -> PartialStatistics:
+        p = getattr(self._local, "partial", None)
+        if p is None:
+            p = self._local.partial = PartialStatistics(self.resolution)
+            with self._lock:
+                self._partials.append(p)
+        return p
+
+    def __call__(self, i: int, rows: np.ndarray, final: bool) -> None:
+        p = self._mine()
+        pid = self.ids[i]
+        tr = self.tracks.get(pid)
+        if tr is None:
+            tr = self.tracks[pid] = {"n_events": 0, "prev_resolved": False, "t_first": math.nan,
+                                     "x_first": math.nan, "t_last": math.nan, "x_last": math.nan,
+                                     "resolved": []}
+        m = len(rows)
+        before = tr["t_last"]
+        if m:
+            if tr["n_events"] == 0:
+                tr["t_first"], tr["x_first"] = float(rows[0, 1]), float(rows[0, 3])
+            keep = m if final else m - 1
+            tr["n_events"] += keep
+            tr["t_last"], tr["x_last"] = float(rows[m - 1, 1]), float(rows[m - 1, 3])
+            a = p.arrays
+            res = np.empty((m if self.keep_resolved else 0, 9))
+            min_ft, min_rise, tie = self._params
+            tr["prev_resolved"], n_res = self._tally(
+                rows, final, tr["prev_resolved"], min_ft, min_rise, tie, a["counts"], a["n"],
+                a["vmin"], a["vmax"], a["acc"], a["hist"], res)
+            if n_res:
+                tr["resolved"].append(res[:n_res].copy())
+            if self.progress is not None:
+                if self.by_time:
+                    self.progress(tr["t_last"] - (tr["t_first"] if math.isnan(before) else before))
+                else:
+                    self.progress(keep)
+
+    def partial(self, attrs: dict[str, Any]) -> PartialStatistics:
+        """Every thread's tally merged, with the particles' records and the run's ``attrs``."""
+        out = PartialStatistics.combine(self._partials) if self._partials else PartialStatistics(self.resolution)
+        per = {k: attrs.pop(k) for k in _PER_PARTICLE if k in attrs}
+        for i, pid in enumerate(self.ids):
+            tr = self.tracks.get(pid, {"n_events": 0, "t_first": math.nan, "x_first": math.nan,
+                                       "t_last": math.nan, "x_last": math.nan, "resolved": []})
+            rec = {k: tr[k] for k in ("t_first", "t_last", "x_first", "x_last", "n_events")}
+            for k, v in per.items():
+                rec[k] = v[i]
+            out.particles[pid] = rec
+            if self.keep_resolved:
+                rows = np.concatenate(tr["resolved"]) if tr["resolved"] else np.empty((0, 9))
+                out.resolved_rows[pid] = _resolved_frame(rows, pid)
+        out.attrs = attrs
+        return out
+
+
+def partial_statistics(scene: Scene, backend: str = "reference", t_end: float | None = None,
+                       n_particles: int = 1, seed: int = 0, skip: int | None = None, *,
+                       particles: Iterable[int] | None = None, n_bounces: int | None = None,
+                       initial_state: Any = None, resolution: Resolution = Resolution(),
+                       chunk_rows: int = CHUNK_ROWS, keep_resolved: bool = False,
+                       progress: bool = False, **backend_options: Any) -> PartialStatistics:
+    """The :class:`PartialStatistics` of a run (arguments: :func:`run_statistics`).
+
+    ``particles``: run only these particle ids of the ``n_particles`` (default all): each
+    starts exactly as in the full run, so partials of disjoint sets merge into the full run's.
+    ``chunk_rows``: rows per chunk of a streaming backend (>= 2; the results do not depend
+    on it); ``keep_resolved``: keep the resolved bounces' rows (``resolved_table``).
+    """
+    engine, options, starts, n_bounces, t_end, skip = prepare_run(
+        scene, backend, n_bounces, t_end, n_particles, seed, skip, initial_state, backend_options)
+    chunk_rows = integer("chunk_rows", chunk_rows, 2)
+    ids = list(range(len(starts)))
+    if particles is not None:
+        ids = sorted({integer("particles[]", p, 0) for p in particles})
+        bad = [p for p in ids if p >= len(starts)]
+        if bad or not ids:
+            raise InputError(f"particles must be ids in 0..{len(starts) - 1}, got {list(particles)!r}")
+        starts = starts.iloc[ids].reset_index(drop=True)
+    by_time = t_end is not None
+    total = (sum(t_end - float(t) for t in starts["t"]) if by_time else n_bounces * len(starts))
+    bar = progress_bar(total, "s" if by_time else "events", progress)
+    try:
+        sink = StatisticsSink(resolution, ids, keep_resolved, bar.update if progress else None, by_time)
+        if "progress" in options:
+            options["progress"] = None         # the sink reports progress itself
+        attrs = engine.run_chunks(scene, starts, n_bounces, t_end, int(skip), sink, chunk_rows, **options)
+    finally:
+        bar.close()
+    attrs.update({"scene": scene.to_dict(), "backend": backend, "seed": int(seed),
+                  "n_particles": int(n_particles), "n_bounces": n_bounces, "t_end": t_end,
+                  "skip": int(skip), "initial_state": "given" if initial_state is not None else "random"})
+    return sink.partial(attrs)
+
+
+def run_statistics(scene: Scene, backend: str = "reference", t_end: float | None = None,
+                   n_particles: int = 1, seed: int = 0, skip: int | None = None,
+                   **backend_options: Any) -> dict[str, Any]:
+    """The bounce statistics of a run without its event table (module docstring).
+
+    The same random starts and arguments as :func:`bullet_salt.simulate` (``t_end`` [s];
+    keyword ``n_bounces`` caps the events per particle, default None: until ``t_end``), and
+    the same mapping as ``stats.bounce_statistics(simulate(..., n_bounces=None, t_end=t_end))``
+    plus ``quantiles`` and ``run``. Keywords of :func:`partial_statistics` (``resolution``,
+    ``chunk_rows``, ``particles``, ``progress``, ``initial_state``, ``n_bounces``) are taken
+    from ``backend_options``; the rest are the backend's options.
+    """
+    return partial_statistics(scene, backend, t_end, n_particles, seed, skip, **backend_options).result()
