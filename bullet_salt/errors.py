@@ -4,7 +4,9 @@
 sweep / hard-case files, ``simulate`` arguments, backend options and command-line values. It is
 a ``ValueError``, so ``except ValueError`` and ``pytest.raises(ValueError)`` keep working. The
 command line turns it (and only it, plus argparse's usage errors) into one line on stderr and
-exit code 2; any other exception is a bug and exits 1 with its traceback.
+exit code 2; :class:`RefusedSetting` (a backend refusing a setting it cannot run accurately) is
+one. :class:`ImplausibleResult` (``strict=True``: a table the physics cannot produce) is one
+line and exit code 3. Any other exception is a bug and exits 1 with its traceback.
 
 The checks below are the only number validators of the package: each returns the value in its
 canonical type or raises :class:`InputError` whose message starts with ``where`` (the field,
@@ -20,6 +22,18 @@ import numpy as np
 
 class InputError(ValueError):
     """Invalid user input; the message is one line that names the input and the problem."""
+
+
+class RefusedSetting(InputError):
+    """A backend refuses, before running, a setting it cannot run accurately (e.g. PyBullet
+    fixed stepping with dt beyond ``backends.bullet.max_accurate_dt``). An input error (exit
+    code 2): the message names the limit and the way out."""
+
+
+class ImplausibleResult(RuntimeError):
+    """``simulate(..., strict=True)``: the backend returned a result the physics cannot produce
+    (:mod:`bullet_salt.plausibility`). Not an input error and not a bug in the caller's input:
+    the command line reports it as one line with exit code 3."""
 
 
 def _is_real(value: Any) -> bool:

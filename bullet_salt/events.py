@@ -82,10 +82,10 @@ def build_table(data: dict[str, np.ndarray], attrs: dict[str, Any]) -> pd.DataFr
     if n > 1:
         same_next[:-1] = particle[1:] == particle[:-1]
     nxt = np.minimum(np.arange(n) + 1, max(n - 1, 0))
-    flight_time = np.where(same_next, t[nxt] - t, np.nan) if n else np.empty(0)
-    distance = np.where(same_next, x[nxt] - x, np.nan) if n else np.empty(0)
-    height = np.where(same_next, np.asarray(data["height"], dtype=np.float64), np.nan)
-    with np.errstate(invalid="ignore", divide="ignore"):
+    with np.errstate(invalid="ignore", divide="ignore"):   # non-finite rows are counted later
+        flight_time = np.where(same_next, t[nxt] - t, np.nan) if n else np.empty(0)
+        distance = np.where(same_next, x[nxt] - x, np.nan) if n else np.empty(0)
+        height = np.where(same_next, np.asarray(data["height"], dtype=np.float64), np.nan)
         mean_vx = distance / flight_time
     bounce = np.zeros(n, dtype=np.int64)
     if n:

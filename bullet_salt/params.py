@@ -153,6 +153,14 @@ class Scene:
                    drag=d.get("drag", True))
 
 
+def max_restitution(scene: Any) -> float:
+    """Largest restitution any impact of ``scene`` may have: e, or 1 when the particle has a
+    per-impact scatter of e (``restitution_spread`` > 0: each e_i is clipped to [0, 1]). Used
+    by the plausibility monitor and by the backends' error bounds."""
+    spread = getattr(scene.particle, "restitution_spread", 0.0) or 0.0
+    return 1.0 if spread > 0.0 else float(scene.particle.restitution)
+
+
 # --- TOML scene files -------------------------------------------------------------------------
 
 _PLATE_KEYS = {"ax": True, "ay": True, "frequency": True, "phase": False}

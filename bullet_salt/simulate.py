@@ -3,7 +3,8 @@
 Backends come from the registry :mod:`bullet_salt.backends` (objects with the
 :class:`bullet_salt.backends.Backend` contract); ``simulate`` checks the arguments and the
 backend's options, builds the initial states, runs the backend and records the run in
-``DataFrame.attrs``.
+``DataFrame.attrs``. Every table then passes the plausibility monitor
+(:mod:`bullet_salt.plausibility`), whatever the backend.
 """
 from __future__ import annotations
 
@@ -12,8 +13,8 @@ from typing import Any, Mapping
 import numpy as np
 import pandas as pd
 
-from . import backends
-from .errors import InputError, integer, number
+from . import backends, plausibility
+from .errors import ImplausibleResult, InputError, flag, integer, number
 from .params import Scene
 
 #: Events discarded per particle before recording when starting from a random state.
@@ -75,7 +76,8 @@ def check_starts(scene: Scene, initial_state: Any, n_particles: int | None) -> p
 
 def simulate(scene: Scene, backend: str = "reference", n_bounces: int = 200,
              t_end: float | None = None, n_particles: int = 1, seed: int = 0,
-             skip: int | None = None, initial_state: Any = None, **backend_options: Any) -> pd.DataFrame:
+             skip: int | None = None, initial_state: Any = None, strict: bool = False,
+             **backend_options: Any) -> pd.DataFrame:
     """Simulate ``n_particles`` independent particles and return their impact-event table.
 
     Stops after ``n_bounces`` recorded events per particle, or at simulated time ``t_end`` [s]
@@ -84,7 +86,13 @@ def simulate(scene: Scene, backend: str = "reference", n_bounces: int = 200,
     ``DEFAULT_SKIP``) are discarded as transient; with ``initial_state`` the particles start
     exactly there and ``skip`` defaults to 0. ``backend`` names a registered backend
     (:func:`bullet_salt.backends.names`); ``backend_options`` are its declared options (e.g.
-    the PyBullet ``dt``), checked before the run.
+    the PyBullet ``dt``), checked before the run; a backend that cannot run a setting
+    accurately refuses it with :class:`bullet_salt.errors.RefusedSetting` (an ``InputError``).
+
+    Every table is checked by the plausibility monitor (:mod:`bullet_salt.plausibility`):
+    ``attrs["plausibility"]`` maps each check name to its count of violations (zeros
+    included); ``strict=True`` raises :class:`bullet_salt.errors.ImplausibleResult` naming
+    the first violation instead of returning the table.
     """
     if not isinstance(scene, Scene):
         raise InputError(f"scene must be a Scene, got {type(scene).__name__}")
@@ -102,7 +110,12 @@ def simulate(scene: Scene, backend: str = "reference", n_bounces: int = 200,
         starts = check_starts(scene, initial_state, int(n_particles))
         skip = 0 if skip is None else skip
     skip = integer("skip", skip, 0)
+    strict = flag("strict", strict)
     df = engine.run(scene, starts, int(n_bounces), t_end, int(skip), **options)
+    counts, first = plausibility.evaluate(df, scene)
+    df.attrs["plausibility"] = counts
+    if strict and first is not None:
+        raise ImplausibleResult(f"{backend} backend: {first}")
     df.attrs.update({
         "scene": scene.to_dict(),
         "backend": backend,

@@ -16,7 +16,7 @@ from pathlib import Path
 
 from bullet_salt.io import dumps
 from bullet_salt import backends as registry
-from bullet_salt.studies.cases import CASES_FILE, evaluate, load_cases, run_case
+from bullet_salt.studies.cases import CASES_FILE, check_refusal, evaluate, load_cases, run_case
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -40,7 +40,8 @@ def main(argv: list[str] | None = None) -> int:
                 continue
             plan = case.plans[b]
             if not plan.enabled:
-                if not args.long:
+                # "runs this scene": covered by another case (stiff_drag_*), not disabled for cost
+                if not args.long or "runs this scene" in plan.reason or "reference" not in case.plans:
                     print(f"| {name} | {b} | (not run) | | | | | {plan.reason} |")
                     continue
                 ref = case.plans["reference"]
@@ -48,6 +49,13 @@ def main(argv: list[str] | None = None) -> int:
                                            skip=ref.skip, tol=ref.tol, max_wall_s=1e5)
                 case = dataclasses.replace(case, plans={**case.plans, b: plan})
             run = run_case(case, b)
+            if plan.expect_refusal:
+                problems = check_refusal(run)
+                results.append({"case": name, "backend": b, "check": "refused", "ok": not problems,
+                                "detail": run.refusal or "; ".join(problems), "wall_s": run.wall_s})
+                print(f"| {name} | {b} | refused | | | | {'yes' if not problems else '**NO**'} | "
+                      f"{run.refusal or '; '.join(problems)} |")
+                continue
             for r in evaluate(run):
                 results.append(dataclasses.asdict(r) | {"wall_s": run.wall_s})
                 print(f"| {name} | {b} | {r.check} | {r.measured:.3g} | {r.limit:.3g} | {r.unit} | "

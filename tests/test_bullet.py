@@ -35,7 +35,8 @@ PINNED = {
     "enable_cone_friction": False, "deterministic_overlapping_pairs": True,
     "contact_breaking_threshold": 0.02, "contact_processing_threshold": 0.0,
     "allowed_ccd_penetration": 0.0, "num_sub_steps": 0, "plate_margin": 0.0,
-    "plate_mass_ratio": 1e12, "plate_half_extent": 2e4, "recenter_distance": 1e4,
+    "plate_mass_ratio": 1e12, "plate_half_extent": 2e4, "plate_half_thickness": None,
+    "recenter_distance": 1e4,
     "plate_velocity_lag": 0.5, "watch_margin": 0.1, "watch_lead_steps": 3, "sphere_spacing": 3.0,
     "length_unit": None, "time_unit": None, "mass_unit": None,
 }

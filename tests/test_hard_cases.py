@@ -8,8 +8,9 @@ import math
 import numpy as np
 import pytest
 
-from bullet_salt.studies.cases import (CASES_FILE, CHECKS, CaseRun, coulomb_slide, evaluate, load_cases,
-                               normal_force_zero_phase, run_case)
+from bullet_salt.plausibility import CHECKS as PLAUSIBILITY_CHECKS
+from bullet_salt.studies.cases import (CASES_FILE, CHECKS, CaseRun, check_refusal, coulomb_slide, evaluate,
+                                       load_cases, normal_force_zero_phase, run_case)
 
 CASES = load_cases()
 RUNS = [(n, b) for n, c in CASES.items() for b, p in c.plans.items() if p.enabled]
@@ -17,7 +18,10 @@ RUNS = [(n, b) for n, c in CASES.items() for b, p in c.plans.items() if p.enable
 #: topics the issue requires, by case name
 REQUIRED = {"inelastic_lock", "elastic_moving_plate", "still_plate_elastic", "weak_plate", "no_tangential",
             "still_plate_sliding", "tangential_only", "mu_zero", "mu_ten", "micron_particle", "freq_10hz",
-            "freq_2khz", "amp_1um", "amp_1mm", "grazing", "long_run"}
+            "freq_2khz", "amp_1um", "amp_1mm", "grazing", "long_run",
+            # issue 11: stiff drag on a moving plate, started near the plate, dt = 1e-6 ... 1e-4
+            *(f"stiff_drag_{d}um{v}" for d in ("0p5", "1", "3", "10")
+              for v in ("", "_event", "_fixed_dt1e-6", "_fixed_dt1e-5", "_fixed_dt1e-4"))}
 
 
 @pytest.fixture(scope="module")
@@ -47,6 +51,12 @@ def test_file_covers_the_issue():
 @pytest.mark.parametrize("name,backend", RUNS)
 def test_hard_case(runs, name, backend):
     run = runs(name, backend)
+    if run.plan.expect_refusal:
+        # an expected refusal is a checked outcome: refused before the run, with the message
+        assert not check_refusal(run), check_refusal(run)
+        return
+    counts = run.df.attrs["plausibility"]
+    assert set(counts) == set(PLAUSIBILITY_CHECKS) and not any(counts.values()), counts
     known = run.plan.known_failures
     results = evaluate(run)
     bad = [r for r in results if not r.ok and r.check not in known]

@@ -10,15 +10,16 @@ from pathlib import Path
 
 PACKAGE = Path(__file__).resolve().parent.parent / "bullet_salt"
 
-GROUND = {"errors", "events", "physics", "params", "stats", "theory"}
+GROUND = {"errors", "events", "physics", "params", "stats", "theory", "plausibility"}
 #: top-level part of a module -> the top-level parts it may import (docs/architecture.md)
 ALLOWED = {
     "errors": set(), "events": set(), "physics": set(),
     "params": {"errors"},
     "stats": {"errors", "events"},
     "theory": {"errors", "events", "params", "stats"},
+    "plausibility": {"errors", "params"},
     "backends": {"errors", "events", "params", "physics", "backends"},
-    "simulate": {"errors", "params", "backends"},
+    "simulate": {"errors", "params", "backends", "plausibility"},
     "io": {"errors"},
     "studies": GROUND | {"backends", "simulate", "io", "studies", "__init__"},
     "report": GROUND | {"backends", "simulate", "io", "studies", "report"},
@@ -94,7 +95,7 @@ def test_no_module_imports_another_modules_private_names():
 
 def test_the_contract_and_analysis_layers_load_no_engine():
     code = ("import sys, bullet_salt, bullet_salt.backends, bullet_salt.events, bullet_salt.stats, "
-            "bullet_salt.theory, bullet_salt.io; "
+            "bullet_salt.theory, bullet_salt.io, bullet_salt.plausibility; "
             "print(sorted(m for m in ('numba', 'pybullet', 'scipy', 'matplotlib') if m in sys.modules))")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
     assert out.strip() == "[]"

@@ -11,6 +11,8 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from bullet_salt import Fluid, Particle, Plate, Scene, check_table, simulate
+from bullet_salt.backends.bullet import max_accurate_dt
+from bullet_salt.errors import RefusedSetting
 
 PROFILE = dict(deadline=None, derandomize=True, suppress_health_check=[HealthCheck.too_slow])
 
@@ -50,6 +52,7 @@ def assert_finite_table(df, n_bounces):
 def test_reference_never_crashes_on_valid_scenes(scene, seed, t_end):
     df = simulate(scene, n_bounces=15, seed=seed, skip=0, t_end=t_end)
     assert_finite_table(df, 15)
+    assert not any(df.attrs["plausibility"].values()), df.attrs["plausibility"]   # the exact model never trips
     if t_end is not None:
         assert (df.t <= t_end * (1 + 1e-12)).all()
 
@@ -62,8 +65,14 @@ def test_bullet_never_crashes_on_valid_scenes(scene, seed):
     """Bullet is ~0.3 s wall per simulated second: 10 short runs (0.03 s simulated, dt = the
     default 1e-5 s or 1/20 of the period if that is smaller) in a physical sub-range."""
     dt = min(1e-5, 0.05 * scene.plate.period)
-    df = simulate(scene, backend="bullet", n_bounces=5, seed=seed, skip=0, t_end=0.03, dt=dt)
+    opts = {}
+    if dt > max_accurate_dt(scene):      # stiff drag: fixed stepping refuses; event stepping runs
+        with pytest.raises(RefusedSetting, match="largest accurate dt"):
+            simulate(scene, backend="bullet", n_bounces=5, seed=seed, skip=0, t_end=0.03, dt=dt)
+        opts = {"stepping": "event"}
+    df = simulate(scene, backend="bullet", n_bounces=5, seed=seed, skip=0, t_end=0.03, dt=dt, **opts)
     assert_finite_table(df, 5)
+    assert not any(df.attrs["plausibility"].values()), df.attrs["plausibility"]
     assert df.attrs["ended_by"][0] in ("n_bounces", "t_end")
 
 

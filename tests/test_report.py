@@ -74,6 +74,19 @@ def test_report_has_every_section_and_embedded_figures(quick_run):
         assert f"<td>{particle}</td>" in page
 
 
+def test_plausibility_counts_per_particle_and_backend(quick_run):
+    page = (quick_run / "report.html").read_text(encoding="utf-8")
+    assert "<h3>Plausibility monitor</h3>" in page and "all zero" in page
+    assert all(f"<th>{name}</th>" in page for name in ("rebound_above_restitution", "non_finite", "below_plate"))
+    counts = {"rebound_above_restitution": 0, "non_finite": 2, "below_plate": 0}
+    fake = types.SimpleNamespace(
+        backends=("reference", "bullet"),
+        particles={"A": {"reference": types.SimpleNamespace(attrs={"plausibility": counts}),
+                         "bullet": types.SimpleNamespace(attrs={})}})
+    html = sections.plausibility_table(fake)
+    assert "non-zero counts" in html and "<td>2</td>" in html and "n/a" in html
+
+
 def test_optional_sections_are_included_when_a_provider_exists(quick_run):
     """Every existing provider gets a section; a working one is inlined with its image and its
     summary lands in summary.json; a failing one shows its error and does not stop the report;

@@ -79,11 +79,14 @@ class Backend:
         ``EVENT_SCHEMA`` columns sorted by (particle, t), particle ids 0..n-1 in the order of
         ``starts``, and ``attrs`` with at least ``"solver"`` (every engine setting that changes
         physics), ``"ended_by"`` (one reason per particle: ``"n_bounces"``, ``"t_end"`` or
-        ``"at_rest"``) and ``"wall_time_s"``. ``simulate`` adds the run record (scene,
-        backend, seed, ...).
+        ``"at_rest"``) and ``"wall_time_s"``; optionally ``"monitor"`` (what the plausibility
+        monitor cannot see in the table: ``counts``/``first`` of the backend's own finds, its
+        stated ``rebound_tolerance`` [m/s] and ``depth_allowance`` [m];
+        :mod:`bullet_salt.plausibility`). ``simulate`` adds the run record (scene, backend,
+        seed, ...) and ``attrs["plausibility"]``.
 
-        Raises :class:`bullet_salt.errors.InputError` for a setting it cannot run accurately
-        (name the limit and the way out); any other exception is a bug.
+        Raises :class:`bullet_salt.errors.RefusedSetting` (an ``InputError``) for a setting it
+        cannot run accurately (name the limit and the way out); any other exception is a bug.
     """
     name: str = ""
     options: tuple[Option, ...] = ()

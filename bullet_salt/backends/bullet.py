@@ -2,10 +2,13 @@
 
 Scene. One very heavy dynamic box is the plate; before every step its pose is reset to the exact
 x_s(t_n), y_s(t_n) and its velocity to the value the contact solver should use (see
-``plate_velocity_lag``). Each particle is a dynamic sphere with zero inertia (a mass point: Bullet
-stores 1/I = 0, so it never rotates), restitution e and friction μ (the plate has e = μ = 1 and
-Bullet combines the two bodies by product), no rolling/spinning friction, no sleeping, no damping
-other than the Stokes drag. Spheres never collide with each other (collision groups/masks) and
+``plate_velocity_lag`` and :func:`plate_velocity_offset`; in fixed stepping the plate has the
+spheres' linear damping, so that Bullet's solver compares velocities damped alike). Its box is
+half ``plate_half_thickness`` thick (:func:`plate_half_thickness`: deep enough for one step).
+Each particle is a dynamic sphere with zero inertia (a mass point: Bullet stores 1/I = 0, so it
+never rotates), restitution e and friction μ (the plate has e = μ = 1 and Bullet combines the
+two bodies by product), no rolling/spinning friction, no sleeping, no damping other than the
+Stokes drag. Spheres never collide with each other (collision groups/masks) and
 sit apart in Bullet's y direction so their bounding boxes never overlap: one ``stepSimulation``
 advances the whole batch. Bullet's z axis is the paper's normal y; Bullet's x is the paper's x.
 
@@ -30,6 +33,12 @@ Drag. ``drag_coupling="exact"`` uses Bullet's linear damping, v <- v (1 - d)^dt,
 the exact solution of dv/dt = -g - k v for any dt/τ. ``"force"`` applies -k m v with one
 ``applyExternalForce`` per sphere per step (explicit Euler: unstable once dt > 2τ); it exists to
 show where that breaks.
+
+Accuracy with stiff drag (issue 11; docs/bullet_stiff_drag.md). Fixed stepping solves a contact
+at one instant of the step, while a stiff particle's velocity relative to its terminal velocity
+changes by e^{k dt/2} in half a step: :func:`impact_error_bound` bounds the rebound error, and
+fixed stepping with dt > :func:`max_accurate_dt` is refused before the run (``RefusedSetting``,
+naming dt, τ, dt/τ, the largest accurate dt and ``stepping="event"``, which has no such limit).
 
 Events (one ``getContactPoints`` call per step for the whole batch). A sphere whose contact
 carries a positive normal impulse is "in contact" during that step.
@@ -62,11 +71,12 @@ import pybullet as pb
 from .. import errors
 from ..errors import InputError
 from ..events import build_table
-from ..params import Scene
+from ..errors import RefusedSetting
+from ..params import Scene, max_restitution
 from ..physics import (SPIN_CONVENTION, apex_time, flight, flight_velocity, release_phases,
                        rotation_rates)
-from .base import (ROTATION_OPTIONS, Backend, Capabilities, Option, check_choice, inertia_of,
-                   initial_spins)
+from .base import (ROTATION_OPTIONS, Backend, Capabilities, Option, check_choice, check_flag,
+                   inertia_of, initial_spins)
 from .contact import next_contact, params_vector
 
 #: Default physical time step [s]: the rebound-error targets (median |Δvy| <= 0.005 Aω,
@@ -115,8 +125,9 @@ class BulletSettings:
     plate_margin: float = 0.0                # box collision margin (box-sphere contact is exact)
     plate_mass_ratio: float = 1e12           # plate mass / particle mass (impulses move it by 1e-12)
     plate_half_extent: float = 2e4           # plate half width in x and y [L] (Bullet misses box contacts beyond ~1e5)
+    plate_half_thickness: float | None = None  # [L]; None: max(1, 10 Aω dt / L) (plate_half_thickness())
     recenter_distance: float = 1e4           # spheres farther out in x are shifted back by 2^13 L multiples
-    plate_velocity_lag: float = 0.5          # plate velocity given to the solver is v_s(t_n - lag dt) - g dt
+    plate_velocity_lag: float = 0.5          # plate velocity set before a step: v_s(t_n - lag dt) (+ plate_velocity_offset)
     watch_margin: float = 0.1                # contact checks start when a flight nears y = ay + 0.1 L ...
     watch_lead_steps: int = 3                # ... minus 3 steps
     sphere_spacing: float = 3.0              # centre spacing in Bullet y, in diameters (AABBs never overlap)
@@ -127,7 +138,7 @@ class BulletSettings:
     def __post_init__(self) -> None:
         for f in fields(self):
             where, v = f"BulletSettings.{f.name}", getattr(self, f.name)
-            if f.name in ("length_unit", "time_unit", "mass_unit"):
+            if f.name in ("length_unit", "time_unit", "mass_unit", "plate_half_thickness"):
                 if v is not None:
                     errors.number(where, v, 0.0, lo_open=True)
             elif f.type == "bool":
@@ -186,6 +197,133 @@ def choose_units(scene: Scene, dt: float, settings: BulletSettings) -> Units:
                  mass=float(settings.mass_unit or scene.particle.mass))
 
 
+def plate_half_thickness(scene: Scene, dt: float, settings: BulletSettings, units: Units) -> float:
+    """Half thickness of the plate box [L]: ``settings.plate_half_thickness``, or by default
+    max(1, 10 Aω dt / L).
+
+    Bullet's box-sphere contact (GJK/EPA) takes the box face nearest to the sphere centre: once
+    the centre is deeper than the half thickness h, the normal points down and the solver pushes
+    the sphere through the plate. A sphere reaches depth p = (relative speed) dt within one
+    step, so the box must satisfy r + h > p. With h = 1 L a 1 µm sphere (L = D) on the paper
+    plate at dt = 1e-4 s (the plate alone moves Aω dt = 6.2 µm per step) was pushed below
+    the plate (docs/bullet_stiff_drag.md). 10 Aω dt covers relative speeds up to 10 Aω; the
+    default keeps h = 1 L wherever that already suffices, so those scenes are unchanged (the
+    sphere-box contact depends on the box size at round-off level). Deeper contacts are
+    counted by the plausibility monitor (``below_plate``).
+    """
+    if settings.plate_half_thickness is not None:
+        return float(settings.plate_half_thickness)
+    return max(1.0, 10.0 * scene.plate.speed_amplitude * dt / units.length)
+
+
+# ---------------------------------------------------------------------------------------------
+# accuracy of fixed stepping with drag (issue 11): the error bound and the refusal rule
+
+#: the drag may add at most this fraction to the drag-free bound where that alone exceeds the bar
+DRAG_EXCESS = 0.1
+
+
+def impact_error_bound(scene: Scene, dt: float) -> float:
+    """Upper bound [m/s] of fixed stepping's single-impact rebound error at step ``dt`` [s]
+    (exact drag coupling; docs/bullet_stiff_drag.md, checked against scripts/dt_tau_map.py).
+
+    The contact is solved one step late with the plate velocity of t_n - dt/2 and, with drag,
+    with both velocities damped over the step (:func:`plate_velocity_offset`); carried back to
+    the impact time t_c = t_n - dt/2 - u dt (u in [-1/2, 1/2]) the normal rebound error is
+    exactly (1 + e)[e^{k u dt}(v_s(t_n - dt/2) - v_t) - (v_s(t_c) - v_t)], v_t = -g/k. Its
+    maximum over the plate phase and u, with x = k dt/2, y = ω dt/2 and
+    e = :func:`bullet_salt.params.max_restitution`, is
+
+        B_n = (1 + e) [ay ω sqrt((e^x - cos y)² + sin² y) + g expm1(x) / k]
+
+    (k -> 0: about (1 + e)(ay ω² + g) dt / 2, the drag-free bound of docs/bullet.md);
+    tangentially B_t = max(μ B_n, ax ω sqrt(...)). Returns max(B_n, B_t). The factor e^x is
+    what fixed stepping cannot remove: the solver acts at one time in the step while a stiff
+    particle's velocity relative to its terminal velocity changes by e^{k dt/2} in half a step.
+    """
+    p, q = scene.plate, scene.particle
+    w, k, g = p.omega, scene.kdrag, scene.gravity
+    e = max_restitution(scene)
+    x, y = 0.5 * k * dt, 0.5 * w * dt
+    if x > 700.0:
+        return math.inf
+    em = math.expm1(x)
+    shift = math.hypot(em + 2.0 * math.sin(0.5 * y) ** 2, math.sin(y))   # |e^x - e^{iy}|
+    grav = g * em / k if k > 0.0 else g * 0.5 * dt
+    bn = (1.0 + e) * (p.ay * w * shift + grav)
+    return max(bn, q.friction * bn, p.ax * w * shift)
+
+
+def accuracy_target(scene: Scene, dt: float) -> float:
+    """The issue-11 bar [m/s]: max(0.02, 1.5 ω dt) Aω (for a still plate Aω is replaced by the
+    terminal speed g τ, the speed a stiff particle lands with)."""
+    p = scene.plate
+    v = p.speed_amplitude if p.speed_amplitude > 0 else scene.gravity * scene.tau
+    return max(0.02, 1.5 * p.omega * dt) * v
+
+
+def _accepted_error(scene: Scene, dt: float) -> float:
+    """The largest rebound error bound [m/s] the rule accepts at ``dt``: the bar, or the
+    drag-free bound plus ``DRAG_EXCESS`` where that is larger."""
+    free = scene.replace(drag=False) if scene.drag else scene
+    return max(accuracy_target(scene, dt), (1.0 + DRAG_EXCESS) * impact_error_bound(free, dt))
+
+
+def _accurate(scene: Scene, dt: float) -> bool:
+    return impact_error_bound(scene, dt) <= _accepted_error(scene, dt)
+
+
+def rebound_tolerance(scene: Scene, dt: float) -> float:
+    """The rebound tolerance [m/s] fixed stepping states for the plausibility monitor: twice
+    :func:`impact_error_bound` (headroom over a bound the map's maxima stay below), capped at
+    twice what the refusal rule accepts, so a run forced past the rule (``refuse_inaccurate=False``
+    or the "force" coupling) is not excused by its own large bound."""
+    return 2.0 * min(impact_error_bound(scene, dt), _accepted_error(scene, dt))
+
+
+def max_accurate_dt(scene: Scene) -> float:
+    """Largest time step [s] at which fixed stepping (exact drag coupling) is accurate for
+    ``scene``: its rebound error bound :func:`impact_error_bound` is within the bar
+    :func:`accuracy_target`, or the drag adds at most ``DRAG_EXCESS`` (10 %) to the drag-free
+    bound at that dt (the first-order error the backend has always had without drag); capped at
+    1/20 of the plate period. Without drag: 1/20 of the period. ``run`` refuses a larger dt
+    (:func:`check_accuracy`); ``stepping="event"`` has no such limit.
+
+    Measured (scripts/dt_tau_map.py, docs/bullet_stiff_drag.md): the map's maximum error stays
+    below the bound, and every accepted setting meets the bar.
+    """
+    hi = 0.05 * scene.plate.period
+    if _accurate(scene, hi):
+        return hi
+    lo = hi
+    while not _accurate(scene, lo):
+        lo *= 0.5
+        if lo < 1e-300:
+            return 0.0
+    for _ in range(60):                 # bisection in log dt: the accepted set is an interval
+        mid = math.sqrt(lo * hi)
+        if _accurate(scene, mid):
+            lo = mid
+        else:
+            hi = mid
+    return lo
+
+
+def check_accuracy(scene: Scene, dt: float) -> None:
+    """Raise :class:`bullet_salt.errors.RefusedSetting` (an InputError: exit code 2) if fixed
+    stepping at ``dt`` [s] is beyond :func:`max_accurate_dt`; the message names dt, τ, dt/τ,
+    the largest accurate dt and the alternatives."""
+    dt_max = max_accurate_dt(scene)
+    if dt <= dt_max * (1.0 + 1e-9):
+        return
+    tau = scene.tau
+    raise RefusedSetting(
+        f"dt = {dt:.3g} s is too large for fixed stepping with this particle's drag: tau = {tau:.3g} s, "
+        f"dt/tau = {dt / tau:.3g}; the largest accurate dt for this scene is {dt_max:.3g} s "
+        f"(single-impact error bound within max(0.02, 1.5 omega dt) A omega, docs/bullet_stiff_drag.md). "
+        f"Use dt <= {dt_max:.3g} s or stepping=\"event\"")
+
+
 # ---------------------------------------------------------------------------------------------
 # the engine wrapper: the only place that holds pybullet handles
 
@@ -232,7 +370,8 @@ class BulletWorld:
     """
 
     def __init__(self, scene: Scene, n: int, dt: float, settings: BulletSettings, units: Units,
-                 drag_coupling: str = "exact", inertia_factor: float = math.inf):
+                 drag_coupling: str = "exact", inertia_factor: float = math.inf,
+                 damp_plate: bool = False):
         self.settings = settings
         self.units = units
         self.n = n
@@ -277,7 +416,7 @@ class BulletWorld:
             physicsClientId=c)
         pb.setGravity(0.0, 0.0, -self.g_bullet, physicsClientId=c)
         # plate: heavy dynamic box, top face at z = 0 in its own frame offset
-        self.plate_half_thickness = 1.0
+        self.plate_half_thickness = plate_half_thickness(scene, dt, settings, units)
         # square plate, wider only if the lanes need it: the GJK sphere-box contact depends on
         # the box size at round-off level, so a batch-independent box keeps each sphere's run
         # the one it has alone (to 1e-13 s; a box sized to the batch gave 1e-10..1e-7 s)
@@ -290,9 +429,11 @@ class BulletWorld:
         self.plate = pb.createMultiBody(baseMass=plate_mass, baseCollisionShapeIndex=box,
                                         basePosition=[0, 0, -self.plate_half_thickness],
                                         useMaximalCoordinates=True, physicsClientId=c)
+        # damp_plate: the plate gets the spheres' linear damping (see plate_velocity_offset)
+        self.plate_damping = self.damping if damp_plate else 0.0
         pb.changeDynamics(self.plate, -1, mass=plate_mass, localInertiaDiagonal=[0.0, 0.0, 0.0],
                           restitution=1.0, lateralFriction=1.0, rollingFriction=0.0,
-                          spinningFriction=0.0, linearDamping=0.0, angularDamping=0.0,
+                          spinningFriction=0.0, linearDamping=self.plate_damping, angularDamping=0.0,
                           contactProcessingThreshold=s.contact_processing_threshold,
                           collisionMargin=s.plate_margin, frictionAnchor=0,
                           activationState=pb.ACTIVATION_STATE_DISABLE_SLEEPING,
@@ -488,6 +629,31 @@ class BulletWorld:
         return pb.getPhysicsEngineParameters(physicsClientId=self.cid)
 
 
+def plate_velocity_offset(world: BulletWorld) -> float:
+    """Normal offset [L/T] added to the plate velocity v_s(t_n - lag dt) set before a fixed step.
+
+    Bullet's step (btDiscreteDynamicsWorld::internalSingleStepSimulation) damps every body's
+    velocity (predictUnconstraintMotion -> btRigidBody::applyDamping) *before* the contact
+    solve, and the sequential-impulse solver builds both its restitution target and its
+    velocity error from these damped velocities (setupContactConstraint: rel_vel from
+    getVelocityInLocalPoint; the gravity impulses of sphere and plate are equal and cancel).
+    The solver therefore sees R = (damped sphere velocity) - (damped plate velocity).
+
+    With the plate damped like the spheres (``damp_plate``, fixed stepping with the exact drag
+    coupling) R = e^{-k dt} (v_{n-1/2} - v_s(t_n - dt/2)): the relative velocity, damped as
+    a whole, which the exact carry-back of the rebound from t_n + dt/2 to t_c (factor
+    e^{k (t_n + dt/2 - t_c)}) undoes to within e^{±k dt/2}; the offset is 0. Rebound error
+    (1 + e)(frac - 1/2) dt (a_s + g + k v_s) to first order, zero mean over frac. With an
+    undamped plate the solver compared a damped sphere with an undamped plate: a bias
+    (1 + e) k v_s dt, and e^{1.5 k dt} once carried back (docs/bullet_stiff_drag.md). The
+    undamped plate (event stepping's contact intervals, which use no restitution) keeps the
+    old offset g_b dt - g dt.
+    """
+    if world.plate_damping > 0.0:
+        return 0.0
+    return world.g_bullet * world.dt - world.g * world.dt
+
+
 # ---------------------------------------------------------------------------------------------
 # event extraction helpers (per event, internal units)
 
@@ -553,6 +719,17 @@ class BulletBackend(Backend):
     per step), no rolling/spinning friction; adds ``spin_in``, ``spin_out`` [rad/s] (clockwise
     positive as the reference; :data:`SPIN_AXIS`); fixed stepping only. ``initial_spin``
     [rad/s]: scalar or per particle (a ``spin`` column of the starts wins).
+    ``refuse_inaccurate`` (default True): fixed stepping with the exact drag coupling raises
+    :class:`bullet_salt.errors.RefusedSetting` for dt > :func:`max_accurate_dt` (False only to
+    measure the refused region, as scripts/dt_tau_map.py does; the "force" coupling is never
+    refused: it exists to show where explicit drag breaks, and the plausibility monitor counts
+    what it returns).
+
+    ``attrs["monitor"]`` (read by :mod:`bullet_salt.plausibility`): the loop's own counts
+    (solved contacts deeper than the plate box's mid-plane or with a downward normal, final
+    states below the plate or non-finite), the stated rebound tolerance (fixed stepping:
+    :func:`rebound_tolerance`; event stepping: ``EVENT_REBOUND_TOLERANCE`` Aω) and the depth
+    allowance (the plate half thickness).
     """
     name = "bullet"
     capabilities = Capabilities(rotation=True, time_step=True)
@@ -565,12 +742,14 @@ class BulletBackend(Backend):
         Option("max_steps", None, _check_max_steps, "cap on the steps (None: 100 s simulated)"),
         Option("stepping", "fixed", check_choice("stepping", STEPPINGS), "'fixed' or 'event'"),
         *ROTATION_OPTIONS,
+        Option("refuse_inaccurate", True, check_flag("refuse_inaccurate"),
+               "refuse fixed stepping with dt > max_accurate_dt(scene) (False: measure the refused region)"),
     )
 
     def run(self, scene: Scene, starts: pd.DataFrame, n_bounces: int, t_end: float | None,
             skip: int, *, dt: float, settings: BulletSettings | None, drag_coupling: str,
             max_steps: int | None, stepping: str, rotation: bool, inertia_factor: float,
-            initial_spin) -> pd.DataFrame:
+            initial_spin, refuse_inaccurate: bool) -> pd.DataFrame:
         """Run the batch in one Bullet world (the contract: :class:`Backend`)."""
         dt = float(dt)
         if dt > 0.05 * scene.plate.period:
@@ -582,6 +761,8 @@ class BulletBackend(Backend):
         spins = initial_spins(starts, len(starts), initial_spin, rotation)
         if rotation and stepping != "fixed":
             raise InputError("rotation=True needs stepping='fixed' (event stepping is mass-point only)")
+        if stepping == "fixed" and drag_coupling == "exact" and refuse_inaccurate:
+            check_accuracy(scene, dt)
         settings = BulletSettings() if settings is None else settings
         return _run(scene, starts, n_bounces, t_end, skip, dt, settings, drag_coupling, max_steps,
                     stepping, rotation, c, spins)
@@ -605,7 +786,8 @@ def _run(scene: Scene, starts: pd.DataFrame, n_bounces: int, t_end: float | None
     units = choose_units(scene, dt, settings)
     n = len(starts)
     t_wall = _time.perf_counter()
-    world = BulletWorld(scene, n if stepping == "fixed" else 1, dt, settings, units, drag_coupling, c)
+    world = BulletWorld(scene, n if stepping == "fixed" else 1, dt, settings, units, drag_coupling, c,
+                        damp_plate=(stepping == "fixed"))
     try:
         if stepping == "fixed":
             out = _run_world(world, scene, starts, n_bounces, t_end, skip, dt, max_steps,
@@ -620,7 +802,9 @@ def _run(scene: Scene, starts: pd.DataFrame, n_bounces: int, t_end: float | None
                    "drag_coupling": drag_coupling, "stepping": stepping,
                    "settings": settings.to_dict(),
                    "units": asdict(units),
-                   "angular_damping": world.angular_damping},
+                   "angular_damping": world.angular_damping,
+                   "plate_damping": world.plate_damping,
+                   "plate_half_thickness": world.plate_half_thickness},
         "ended_by": ends,
         "unbracketed_impacts": counters["unbracketed"],
         "steps": counters["steps"],
@@ -630,6 +814,7 @@ def _run(scene: Scene, starts: pd.DataFrame, n_bounces: int, t_end: float | None
             "presolve_error": counters["presolve_error"]} if stepping == "event" else {}),
         "rotation": {"enabled": bool(rotation), "inertia_factor": c if rotation else None,
                      "spin_convention": SPIN_CONVENTION},
+        "monitor": _monitor_attrs(scene, dt, stepping, units, world, counters),
         "wall_time_s": _time.perf_counter() - t_wall,
     }
     df = build_table(data, attrs)
@@ -637,6 +822,25 @@ def _run(scene: Scene, starts: pd.DataFrame, n_bounces: int, t_end: float | None
         df["spin_in"] = data["spin_in"]
         df["spin_out"] = data["spin_out"]
     return df
+
+
+#: stated rebound tolerance of event stepping [Aω]: 1e5 × its measured single-impact maximum
+#: (1e-11 Aω, docs/bullet.md); its impacts are solved at the exact instant
+EVENT_REBOUND_TOLERANCE = 1e-6
+
+
+def _monitor_attrs(scene: Scene, dt: float, stepping: str, units: Units, world: BulletWorld,
+                   counters: dict) -> dict[str, Any]:
+    """``attrs["monitor"]`` for :mod:`bullet_salt.plausibility`: in-loop counts (fixed
+    stepping), the stated rebound tolerance [m/s] and the depth allowance [m] (the plate box's
+    half thickness: deeper, Bullet's contact normal flips)."""
+    mon = counters.get("monitor") or monitor_counts()
+    if stepping == "fixed":
+        tol = rebound_tolerance(scene, dt)
+    else:
+        tol = EVENT_REBOUND_TOLERANCE * scene.plate.speed_amplitude
+    return {**mon, "rebound_tolerance": tol,
+            "depth_allowance": world.plate_half_thickness * units.length}
 
 
 def free_flight(scene: Scene, x: float, y: float, vx: float, vy: float, n_steps: int,
@@ -743,6 +947,12 @@ def _entry_states(world: BulletWorld, scene: Scene, starts: pd.DataFrame, dt_si:
     return n0, [e for e in entries if e[0] > n0], watch_from
 
 
+def monitor_counts() -> dict[str, Any]:
+    """The backend's own plausibility counts (:data:`bullet_salt.plausibility.CHECKS` names it
+    can find inside the loop) and a description of the first find of each."""
+    return {"counts": {"below_plate": 0, "non_finite": 0}, "first": {}}
+
+
 #: sphere modes of the fixed-stepping loop: in flight, impact recorded (is the next step a
 #: contact too?), resting or sliding on the plate
 FLIGHT, PENDING, CONTACT = 0, 1, 2
@@ -778,6 +988,10 @@ class _FixedRun:
         self.gen = [0] * n                      # schedule generation per sphere (stale heap entries skipped)
         self.watched: set[int] = set()
         self.counters = {"unbracketed": 0, "steps": 0, "contact_queries": 0, "loop_s": 0.0}
+        # the plausibility monitor's in-loop counts (attrs["monitor"]): a solved contact with the
+        # sphere centre below the plate box's mid-plane, or a normal pushing the sphere down
+        self.monitor = monitor_counts()
+        self.deep = -(world.radius + world.plate_half_thickness)
 
     # --- bookkeeping ------------------------------------------------------------------------
     def record(self, i: int, row: list[float]) -> None:
@@ -803,6 +1017,8 @@ class _FixedRun:
         self.gen[i] += 1
         if yb > watch_level:
             s_w = _time_to_level(yb, vz1, watch_level, g, k)
+            if not math.isfinite(s_w):
+                return                 # a non-finite state stays watched (the monitor counts it)
             nxt = step_now + 1 + int(s_w / dt) - self.world.settings.watch_lead_steps
             if nxt > step_now + 1:
                 self.watched.discard(i)
@@ -887,8 +1103,10 @@ class _FixedRun:
                  th: float, sn: float, cs: float) -> set[int]:
         """Turn one step's solved contacts ``now`` ({sphere: contact point}) and the spheres in
         contact at the step before into events; returns the spheres in contact now."""
-        mode = self.mode
+        mode, deep = self.mode, self.deep
         for i, cp in now.items():
+            if cp[8] < deep or cp[7][2] > 0.0:
+                self.count_deep(i, t, cp)
             if mode[i] == FLIGHT:
                 self.impact(i, cp, t)
             elif mode[i] == PENDING:
@@ -897,6 +1115,33 @@ class _FixedRun:
             if i not in now:
                 self.leave(i, step_n, t, th, sn, cs)
         return set(now)
+
+    # --- the plausibility monitor's own checks (what the table cannot show) -------------------
+    def count_deep(self, i: int, t: float, cp: tuple) -> None:
+        """A solved contact with the sphere centre below the plate box's mid-plane (depth beyond
+        r + h) or a normal pushing the sphere down: Bullet is pushing it through the plate."""
+        u = self.world.units
+        self.monitor["counts"]["below_plate"] += 1
+        self.monitor["first"].setdefault(
+            "below_plate", f"particle {i}, step at t = {t * u.time!r} s: contact distance "
+                           f"{cp[8] * u.length!r} m, normal z {cp[7][2]!r}")
+
+    def check_final_states(self, t: float) -> None:
+        """Count spheres whose state after the last step (time t [T]) is non-finite, or whose
+        bottom lies more than r + h below the plate surface (h: plate half thickness)."""
+        world, mon, u = self.world, self.monitor, self.world.units
+        ys = self.ay * math.sin(self.w * t + self.ph)
+        lim = world.radius + world.plate_half_thickness
+        for i in range(world.n):
+            x, yb, vx, vz = world.sphere_state(i)
+            if not all(map(math.isfinite, (x, yb, vx, vz))):
+                mon["counts"]["non_finite"] += 1
+                mon["first"].setdefault("non_finite", f"particle {i}: state {(x, yb, vx, vz)} after "
+                                        f"the last step (t = {t * u.time!r} s)")
+            elif yb < ys - lim:
+                mon["counts"]["below_plate"] += 1
+                mon["first"].setdefault("below_plate", f"particle {i}: bottom {yb * u.length!r} m, "
+                                        f"{(ys - yb) * u.length!r} m below the plate after the last step")
 
     # --- the loop ---------------------------------------------------------------------------
     def run(self, starts: pd.DataFrame, t_end: float | None, dt_si: float, max_steps: int | None,
@@ -915,7 +1160,7 @@ class _FixedRun:
         lag = world.settings.plate_velocity_lag
         cl, sl = math.cos(w * lag * dt), math.sin(w * lag * dt)
         axw, ayw = ax * w, ay * w
-        dz = world.g_bullet * dt - world.g * dt   # solver sees v - g_b dt; target v_s(t - lag dt) - g dt
+        dz = plate_velocity_offset(world)         # plate velocity v_s(t - lag dt) + dz
         force_drag = world.drag_coupling == "force" and world.k > 0
         rotating = world.rotating
         sin, cos = math.sin, math.cos
@@ -968,6 +1213,8 @@ class _FixedRun:
                     break
         counters["loop_s"] = _time.perf_counter() - t_loop
         counters["steps"] = step_n + 1 - n0
+        self.check_final_states((step_n + 1) * dt)
+        counters["monitor"] = self.monitor
         ends = [END_NAMES[0] if self.done[i] else END_NAMES[reason] for i in range(n)]
         return self.rows, ends, counters
 
@@ -1132,7 +1379,7 @@ class _EventRun:
         dt, g, k = world.dt, world.g, world.k
         omega, ph = p.omega, p.phase
         lag = world.settings.plate_velocity_lag
-        dz = world.g_bullet * dt - g * dt
+        dz = plate_velocity_offset(world)
         drive_plate, step = self.drive_plate, self.step
         tn = tc
         while True:

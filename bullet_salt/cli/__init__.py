@@ -4,7 +4,10 @@ Exit codes. Bad input (an :class:`bullet_salt.errors.InputError`: unreadable or 
 file, bad option value, unwritable output; or an argparse usage error) ends with a one-line
 message on stderr and exit code 2, never a traceback, and never leaves a partial output file
 (outputs are written to a temporary name and renamed). Any other exception is a bug in
-bullet-salt: exit code 1 with its traceback and a line asking the user to report it.
+bullet-salt: exit code 1 with its traceback and a line asking the user to report it. A run
+with ``--strict`` whose table fails the plausibility monitor (an
+:class:`bullet_salt.errors.ImplausibleResult`: the physics cannot produce the result, and the
+user asked not to get it) ends with one line naming the first violation and exit code 3.
 Interrupted: 130. (``sweep`` also exits 1 when some task failed.)
 
 Each subcommand is one module of this package (``simulate``, ``report`` for reproduce and
@@ -21,11 +24,14 @@ import sys
 import traceback
 
 from .. import errors
-from ..errors import InputError
+from ..errors import ImplausibleResult, InputError
 
 #: modules providing ``add_parser(subparsers)``; missing ones are skipped
 SUBCOMMAND_MODULES = tuple(f"bullet_salt.cli.{name}" for name in
                            ("simulate", "report", "calibrate", "bench", "sweep", "rotation"))
+
+#: exit code of a --strict run whose result fails the plausibility monitor
+EXIT_IMPLAUSIBLE = 3
 
 #: Printed after the traceback of an unexpected exception (exit code 1).
 BUG_LINE = ("bullet-salt: internal error: this is a bug in bullet-salt, not a problem with your "
@@ -91,6 +97,9 @@ def main(argv: list[str] | None = None) -> int:
         msg = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
         print(f"bullet-salt: error: {msg}", file=sys.stderr)
         return 2
+    except ImplausibleResult as exc:
+        print(f"bullet-salt: implausible result (--strict; no output written): {exc}", file=sys.stderr)
+        return EXIT_IMPLAUSIBLE
     except KeyboardInterrupt:
         print("bullet-salt: interrupted", file=sys.stderr)
         return 130

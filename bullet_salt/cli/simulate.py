@@ -35,6 +35,12 @@ def summary_lines(df) -> list[str]:
     return lines
 
 
+def plausibility_line(df) -> str | None:
+    """The one warning line of the plausibility monitor, or None if every count is 0."""
+    from ..plausibility import summary_line
+    return summary_line(df.attrs.get("plausibility") or {})
+
+
 def _has_time_step(name: str) -> bool:
     """Whether backend ``name`` has a time step (False if it cannot be loaded here)."""
     try:
@@ -61,10 +67,14 @@ def run_simulate(args: argparse.Namespace) -> int:
                              f"not {args.backend}")
         options["dt"] = args.dt
     df = simulate(scene, backend=args.backend, n_bounces=args.bounces, t_end=args.t_end,
-                  n_particles=args.particles, seed=args.seed, skip=args.skip, **options)
+                  n_particles=args.particles, seed=args.seed, skip=args.skip, strict=args.strict,
+                  **options)
     write_table(df, out)
     for line in summary_lines(df):
         print(line)
+    warning = plausibility_line(df)
+    if warning:
+        print(warning)
     print(f"wrote {out}")
     return 0
 
@@ -83,4 +93,7 @@ def add_parser(sub) -> None:
     p.add_argument("--dt", type=positive_float, default=None,
                    help="time step [s] of a time-stepping backend (bullet)")
     p.add_argument("--out", default="events.parquet", help="output .parquet or .csv (default events.parquet)")
+    p.add_argument("--strict", action="store_true",
+                   help="fail (exit 3, no table written) if the plausibility monitor finds a result "
+                        "the physics cannot produce, instead of writing it with a warning line")
     p.set_defaults(func=run_simulate)

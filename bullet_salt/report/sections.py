@@ -16,6 +16,7 @@ from typing import TYPE_CHECKING, Any, Callable, Mapping, Sequence
 import numpy as np
 
 from ..io import json_clean
+from ..plausibility import CHECKS as PLAUSIBILITY_CHECKS
 from .figures import backend_style
 from .paper import PAPER
 
@@ -301,6 +302,21 @@ def section_attractors(study: Study, summ: Mapping[str, Any], figs: Mapping[str,
                           "max [ms]"], rows))
 
 
+def plausibility_table(study: Study) -> str:
+    """Plausibility-monitor counts (``attrs["plausibility"]``, :mod:`bullet_salt.plausibility`)
+    per particle and backend."""
+    rows, bad = [], False
+    for n, p in study.particles.items():
+        for b in study.backends:
+            c = p[b].attrs.get("plausibility") or {}
+            bad |= any(c.get(k) for k in PLAUSIBILITY_CHECKS)
+            rows.append([n, label(b)] + [c.get(k, "n/a") for k in PLAUSIBILITY_CHECKS])
+    return ("<h3>Plausibility monitor</h3><p>Counts of results the physics cannot produce "
+            "(<code>df.attrs['plausibility']</code>, docs/plausibility.md): "
+            + ("<b class='bad'>non-zero counts: read these tables with care</b>" if bad else "all zero")
+            + ".</p>" + html_table(["particle", "backend", *PLAUSIBILITY_CHECKS], rows))
+
+
 def section_settings(study: Study, summ: Mapping[str, Any], figs: Mapping[str, Any]) -> str:
     rows = []
     for n, p in study.particles.items():
@@ -318,6 +334,7 @@ def section_settings(study: Study, summ: Mapping[str, Any], figs: Mapping[str, A
     return (html_table(["particle", "backend", "seed", "particles", "events each", "skip", "t_end [s]", "rows",
                         "rows used", "resolved bounces/sample min/median/max", "short samples", "ended by",
                         "simulate [s]", "analyse [s]"], rows)
+            + plausibility_table(study)
             + _pre("Pilot runs (sample sizing)", summ["pilots"]) + _pre("Sample plan", summ["plan"])
             + solvers + _pre("Versions", summ["versions"]) + _pre("Wall times [s]", summ["wall_times_s"]))
 

@@ -24,7 +24,7 @@ import pandas as pd
 from scipy.optimize import brentq
 
 from .. import errors
-from ..errors import InputError
+from ..errors import InputError, RefusedSetting
 from ..backends import names as backend_names
 from ..events import check_table
 from ..io import MODELS
@@ -38,8 +38,8 @@ TWO_PI = 2.0 * math.pi
 #: keys of a case table besides one plan table per backend (any registered backend name)
 _CASE_KEYS = {"description", "physics", "plate", "particle", "fluid", "scene", "start", "checks",
               "n_bounces", "t_end", "skip"}
-_PLAN_KEYS = {"enabled", "reason", "n_bounces", "t_end", "skip", "tol", "dt", "max_wall_s",
-              "known_failures"}
+_PLAN_KEYS = {"enabled", "reason", "n_bounces", "t_end", "skip", "tol", "dt", "stepping", "max_wall_s",
+              "known_failures", "expect_refusal"}
 _START_KEYS = {"seed", "t", "x", "y", "vx", "vy", "grazing_depth", "lead"}
 
 
@@ -60,6 +60,7 @@ class BackendPlan:
     tol: dict[str, float] = field(default_factory=dict)
     max_wall_s: float = 120.0
     known_failures: dict[str, str] = field(default_factory=dict)  # check -> reason (a bug or limit)
+    expect_refusal: str = ""     # the backend must refuse the setting (RefusedSetting); why, if so
 
 
 @dataclass(frozen=True)
@@ -79,8 +80,9 @@ class CaseRun:
     """The result of running one case on one backend."""
     case: HardCase
     backend: str
-    df: pd.DataFrame
+    df: pd.DataFrame | None
     wall_s: float
+    refusal: str | None = None   # the backend's RefusedSetting message when it refused the setting
 
     @property
     def scene(self) -> Scene:
@@ -137,12 +139,19 @@ def _plan(where: str, name: str, base: dict[str, Any], raw: Any) -> BackendPlan:
     skip = None if skip is None else int(_number(f"{where}.skip", skip, integer=True))
     tol = {str(k): float(_number(f"{where}.tol.{k}", v)) for k, v in _table(f"{where}.tol", raw.get("tol", {})).items()}
     options = {"dt": float(_number(f"{where}.dt", raw["dt"]))} if "dt" in raw else {}
+    if "stepping" in raw:
+        if not isinstance(raw["stepping"], str):
+            raise InputError(f"{where}.stepping must be a string")
+        options["stepping"] = raw["stepping"]
+    refusal = raw.get("expect_refusal", "")
+    if not isinstance(refusal, str):
+        raise InputError(f"{where}.expect_refusal must be a reason string")
     max_wall = float(_number(f"{where}.max_wall_s", raw.get("max_wall_s", 120.0)))
     known = _table(f"{where}.known_failures", raw.get("known_failures", {}))
     if not all(isinstance(v, str) and v for v in known.values()):
         raise InputError(f"{where}.known_failures: each entry needs a reason string")
     return BackendPlan(name, enabled, str(reason), n_bounces, t_end, skip, options, tol, max_wall,
-                       dict(known))
+                       dict(known), refusal)
 
 
 def _case(path: Path, name: str, raw: Any) -> HardCase:
@@ -178,7 +187,7 @@ def _case(path: Path, name: str, raw: Any) -> HardCase:
     base = {k: raw[k] for k in ("n_bounces", "t_end", "skip") if k in raw}
     plans = {b: _plan(f"{where}.{b}", b, base, raw[b]) for b in backend_names() if b in raw}
     for b, plan in plans.items():
-        if not plan.enabled:
+        if not plan.enabled or plan.expect_refusal:
             continue
         for c in checks:
             if CHECKS[c].unit and c not in plan.tol:
@@ -222,7 +231,10 @@ def initial_state(case: HardCase) -> tuple[dict[str, list[float]] | None, int]:
 
 def run_case(case: HardCase, backend: str) -> CaseRun:
     """Run ``case`` on ``backend`` with its plan; raises InputError if the case has no plan
-    for the backend or it is disabled."""
+    for the backend or it is disabled.
+
+    A plan with ``expect_refusal`` catches the backend's :class:`RefusedSetting` and returns
+    its message as ``refusal`` (no table); any other plan lets it propagate."""
     if backend not in case.plans:
         raise InputError(f"case {case.name}: no plan for backend {backend!r} "
                          f"(plans: {', '.join(case.plans)})")
@@ -231,14 +243,33 @@ def run_case(case: HardCase, backend: str) -> CaseRun:
         raise InputError(f"case {case.name}: backend {backend} disabled ({plan.reason})")
     state, seed = initial_state(case)
     t0 = time.perf_counter()
-    df = simulate(case.scene, backend=backend, n_bounces=plan.n_bounces, t_end=plan.t_end,
-                  seed=seed, skip=plan.skip, initial_state=state, **plan.options)
+    try:
+        df = simulate(case.scene, backend=backend, n_bounces=plan.n_bounces, t_end=plan.t_end,
+                      seed=seed, skip=plan.skip, initial_state=state, **plan.options)
+    except RefusedSetting as exc:
+        if not plan.expect_refusal:
+            raise
+        return CaseRun(case, backend, None, time.perf_counter() - t0, refusal=str(exc))
     return CaseRun(case, backend, df, time.perf_counter() - t0)
 
 
+#: what a refusal message must name (issue 11): dt, τ, dt/τ, the largest accurate dt, the way out
+REFUSAL_PARTS = ("dt = ", "tau = ", "dt/tau = ", "largest accurate dt", 'stepping="event"')
+
+
+def check_refusal(run: CaseRun) -> list[str]:
+    """Problems with a run whose plan expects a refusal (empty if it was refused as required)."""
+    if run.refusal is None:
+        return [f"expected a refusal ({run.plan.expect_refusal}) but the backend ran"]
+    return [f"refusal message lacks {p!r}: {run.refusal}" for p in REFUSAL_PARTS if p not in run.refusal]
+
+
 def evaluate(run: CaseRun) -> list[CheckResult]:
-    """Apply every check of the run's case; never raises for a failing check."""
+    """Apply every check of the run's case; never raises for a failing check (a refused run
+    has no table and no check results: see :func:`check_refusal`)."""
     out = []
+    if run.df is None:
+        return out
     for name in run.case.checks:
         chk = CHECKS[name]
         tol = run.plan.tol.get(name)
@@ -334,23 +365,23 @@ def slide_trace(run: CaseRun, times: np.ndarray) -> tuple[np.ndarray, np.ndarray
 #
 # The backend's event table says nothing about a sphere between events (sliding, penetration,
 # its true energy), so these probes step a BulletWorld on a still plate themselves, driving the
-# plate exactly as the backend does: pose reset every step and a velocity such that the solver
-# sees v_s - g dt (backends/bullet.py, "plate_velocity_lag").
+# plate exactly as the backend's fixed stepping does: pose reset every step, the plate damped like
+# the sphere and its velocity v_s + plate_velocity_offset (backends/bullet.py).
 
 def _still_world_steps(scene: Scene, y0: float, vx0: float, n_steps: int, dt: float):
     """Step one sphere on a still plate from (x = 0, y0) [m], velocity (vx0, 0) [m/s].
 
     Yields per step (t_n [s], x [m], y_bottom [m], vx [m/s], vy [m/s], in_contact) with
     velocities carried to t_n by the exact flight law (the backend's staggered reading)."""
-    from ..backends.bullet import BulletSettings, BulletWorld, choose_units
+    from ..backends.bullet import BulletSettings, BulletWorld, choose_units, plate_velocity_offset
     if scene.plate.ax != 0.0 or scene.plate.ay != 0.0:
         raise InputError("the Bullet probes need a still plate (ax = ay = 0)")
     st = BulletSettings()
     u = choose_units(scene, dt, st)
     L, V = u.length, u.velocity
-    with BulletWorld(scene, 1, dt, st, u) as w:
+    with BulletWorld(scene, 1, dt, st, u, damp_plate=True) as w:
         g, k, h = w.g, w.k, 0.5 * w.dt
-        dz = w.g_bullet * w.dt - g * w.dt
+        dz = plate_velocity_offset(w)
         drive_plate, step, _ = w.hot_calls()
         vxh, vyh = flight_velocity(-h, vx0 / V, 0.0, g, k)
         w.set_sphere(0, 0.0, y0 / L, vxh, vyh)
@@ -625,6 +656,31 @@ def _energy_conserved(run: CaseRun, tol: float | None):
                              f"{pr['max_penetration']:.3g} m = {pr['max_penetration'] / sc.particle.diameter:.3g} D")
 
 
+def _plausible(run: CaseRun, tol: float | None):
+    counts = run.df.attrs.get("plausibility")
+    if counts is None:
+        raise CheckFailed("the table has no attrs['plausibility']")
+    return float(sum(counts.values())), 0.0, f"plausibility monitor counts {counts}"
+
+
+def _first_impact_vs_reference(run: CaseRun, tol: float | None):
+    """First impact of the run against the exact reference's from the same start."""
+    state, seed = initial_state(run.case)
+    if state is None:
+        raise CheckFailed("first_impact_vs_reference needs an explicit start")
+    ref = simulate(run.scene, n_bounces=1, initial_state=state, t_end=run.plan.t_end)
+    a, b = _imp(run.df), _imp(ref)
+    _require(a, "impact")
+    _require(b, "reference impact")
+    a, b = a.iloc[0], b.iloc[0]
+    dt = run.plan.options.get("dt", 1e-5)
+    if abs(a.t - b.t) > 2.0 * dt:
+        raise CheckFailed(f"first impacts differ: t = {a.t!r} s vs the reference's {b.t!r} s")
+    err = max(abs(a.vx_out - b.vx_out), abs(a.vy_out - b.vy_out)) / _aw(run.scene)
+    return err, tol, (f"max |Δvx_out|, |Δvy_out| / Aω of the first impact against the reference "
+                      f"(t = {b.t:.6g} s, |Δt| = {abs(a.t - b.t):.2g} s)")
+
+
 CHECKS: dict[str, Check] = {
     "finite": Check(_finite, "", "table passes check_table, finite values, bounded wall time"),
     "impact_law_normal": Check(_impact_law_normal, "Aω", "vy_out - vsy = -e (vy_in - vsy) at free impacts"),
@@ -646,4 +702,7 @@ CHECKS: dict[str, Check] = {
     "flights_land_on_plate": Check(_flights_land_on_plate, "m", "re-flown flights end at the next event"),
     "coulomb_sliding": Check(_coulomb_sliding, "m/s", "still plate: slip decays at μg (+ drag) and sticks"),
     "energy_conserved": Check(_energy_conserved, "E0", "still plate, e = 1: no energy gain per bounce"),
+    "plausible": Check(_plausible, "", "every plausibility-monitor count is 0 (bullet_salt.plausibility)"),
+    "first_impact_vs_reference": Check(_first_impact_vs_reference, "Aω",
+                                       "first rebound = the exact reference's from the same start"),
 }

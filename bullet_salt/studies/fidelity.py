@@ -211,3 +211,81 @@ def settled_starts(scene: Scene, n: int, settle: float, seed: int, **options: An
         raise RuntimeError(f"only {len(rows)} of {m} settled particles are usable starts")
     cols = ["t", "x", "y", "vx", "vy"] + (["spin"] if options.get("rotation") else [])
     return pd.DataFrame(rows[:n])[cols].reset_index(drop=True)
+
+
+# --- first impact against the exact reference from a reachable start (any dt/τ; issue 11) ------
+
+def reachable_start(scene: Scene, case: dict[str, float], lead: float, dt: float,
+                    speed_cap: float) -> dict[str, list[float]] | None:
+    """``initial_state`` about ``lead`` [s] before the case's impact, on the grid t = n dt, whose
+    exact flight reaches the plate at t_c at the case's point.
+
+    The start velocity is the case's incoming flight run back to the start, each component
+    clipped to ±``speed_cap`` [m/s]. With stiff drag (τ ≲ lead) the incident velocities of the
+    plain grid need start speeds of order e^{lead/τ} Aω, which no particle has; clipped, the
+    particle arrives at whatever velocity a start at most ``speed_cap`` fast gives (near the
+    terminal velocity once lead ≫ τ). Without clipping this is :func:`start_before` moved to
+    the grid. The start lies on the grid (1e-6 dt after a step) so the backend does not carry
+    it back along the drag law (a factor e^{k dt} on velocity round-off). None if that start
+    lies below the plate (the clipped flight cannot reach the case's point).
+    """
+    g, k = scene.gravity, scene.kdrag
+    n = math.floor((case["t_c"] - lead) / dt)
+    t0 = (n + 1e-6) * dt
+    s = case["t_c"] - t0
+    _, _, vx0, vy0 = flight(-s, case["x"], case["y"], case["vx1"], case["vy1"], g, k)
+    vx0 = min(max(vx0, -speed_cap), speed_cap)
+    vy0 = min(max(vy0, -speed_cap), speed_cap)
+    dx, dy, _, _ = flight(s, 0.0, 0.0, vx0, vy0, g, k)      # displacement over the lead
+    p = scene.plate
+    y0 = case["y"] - dy
+    if y0 < p.ay * math.sin(p.omega * t0 + p.phase):
+        return None
+    return {"t": [t0], "x": [case["x"] - dx], "y": [y0], "vx": [vx0], "vy": [vy0]}
+
+
+def first_impact_vs_reference(scene: Scene, start: dict[str, list[float]], dt: float,
+                              t_max: float, backend: str = "bullet", **options: Any) -> dict[str, Any]:
+    """First event of ``backend`` (run with time step ``dt`` if it has one) against the exact
+    reference from the same start, both run for at most ``t_max`` [s].
+
+    Returns the rebound errors ``dvx``, ``dvy`` (/Aω), the incident errors ``dvx_in``,
+    ``dvy_in`` (/Aω), ``dt_impact`` [s], the reference's relative approach speed
+    ``approach`` (/Aω) and ``same_event`` (both first events are impacts within 2 dt).
+    """
+    aw = scene.plate.speed_amplitude
+    t_end = start["t"][0] + t_max
+    if get_backend(backend).capabilities.time_step:
+        options = {"dt": dt, **options}
+    r = simulate(scene, backend="reference", n_bounces=1, initial_state=start, t_end=t_end)
+    b = simulate(scene, backend=backend, n_bounces=1, initial_state=start, t_end=t_end, **options)
+    if len(r) == 0 or len(b) == 0:
+        return {"same_event": False}
+    r, b = r.iloc[0], b.iloc[0]
+    return {"dvx": (b.vx_out - r.vx_out) / aw, "dvy": (b.vy_out - r.vy_out) / aw,
+            "dvx_in": (b.vx_in - r.vx_in) / aw, "dvy_in": (b.vy_in - r.vy_in) / aw,
+            "dt_impact": b.t - r.t, "approach": (r.vsy - r.vy_in) / aw,
+            "same_event": bool(b.kind == "impact" and r.kind == "impact" and abs(b.t - r.t) <= 2 * dt)}
+
+
+def reachable_impact_errors(scene: Scene, dt: float, n_phases: int = 12,
+                            normal_speeds: Iterable[float] = NORMAL_SPEEDS,
+                            slips: Iterable[str] = tuple(SLIPS), lead_steps: Iterable[float] = (1.37, 3.37),
+                            speed_cap: float = 4.0, backend: str = "bullet", **options: Any) -> pd.DataFrame:
+    """The fidelity grid (phases × normal speeds × slips) with reachable starts
+    (:func:`reachable_start`, ``speed_cap`` in Aω) ``lead_steps`` steps before each impact, each
+    case's first impact of ``backend`` against the reference's (:func:`first_impact_vs_reference`)."""
+    aw = scene.plate.speed_amplitude
+    rows = []
+    for phase in case_phases(n_phases):
+        for w in normal_speeds:
+            for s in slips:
+                case = impact_case(scene, phase, w, s)
+                for ls in lead_steps:
+                    st = reachable_start(scene, case, ls * dt, dt, speed_cap * aw)
+                    if st is None:
+                        continue
+                    rows.append({"phase": phase, "normal_speed": w, "slip": s, "lead_steps": ls,
+                                 **first_impact_vs_reference(scene, st, dt, (ls + 3.0) * dt,
+                                                             backend=backend, **options)})
+    return pd.DataFrame(rows)
