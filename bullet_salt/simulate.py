@@ -3,7 +3,8 @@
 Backends come from the registry :mod:`bullet_salt.backends` (objects with the
 :class:`bullet_salt.backends.Backend` contract); ``simulate`` checks the arguments and the
 backend's options, builds the initial states, runs the backend and records the run in
-``DataFrame.attrs``.
+``DataFrame.attrs``. Every table then passes the plausibility monitor
+(:mod:`bullet_salt.plausibility`), whatever the backend.
 """
 from __future__ import annotations
 
@@ -14,8 +15,8 @@ from typing import Any, Mapping
 import numpy as np
 import pandas as pd
 
-from . import backends
-from .errors import InputError, integer, memory, number
+from . import backends, plausibility
+from .errors import ImplausibleResult, InputError, flag, integer, memory, number
 from .events import TABLE_BYTES_PER_EVENT
 from .params import Scene
 
@@ -139,8 +140,8 @@ class progress_bar:
 
 def simulate(scene: Scene, backend: str = "reference", n_bounces: int | None = 200,
              t_end: float | None = None, n_particles: int = 1, seed: int = 0,
-             skip: int | None = None, initial_state: Any = None, progress: bool = False,
-             **backend_options: Any) -> pd.DataFrame:
+             skip: int | None = None, initial_state: Any = None, strict: bool = False,
+             progress: bool = False, **backend_options: Any) -> pd.DataFrame:
     """Simulate ``n_particles`` independent particles and return their impact-event table.
 
     Stops after ``n_bounces`` recorded events per particle, or at simulated time ``t_end`` [s]
@@ -152,11 +153,19 @@ def simulate(scene: Scene, backend: str = "reference", n_bounces: int | None = 2
     (default ``DEFAULT_SKIP``) are discarded as transient; with ``initial_state`` the
     particles start exactly there and ``skip`` defaults to 0. ``backend`` names a registered
     backend (:func:`bullet_salt.backends.names`); ``backend_options`` are its declared options
-    (e.g. the PyBullet ``dt``), checked before the run. ``progress``: a progress bar on stderr
-    for runs longer than a second (backends with a ``progress`` option report as they go).
+    (e.g. the PyBullet ``dt``), checked before the run; a backend that cannot run a setting
+    accurately refuses it with :class:`bullet_salt.errors.RefusedSetting` (an ``InputError``).
+    ``progress``: a progress bar on stderr for runs longer than a second (backends with a
+    ``progress`` option report as they go).
+
+    Every table is checked by the plausibility monitor (:mod:`bullet_salt.plausibility`):
+    ``attrs["plausibility"]`` maps each check name to its count of violations (zeros
+    included); ``strict=True`` raises :class:`bullet_salt.errors.ImplausibleResult` naming
+    the first violation instead of returning the table.
     """
     engine, options, starts, n_bounces, t_end, skip = prepare_run(
         scene, backend, n_bounces, t_end, n_particles, seed, skip, initial_state, backend_options)
+    strict = flag("strict", strict)
     if t_end is None:
         check_table_memory(n_bounces * len(starts), f"n_bounces = {n_bounces} for {len(starts)} particle(s)")
     by_time = t_end is not None
@@ -168,6 +177,10 @@ def simulate(scene: Scene, backend: str = "reference", n_bounces: int | None = 2
         df = engine.run(scene, starts, n_bounces, t_end, int(skip), **options)
     finally:
         bar.close()
+    counts, first = plausibility.evaluate(df, scene)
+    df.attrs["plausibility"] = counts
+    if strict and first is not None:
+        raise ImplausibleResult(f"{backend} backend: {first}")
     df.attrs.update({
         "scene": scene.to_dict(),
         "backend": backend,

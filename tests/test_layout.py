@@ -10,16 +10,17 @@ from pathlib import Path
 
 PACKAGE = Path(__file__).resolve().parent.parent / "bullet_salt"
 
-GROUND = {"errors", "events", "physics", "params", "lattice", "stats", "theory"}
+GROUND = {"errors", "events", "physics", "params", "lattice", "stats", "theory", "plausibility"}
 #: top-level part of a module -> the top-level parts it may import (docs/architecture.md)
 ALLOWED = {
     "errors": set(), "events": set(), "physics": set(), "lattice": set(),
     "params": {"errors"},
     "stats": {"errors", "events", "lattice"},
     "theory": {"errors", "events", "params", "stats"},
+    "plausibility": {"errors", "params"},
     "backends": {"errors", "events", "lattice", "params", "physics", "backends"},
-    "simulate": {"errors", "events", "params", "backends"},
-    "stream": {"errors", "events", "lattice", "params", "stats", "simulate", "backends"},
+    "simulate": {"errors", "events", "params", "backends", "plausibility"},
+    "stream": {"errors", "events", "lattice", "params", "stats", "simulate", "backends", "plausibility"},
     "io": {"errors"},
     "studies": GROUND | {"backends", "simulate", "stream", "io", "studies", "__init__"},
     "report": GROUND | {"backends", "simulate", "stream", "io", "studies", "report"},
@@ -97,7 +98,8 @@ def test_no_module_imports_another_modules_private_names():
 
 def test_the_contract_and_analysis_layers_load_no_engine():
     code = ("import sys, bullet_salt, bullet_salt.backends, bullet_salt.events, bullet_salt.stats, "
-            "bullet_salt.theory, bullet_salt.io, bullet_salt.lattice, bullet_salt.stream; "
+            "bullet_salt.theory, bullet_salt.io, bullet_salt.plausibility, bullet_salt.lattice, "
+            "bullet_salt.stream; "
             "print(sorted(m for m in ('numba', 'pybullet', 'scipy', 'matplotlib') if m in sys.modules))")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
     assert out.strip() == "[]"
