@@ -137,10 +137,12 @@ ROW_COLUMNS = ("kind_code", "t", "phase", "x", "y", "vx_in", "vy_in", "vx_out", 
 def table_rows(df: pd.DataFrame, n_particles: int) -> list[np.ndarray]:
     """The inverse of :func:`build_table` for the streaming statistics: per particle
     0..n_particles-1, its events as float64 rows [m, len(ROW_COLUMNS)] in time order (m = 0
-    for a particle without events)."""
-    arr = np.empty((len(df), len(ROW_COLUMNS)))
+    for a particle without events); a rotating sphere's ``spin_in``, ``spin_out`` follow as
+    two more columns."""
+    extra = [c for c in ("spin_in", "spin_out") if c in df.columns]
+    arr = np.empty((len(df), len(ROW_COLUMNS) + len(extra)))
     arr[:, 0] = (df["kind"].to_numpy() == "release").astype(np.float64)
-    for j, col in enumerate(ROW_COLUMNS[1:], start=1):
+    for j, col in enumerate(ROW_COLUMNS[1:] + tuple(extra), start=1):
         arr[:, j] = df[col].to_numpy(dtype=np.float64)
     pid = df["particle"].to_numpy()
     cuts = np.searchsorted(pid, np.arange(n_particles + 1))

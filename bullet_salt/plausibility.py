@@ -53,7 +53,8 @@ import pandas as pd
 from .errors import ImplausibleResult
 from .params import Scene, max_restitution
 
-__all__ = ["CHECKS", "ImplausibleResult", "evaluate", "max_restitution", "summary_line"]
+__all__ = ["CHECKS", "ImplausibleResult", "evaluate", "max_restitution", "row_violations",
+           "run_counts", "summary_line"]
 
 CHECKS = ("rebound_above_restitution", "non_finite", "below_plate")
 #: relative round-off tolerance of the rebound check (module docstring)
@@ -69,12 +70,22 @@ def _violations(df: pd.DataFrame, scene: Scene, monitor: dict[str, Any]) -> dict
     plain numpy over the float columns; the two costly parts (the plate height ay sin(phase)
     and the string test of ``kind``) are evaluated only on the few candidate rows
     (scripts/bench_plausibility.py measures the cost)."""
-    p = scene.plate
     a = {c: df[c].to_numpy(dtype=np.float64) for c in FINITE_COLUMNS}
-    cols = list(FINITE_COLUMNS) + [c for c in ("spin_in", "spin_out") if c in df.columns]
-    bad = np.zeros(len(df), dtype=bool)
-    for c in cols:
-        bad |= ~np.isfinite(a[c] if c in a else df[c].to_numpy(dtype=np.float64))
+    for c in ("spin_in", "spin_out"):
+        if c in df.columns:
+            a[c] = df[c].to_numpy(dtype=np.float64)
+    return row_violations(a, lambda idx: df["kind"].to_numpy()[idx] == "impact", scene, monitor)
+
+
+def row_violations(a: dict[str, np.ndarray], is_impact, scene: Scene,
+                   monitor: dict[str, Any]) -> dict[str, np.ndarray]:
+    """The row checks' boolean masks over the columns ``a`` (:data:`FINITE_COLUMNS`, and
+    ``spin_in``/``spin_out`` when present; float64 arrays of equal length); ``is_impact(idx)``
+    says which of the rows ``idx`` are impacts. The streaming statistics run it per chunk."""
+    p = scene.plate
+    bad = np.zeros(len(a["t"]), dtype=bool)
+    for c in a:
+        bad |= ~np.isfinite(a[c])
     depth = 0.5 * scene.particle.diameter + float(monitor.get("depth_allowance", 0.0))
     vy_in, vy_out, vsy = a["vy_in"], a["vy_out"], a["vsy"]
     with np.errstate(invalid="ignore", over="ignore"):
@@ -85,18 +96,18 @@ def _violations(df: pd.DataFrame, scene: Scene, monitor: dict[str, Any]) -> dict
         below = (y < p.ay - depth) & ~bad                # y_s <= ay: only these rows can be below
     cand = np.flatnonzero(below)                         # the row's phase: no ω t round-off
     below[cand] = y[cand] < p.ay * np.sin(a["phase"][cand]) - depth
-    cand = np.flatnonzero(gain)                          # few rows: the string test on those only
-    gain[cand] = df["kind"].to_numpy()[cand] == "impact"
+    cand = np.flatnonzero(gain)                          # few rows: the kind test on those only
+    gain[cand] = is_impact(cand)
     return {"rebound_above_restitution": gain, "non_finite": bad, "below_plate": below}
 
 
-def _final_below(df: pd.DataFrame, scene: Scene, monitor: dict[str, Any]) -> list[tuple[int, dict]]:
+def _final_below(attrs: dict[str, Any], scene: Scene, monitor: dict[str, Any]) -> list[tuple[int, dict]]:
     """(particle, final state) of final states (attrs) below the plate or non-finite."""
     p = scene.plate
     depth = 0.5 * scene.particle.diameter + float(monitor.get("depth_allowance", 0.0))
     out = []
-    ends = df.attrs.get("ended_by") or []
-    for i, f in enumerate(df.attrs.get("final_state") or []):
+    ends = attrs.get("ended_by") or []
+    for i, f in enumerate(attrs.get("final_state") or []):
         t, y = f.get("t", math.nan), f.get("y", math.nan)
         # only runs that ended at t_end or at rest: the reference's final state of a run that
         # ended by n_bounces pairs a later t with the last event's y (measured: 2.5e-4 s apart)
@@ -110,8 +121,8 @@ def _final_below(df: pd.DataFrame, scene: Scene, monitor: dict[str, Any]) -> lis
     return out
 
 
-def _final_non_finite(df: pd.DataFrame) -> list[tuple[int, dict]]:
-    return [(i, f) for i, f in enumerate(df.attrs.get("final_state") or [])
+def _final_non_finite(attrs: dict[str, Any]) -> list[tuple[int, dict]]:
+    return [(i, f) for i, f in enumerate(attrs.get("final_state") or [])
             if not all(math.isfinite(float(v)) for k, v in f.items() if k in ("t", "x", "y", "vx", "vy"))]
 
 
@@ -127,8 +138,8 @@ def evaluate(df: pd.DataFrame, scene: Scene) -> tuple[dict[str, int], str | None
         masks = _violations(df, scene, monitor)
     finally:
         df.attrs = attrs
-    finals_below = _final_below(df, scene, monitor)
-    finals_nan = _final_non_finite(df)
+    finals_below = _final_below(attrs, scene, monitor)
+    finals_nan = _final_non_finite(attrs)
     backend = monitor.get("counts") or {}
     counts = {name: int(masks[name].sum()) + int(backend.get(name, 0)) for name in CHECKS}
     counts["below_plate"] += len(finals_below)
@@ -151,6 +162,18 @@ def evaluate(df: pd.DataFrame, scene: Scene) -> tuple[dict[str, int], str | None
                 first = f"{name} (in the backend): {(monitor.get('first') or {}).get(name, 'no details')}"
                 break
     return counts, first
+
+
+def run_counts(attrs: dict[str, Any], scene: Scene) -> dict[str, int]:
+    """The counts that come from a run's attrs rather than its rows: final states below the
+    plate or non-finite, and the backend's own ``monitor`` counts (the streaming statistics
+    add them to their per-chunk :func:`row_violations` counts)."""
+    monitor = attrs.get("monitor") or {}
+    backend = monitor.get("counts") or {}
+    counts = {name: int(backend.get(name, 0)) for name in CHECKS}
+    counts["below_plate"] += len(_final_below(attrs, scene, monitor))
+    counts["non_finite"] += len(_final_non_finite(attrs))
+    return counts
 
 
 def summary_line(counts: dict[str, int]) -> str | None:

@@ -34,10 +34,11 @@ import numpy as np
 import pandas as pd
 
 from . import lattice as L
+from . import plausibility
 from .errors import InputError, integer
-from .events import DISTANCE_TIE
+from .events import DISTANCE_TIE, ROW_COLUMNS, table_rows
 from .params import Scene
-from .simulate import prepare_run, progress_bar
+from .simulate import check_table_memory, prepare_run, progress_bar
 from .stats import QUANTITIES, RATIO_NAMES, SUBSETS, Resolution
 
 #: relative error bound of a streamed quantile (one fine-histogram bucket)
@@ -66,7 +67,8 @@ class PartialStatistics:
     Arrays (subset 0 "resolved", 1 "all"; quantities in :data:`bullet_salt.stats.QUANTITIES`
     order): ``counts`` [2, 5] (flights, backward, forward, impacts, impacts on a descending
     plate), ``n`` [2, 8] finite values, ``vmin`` / ``vmax`` [2, 8], ``acc`` [2, 8, 2, 2048]
-    exact sums, ``hist`` [2, 8, N_BUCKETS] fine histograms. ``particles``: {particle id:
+    exact sums, ``hist`` [2, 8, N_BUCKETS] fine histograms; ``plausibility``: {check:
+    count} of :mod:`bullet_salt.plausibility`. ``particles``: {particle id:
     {t_first, t_last, x_first, x_last [s, m], n_events, ended_by, final_state}}; ``attrs``:
     the run record (:func:`partial_statistics`); ``resolved_rows``: {particle id: DataFrame}
     of resolved bounces when kept.
@@ -80,6 +82,7 @@ class PartialStatistics:
         self.particles: dict[int, dict[str, Any]] = {}
         self.attrs: dict[str, Any] = {}
         self.resolved_rows: dict[int, pd.DataFrame] = {}
+        self.plausibility = {name: 0 for name in plausibility.CHECKS}
 
     # --- combining --------------------------------------------------------------------------
     def merge(self, other: "PartialStatistics") -> "PartialStatistics":
@@ -97,6 +100,8 @@ class PartialStatistics:
         np.maximum(a["vmax"], b["vmax"], out=a["vmax"])
         self.particles.update(other.particles)
         self.resolved_rows.update(other.resolved_rows)
+        for name, v in other.plausibility.items():
+            self.plausibility[name] = self.plausibility.get(name, 0) + v
         self.attrs = _merge_attrs(self.attrs, other.attrs)
         return self
 
@@ -114,8 +119,9 @@ class PartialStatistics:
     # --- reading ----------------------------------------------------------------------------
     def result(self) -> dict[str, Any]:
         """The :func:`bullet_salt.stats.bounce_statistics` mapping (``resolution``,
-        ``resolved``, ``all``) plus ``quantiles`` (method and error bounds) and ``run``
-        (events, simulated time, transport velocity and the run's attrs)."""
+        ``resolved``, ``all``) plus ``quantiles`` (method and error bounds), ``plausibility``
+        (the monitor's counts, as ``attrs["plausibility"]`` of the table) and ``run`` (events,
+        simulated time, transport velocity and the run's attrs)."""
         a = self.arrays
         out: dict[str, Any] = {"resolution": asdict(self.resolution)}
         rank_err = 0.0
@@ -132,6 +138,7 @@ class PartialStatistics:
                             "relative_error": QUANTILE_RELATIVE_ERROR,
                             "absolute_error_near_zero": L.ABSOLUTE_ERROR_NEAR_ZERO,
                             "rank_error": rank_err}
+        out["plausibility"] = dict(self.plausibility)
         out["run"] = self.run_summary()
         return out
 
@@ -222,16 +229,19 @@ class StatisticsSink:
     """The sink of :meth:`bullet_salt.backends.Backend.run_chunks` that tallies every chunk.
 
     One partial per thread (the tally writes its arrays without locks), one small record per
-    particle (where its last chunk ended). ``ids``: the particle id of each run index;
+    particle (where its last chunk ended). With ``monitor_scene`` the plausibility monitor's
+    row checks run on every chunk (:func:`bullet_salt.plausibility.row_violations`; a
+    streaming backend states no tolerances). ``ids``: the particle id of each run index;
     ``keep_resolved``: also keep the resolved bounces' rows (float32); ``progress``: a
     :func:`bullet_salt.simulate.progress_bar` (or None), advanced by simulated seconds or
     events.
     """
 
     def __init__(self, resolution: Resolution, ids: list[int], keep_resolved: bool = False,
-                 progress=None, by_time: bool = True):
+                 progress=None, by_time: bool = True, monitor_scene: Scene | None = None):
         from .backends.tally import tally
         self._tally = tally
+        self.monitor_scene = monitor_scene
         self.resolution = resolution
         self.ids = ids
         self.keep_resolved = keep_resolved
@@ -274,6 +284,15 @@ class StatisticsSink:
                 a["vmin"], a["vmax"], a["acc"], a["hist"], res)
             if n_res:
                 tr["resolved"].append(res[:n_res].copy())
+            if self.monitor_scene is not None and keep:
+                sub = rows[:keep]
+                cols = {c: sub[:, j] for j, c in enumerate(ROW_COLUMNS) if c in plausibility.FINITE_COLUMNS}
+                if rows.shape[1] >= len(ROW_COLUMNS) + 2:
+                    cols["spin_in"], cols["spin_out"] = sub[:, len(ROW_COLUMNS)], sub[:, len(ROW_COLUMNS) + 1]
+                masks = plausibility.row_violations(cols, lambda idx: sub[idx, 0] == 0.0,
+                                                    self.monitor_scene, {})
+                for name, mask in masks.items():
+                    p.plausibility[name] += int(np.count_nonzero(mask))
             if self.progress is not None:
                 if self.by_time:
                     self.progress(tr["t_last"] - (tr["t_first"] if math.isnan(before) else before))
@@ -324,17 +343,34 @@ def partial_statistics(scene: Scene, backend: str = "reference", t_end: float | 
     by_time = t_end is not None
     total = (sum(t_end - float(t) for t in starts["t"]) if by_time else n_bounces * len(starts))
     bar = progress_bar(total, "s" if by_time else "events", progress)
+    streams = engine.capabilities.streams
     try:
-        sink = StatisticsSink(resolution, ids, keep_resolved, bar.update if progress else None, by_time)
-        if "progress" in options:
-            options["progress"] = None         # the sink reports progress itself
-        attrs = engine.run_chunks(scene, starts, n_bounces, t_end, int(skip), sink, chunk_rows, **options)
+        sink = StatisticsSink(resolution, ids, keep_resolved, bar.update if progress else None, by_time,
+                              scene if streams else None)
+        if streams:
+            if "progress" in options:
+                options["progress"] = None         # the sink reports progress itself
+            attrs = engine.run_chunks(scene, starts, n_bounces, t_end, int(skip), sink, chunk_rows, **options)
+            counts = plausibility.run_counts(attrs, scene)
+        else:                                      # the backend's table, read as one chunk per particle
+            if t_end is None:
+                check_table_memory(n_bounces * len(starts), f"n_bounces = {n_bounces} for {len(starts)} particle(s)")
+            df = engine.run(scene, starts, n_bounces, t_end, int(skip), **options)
+            counts, _ = plausibility.evaluate(df, scene)
+            attrs = dict(df.attrs)
+            df.attrs = {}
+            for i, rows in enumerate(table_rows(df, len(starts))):
+                sink(i, rows, True)
+            del df
     finally:
         bar.close()
     attrs.update({"scene": scene.to_dict(), "backend": backend, "seed": int(seed),
                   "n_particles": int(n_particles), "n_bounces": n_bounces, "t_end": t_end,
                   "skip": int(skip), "initial_state": "given" if initial_state is not None else "random"})
-    return sink.partial(attrs)
+    out = sink.partial(attrs)
+    for name, v in counts.items():
+        out.plausibility[name] += v
+    return out
 
 
 def run_statistics(scene: Scene, backend: str = "reference", t_end: float | None = None,

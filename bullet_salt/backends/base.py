@@ -18,7 +18,6 @@ import numpy as np
 
 from .. import errors
 from ..errors import InputError
-from ..events import table_rows
 
 
 @dataclass(frozen=True)
@@ -95,18 +94,19 @@ class Backend:
         cannot run accurately (name the limit and the way out); any other exception is a bug.
 
     run_chunks(scene, starts, n_bounces, t_end, skip, sink, chunk_rows, **options) -> dict
-        The same run, handing its rows to ``sink(particle, rows, final)`` instead of
-        building a table (:func:`bullet_salt.run_statistics` reads them this way). ``rows``:
-        float64 ``[m, len(events.ROW_COLUMNS)]`` (the :func:`bullet_salt.events.build_table`
-        inputs of one particle, in time order; extra columns may follow); all but the last
-        row are final; the last row is final only when ``final`` is True (the particle's
-        run has ended), otherwise it comes again as ``rows[0]`` of the particle's next chunk
-        (its ``height`` is known only at its next event). The sink must copy what it keeps;
-        chunks of different particles may arrive from different threads (never two of one
-        particle at once). Returns the attrs ``run`` would give the table. The default runs
-        :meth:`run` and hands each particle's rows as one final chunk (memory O(table));
-        a backend with ``Capabilities(streams=True)`` overrides it with chunks of at most
-        ``chunk_rows`` rows (memory O(chunk)).
+        Backends with ``Capabilities(streams=True)`` only: the same run, handing its rows to
+        ``sink(particle, rows, final)`` in chunks of at most ``chunk_rows`` rows instead of
+        building a table (memory O(chunk); :func:`bullet_salt.run_statistics` reads them this
+        way). ``rows``: float64 ``[m, >= len(events.ROW_COLUMNS)]``, the
+        :func:`bullet_salt.events.build_table` inputs of one particle in time order (extra
+        columns may follow: the reference's ω r before/after). All but the last row are
+        final; the last row is final only when ``final`` is True (the particle's run has
+        ended), otherwise it comes again as ``rows[0]`` of the particle's next chunk (its
+        ``height`` is known only at its next event). ``particle``: the index in ``starts``.
+        The sink must copy what it keeps; chunks of different particles may arrive from
+        different threads (never two of one particle at once). Returns the attrs ``run``
+        would give the table. Other backends build their table and
+        :func:`bullet_salt.run_statistics` reads it (:func:`bullet_salt.events.table_rows`).
     """
     name: str = ""
     options: tuple[Option, ...] = ()
@@ -138,12 +138,7 @@ class Backend:
 
     def run_chunks(self, scene, starts, n_bounces: int | None, t_end: float | None, skip: int,
                    sink: Callable[[int, np.ndarray, bool], None], chunk_rows: int, **options) -> dict:
-        """The run's rows through ``sink`` (the contract above); this default builds the table
-        with :meth:`run` and hands each particle's rows as one final chunk."""
-        df = self.run(scene, starts, n_bounces, t_end, skip, **options)
-        for i, rows in enumerate(table_rows(df, len(starts))):
-            sink(i, rows, True)
-        return dict(df.attrs)
+        raise NotImplementedError(f"backend {self.name!r} does not stream its rows (capabilities.streams)")
 
     def __repr__(self) -> str:
         return f"<{type(self).__name__} {self.name!r}>"

@@ -778,11 +778,14 @@ def run(scene: Scene, starts: pd.DataFrame, n_bounces: int, t_end: float | None,
     return BACKEND.run(scene, starts, n_bounces, t_end, skip, **BACKEND.check_options(options))
 
 
-def _run(scene: Scene, starts: pd.DataFrame, n_bounces: int, t_end: float | None, skip: int,
+def _run(scene: Scene, starts: pd.DataFrame, n_bounces: int | None, t_end: float | None, skip: int,
          dt: float, settings: BulletSettings, drag_coupling: str, max_steps: int | None,
          stepping: str, rotation: bool, c: float, spins: np.ndarray) -> pd.DataFrame:
     """One world for the batch (fixed stepping) or one sphere after another (event); the
-    event table with its attrs."""
+    event table with its attrs. Rows are lists that grow as events come; ``n_bounces=None``
+    (no cap) runs to ``t_end``."""
+    if n_bounces is None:
+        n_bounces = math.inf
     units = choose_units(scene, dt, settings)
     n = len(starts)
     t_wall = _time.perf_counter()

@@ -52,11 +52,17 @@ def _has_time_step(name: str) -> bool:
 def run_simulate(args: argparse.Namespace) -> int:
     from ..params import load_scene
     from ..simulate import simulate
-    out = Path(args.out)
-    if out.suffix.lower() not in (".parquet", ".csv"):
-        raise InputError(f"--out must end in .parquet or .csv, got {out.name!r}")
+    out = Path(args.out if args.out is not None else
+               ("statistics.json" if args.statistics else "events.parquet"))
+    suffixes = (".json",) if args.statistics else (".parquet", ".csv")
+    if out.suffix.lower() not in suffixes:
+        raise InputError(f"--out must end in {' or '.join(suffixes)}"
+                         f"{' with --statistics' if args.statistics else ''}, got {out.name!r}")
     if not (out.parent if str(out.parent) else Path(".")).is_dir():
         raise InputError(f"output folder {out.parent} does not exist")
+    n_bounces = args.bounces or None
+    if n_bounces is None and args.t_end is None:
+        raise InputError("--bounces 0 (no event cap) needs --t-end, the time to stop at [s]")
     scene = load_scene(args.scene, args.particle)
     engine = backends.get(args.backend)
     options = {}
@@ -66,13 +72,40 @@ def run_simulate(args: argparse.Namespace) -> int:
             raise InputError(f"--dt applies to backends with a time step ({', '.join(with_dt)}), "
                              f"not {args.backend}")
         options["dt"] = args.dt
-    df = simulate(scene, backend=args.backend, n_bounces=args.bounces, t_end=args.t_end,
+    if args.statistics:
+        return _write_statistics(scene, args, n_bounces, options, out)
+    df = simulate(scene, backend=args.backend, n_bounces=n_bounces, t_end=args.t_end,
                   n_particles=args.particles, seed=args.seed, skip=args.skip, strict=args.strict,
-                  **options)
+                  progress=not args.quiet, **options)
     write_table(df, out)
     for line in summary_lines(df):
         print(line)
     warning = plausibility_line(df)
+    if warning:
+        print(warning)
+    print(f"wrote {out}")
+    return 0
+
+
+def _write_statistics(scene, args: argparse.Namespace, n_bounces, options: dict, out: Path) -> int:
+    """``--statistics``: stream the run's statistics (no table) and write them as JSON."""
+    from ..io import write_json
+    from ..plausibility import summary_line
+    from ..stream import run_statistics
+    if args.strict:
+        raise InputError("--strict needs the table (the statistics keep only the monitor's counts)")
+    st = run_statistics(scene, backend=args.backend, t_end=args.t_end, n_particles=args.particles,
+                        seed=args.seed, skip=args.skip, n_bounces=n_bounces, progress=not args.quiet,
+                        **options)
+    write_json(out, st)
+    run, res = st["run"], st["resolved"]
+    print(f"backend {args.backend}: {run['n_events']} events for {run['n_particles']} particle(s), "
+          f"{run['simulated_time']:.4g} s simulated; transport velocity "
+          f"{run['transport_velocity'] * 1e3:.4g} mm/s")
+    if res["n_bounces"]:
+        print(f"resolved bounces: {res['n_bounces']}, median height {res['height']['median'] * 1e3:.4g} mm, "
+              f"N_back/N_total {res['backward_fraction']:.3f}")
+    warning = summary_line(st["plausibility"])
     if warning:
         print(warning)
     print(f"wrote {out}")
@@ -85,14 +118,21 @@ def add_parser(sub) -> None:
     p.add_argument("--particle", default="A", help="particle name in the scene file (default A)")
     p.add_argument("--backend", default="reference", choices=backends.names(),
                    help="simulation backend (default reference)")
-    p.add_argument("--bounces", type=positive_int, default=2000, help="events per particle (default 2000)")
+    p.add_argument("--bounces", type=nonneg_int, default=2000,
+                   help="events per particle (default 2000; 0: no cap, run until --t-end)")
     p.add_argument("--particles", type=positive_int, default=1, help="independent particles (default 1)")
     p.add_argument("--seed", type=nonneg_int, default=0)
     p.add_argument("--skip", type=nonneg_int, default=None, help="transient events discarded (default 100)")
     p.add_argument("--t-end", dest="t_end", type=positive_float, default=None, help="stop at this time [s]")
     p.add_argument("--dt", type=positive_float, default=None,
                    help="time step [s] of a time-stepping backend (bullet)")
-    p.add_argument("--out", default="events.parquet", help="output .parquet or .csv (default events.parquet)")
+    p.add_argument("--out", default=None,
+                   help="output .parquet or .csv (default events.parquet); with --statistics a .json "
+                        "(default statistics.json)")
+    p.add_argument("--statistics", action="store_true",
+                   help="stream the bounce statistics (bullet_salt.run_statistics) instead of writing the "
+                        "event table: memory independent of the run length")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.add_argument("--strict", action="store_true",
                    help="fail (exit 3, no table written) if the plausibility monitor finds a result "
                         "the physics cannot produce, instead of writing it with a warning line")
