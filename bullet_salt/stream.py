@@ -47,7 +47,7 @@ QUANTILE_RELATIVE_ERROR = L.RELATIVE_ERROR
 CHUNK_ROWS = 1 << 16
 _QS = (0.05, 0.5, 0.95)
 #: attrs added up over partials (the others are per particle or must agree)
-_SUMMED = ("forced_roots", "forced_transition_steps", "wall_time_s", "kernel_s")
+_SUMMED = ("forced_roots", "forced_transition_steps", "wall_time_s", "kernel_time_s")
 _PER_PARTICLE = ("ended_by", "final_state")
 
 

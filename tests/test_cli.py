@@ -21,7 +21,7 @@ from bullet_salt.io import read_table
 ROOT = Path(__file__).resolve().parent.parent
 PAPER = ROOT / "models" / "paper.toml"
 EXE = Path(sys.executable).with_name("bullet-salt")
-TIMING_ATTRS = {"wall_time_s", "loop_time_s"}
+TIMING_ATTRS = {"wall_time_s", "loop_time_s", "kernel_time_s"}
 
 
 def subcommands() -> dict[str, argparse.ArgumentParser]:

@@ -469,7 +469,7 @@ class ReferenceBackend(Backend):
     how much simulated time it advanced.
     attrs: ``solver``, ``ended_by``, ``final_state`` (per particle, at its last event, t_end or
     rest), ``forced_roots``, ``forced_transition_steps``, ``rotation``, ``wall_time_s``,
-    ``kernel_s`` (time inside the kernel, summed over threads).
+    ``kernel_time_s`` (time inside the kernel, summed over threads).
 
     Rows are made in chunks of at most :data:`CHUNK_ROWS` (:func:`run_particle` returns when its
     buffer is full and resumes from its saved state), so memory grows with the rows recorded,
@@ -582,7 +582,7 @@ def _drive(scene: Scene, starts, n_bounces: int | None, t_end: float | None, ski
         "rotation": {"enabled": bool(rotation), "inertia_factor": c if rotation else None,
                      "spin_convention": SPIN_CONVENTION},
         "wall_time_s": wall,
-        "kernel_s": float(sum(r[3] for r in results)),
+        "kernel_time_s": float(sum(r[3] for r in results)),
     }
 
 
