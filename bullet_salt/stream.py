@@ -64,11 +64,12 @@ def _zeros() -> dict[str, np.ndarray]:
 class PartialStatistics:
     """The bounce statistics of some particles' events so far: mergeable, picklable.
 
-    Arrays (subset 0 "resolved", 1 "all"; quantities in :data:`bullet_salt.stats.QUANTITIES`
-    order): ``counts`` [2, 5] (flights, backward, forward, impacts, impacts on a descending
-    plate), ``n`` [2, 8] finite values, ``vmin`` / ``vmax`` [2, 8], ``acc`` [2, 8, 2, 2048]
-    exact sums, ``hist`` [2, 8, N_BUCKETS] fine histograms; ``plausibility``: {check:
-    count} of :mod:`bullet_salt.plausibility`. ``particles``: {particle id:
+    Arrays (class 0: resolved bounces and the impacts that end them, class 1: every other
+    flight and impact, so "all" is their merge; quantities in
+    :data:`bullet_salt.stats.QUANTITIES` order): ``counts`` [2, 5] (flights, backward, forward,
+    impacts, impacts on a descending plate), ``n`` [2, 8] finite values, ``vmin`` / ``vmax``
+    [2, 8], ``acc`` [2, 8, 2, 2048] exact sums, ``hist`` [2, 8, N_BUCKETS] fine histograms;
+    ``plausibility``: {check: count} of :mod:`bullet_salt.plausibility`. ``particles``: {particle id:
     {t_first, t_last, x_first, x_last [s, m], n_events, ended_by, final_state}}; ``attrs``:
     the run record (:func:`partial_statistics`); ``resolved_rows``: {particle id: DataFrame}
     of resolved bounces when kept.
@@ -125,14 +126,18 @@ class PartialStatistics:
         a = self.arrays
         out: dict[str, Any] = {"resolution": asdict(self.resolution)}
         rank_err = 0.0
-        for s, name in enumerate(SUBSETS):
+        for name in SUBSETS:
+            if name == "resolved":
+                n, lo, hi, acc, hist, counts = (a[k][0] for k in ("n", "vmin", "vmax", "acc", "hist", "counts"))
+            else:                               # all = resolved + the rest (exact merge)
+                n, acc, hist, counts = (a[k][0] + a[k][1] for k in ("n", "acc", "hist", "counts"))
+                lo, hi = np.minimum(a["vmin"][0], a["vmin"][1]), np.maximum(a["vmax"][0], a["vmax"][1])
             sub: dict[str, Any] = {}
             for q, qname in enumerate(QUANTITIES):
-                summary, r = _summary(int(a["n"][s, q]), a["vmin"][s, q], a["vmax"][s, q],
-                                      a["acc"][s, q], a["hist"][s, q])
+                summary, r = _summary(int(n[q]), lo[q], hi[q], acc[q], hist[q])
                 sub[qname] = summary
                 rank_err = max(rank_err, r)
-            sub.update(_ratios(a["counts"][s]))
+            sub.update(_ratios(counts))
             out[name] = sub
         out["quantiles"] = {"method": "fine histogram on the float lattice (bullet_salt.lattice)",
                             "relative_error": QUANTILE_RELATIVE_ERROR,
@@ -238,16 +243,25 @@ class StatisticsSink:
     """
 
     def __init__(self, resolution: Resolution, ids: list[int], keep_resolved: bool = False,
-                 progress=None, by_time: bool = True, monitor_scene: Scene | None = None):
-        from .backends.tally import tally
-        self._tally = tally
-        self.monitor_scene = monitor_scene
+                 progress=None, by_time: bool = True, monitor_scene: Scene | None = None,
+                 chunk_rows: int = CHUNK_ROWS):
+        from .backends import tally as T
+        self._tally, self._scratch_rows = T.tally, chunk_rows
+        self._scratch = T.scratch
+        mon = np.full(6, math.nan)
+        if monitor_scene is not None:
+            sc = monitor_scene
+            mon[T.MON_ROUNDOFF], mon[T.MON_AW] = plausibility.ROUNDOFF, sc.plate.speed_amplitude
+            mon[T.MON_EMAX], mon[T.MON_TOL] = plausibility.max_restitution(sc), 0.0
+            mon[T.MON_DEPTH], mon[T.MON_AY] = 0.5 * sc.particle.diameter, sc.plate.ay
+        self._mon = mon
         self.resolution = resolution
         self.ids = ids
         self.keep_resolved = keep_resolved
         self.progress, self.by_time = progress, by_time
         self._local = threading.local()
         self._partials: list[PartialStatistics] = []
+        self._checks: list[np.ndarray] = []          # the row checks' counts, per thread
         self._lock = threading.Lock()
         self.tracks: dict[int, dict[str, Any]] = {}
         self._params = (float(resolution.min_flight_time), float(resolution.min_rise), float(DISTANCE_TIE))
@@ -256,8 +270,11 @@ class StatisticsSink:
         p = getattr(self._local, "partial", None)
         if p is None:
             p = self._local.partial = PartialStatistics(self.resolution)
+            self._local.vals = self._scratch(self._scratch_rows)
+            self._local.mon = np.zeros(3, dtype=np.int64)
             with self._lock:
                 self._partials.append(p)
+                self._checks.append(self._local.mon)
         return p
 
     def __call__(self, i: int, rows: np.ndarray, final: bool) -> None:
@@ -278,21 +295,15 @@ class StatisticsSink:
             tr["t_last"], tr["x_last"] = float(rows[m - 1, 1]), float(rows[m - 1, 3])
             a = p.arrays
             res = np.empty((m if self.keep_resolved else 0, 9))
+            vals = self._local.vals
+            if vals.shape[2] < m:
+                vals = self._local.vals = self._scratch(m)
             min_ft, min_rise, tie = self._params
             tr["prev_resolved"], n_res = self._tally(
                 rows, final, tr["prev_resolved"], min_ft, min_rise, tie, a["counts"], a["n"],
-                a["vmin"], a["vmax"], a["acc"], a["hist"], res)
+                a["vmin"], a["vmax"], a["acc"], a["hist"], res, vals, self._mon, self._local.mon)
             if n_res:
                 tr["resolved"].append(res[:n_res].copy())
-            if self.monitor_scene is not None and keep:
-                sub = rows[:keep]
-                cols = {c: sub[:, j] for j, c in enumerate(ROW_COLUMNS) if c in plausibility.FINITE_COLUMNS}
-                if rows.shape[1] >= len(ROW_COLUMNS) + 2:
-                    cols["spin_in"], cols["spin_out"] = sub[:, len(ROW_COLUMNS)], sub[:, len(ROW_COLUMNS) + 1]
-                masks = plausibility.row_violations(cols, lambda idx: sub[idx, 0] == 0.0,
-                                                    self.monitor_scene, {})
-                for name, mask in masks.items():
-                    p.plausibility[name] += int(np.count_nonzero(mask))
             if self.progress is not None:
                 if self.by_time:
                     self.progress(tr["t_last"] - (tr["t_first"] if math.isnan(before) else before))
@@ -301,6 +312,9 @@ class StatisticsSink:
 
     def partial(self, attrs: dict[str, Any]) -> PartialStatistics:
         """Every thread's tally merged, with the particles' records and the run's ``attrs``."""
+        for p, checks in zip(self._partials, self._checks):
+            for name, v in zip(plausibility.CHECKS, checks.tolist()):
+                p.plausibility[name] += v
         out = PartialStatistics.combine(self._partials) if self._partials else PartialStatistics(self.resolution)
         per = {k: attrs.pop(k) for k in _PER_PARTICLE if k in attrs}
         for i, pid in enumerate(self.ids):

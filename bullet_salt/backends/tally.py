@@ -2,15 +2,19 @@
 
 It lives in the engines layer so that numba stays there; :mod:`bullet_salt.stream` calls it.
 A chunk is float64 rows in the reference kernel's layout (:data:`COLUMNS`; any backend's
-table converts to it, :func:`bullet_salt.stream.table_rows`), of one particle, in time order.
+table converts to it, :func:`bullet_salt.events.table_rows`), of one particle, in time order.
 Every row is tallied once, in the chunk that also holds its next row (or in the particle's
 last chunk): the chunk protocol of :meth:`bullet_salt.backends.Backend.run_chunks`.
 
 Per row the tally computes what :func:`bullet_salt.events.build_table` derives from the next
 row (flight_time = t' - t, distance = x' - x, rise = height - y, mean_vx = distance /
-flight_time) with the same float64 operations, selects the rows of :mod:`bullet_salt.stats`'s
-subsets (flights, resolved bounces, impacts, resolved impacts) and adds each finite value to
-its quantity's count, min, max, exact sum and fine histogram (:mod:`bullet_salt.lattice`).
+flight_time) with the same float64 operations, sorts the rows into the classes of
+:mod:`bullet_salt.stats`'s subsets and adds each finite value to its quantity's count, min,
+max, exact sum and fine histogram (:mod:`bullet_salt.lattice`). The classes are disjoint
+(class 0: resolved bounces and the impacts that end them; class 1: every other flight and
+impact), so each value is added once; "all" is the merge of both classes. The same pass runs
+the plausibility monitor's row checks (:func:`bullet_salt.plausibility.row_violations`, the
+same formulas and operation order).
 """
 from __future__ import annotations
 
@@ -24,13 +28,19 @@ from ..events import ROW_COLUMNS
 
 #: row layout (the reference kernel's output columns 0..12)
 COLUMNS = ROW_COLUMNS
-#: count columns per subset: flights, backward, forward, impacts, impacts on a descending plate
+#: count columns per class: flights, backward, forward, impacts, impacts on a descending plate
 N_BOUNCES, N_BACKWARD, N_FORWARD, N_IMPACTS, N_DOWN = range(5)
 #: quantity order (stats.QUANTITIES)
 HEIGHT, RISE, DISTANCE, FLIGHT_TIME, MEAN_VX, REBOUND_VX, INCIDENT_VY, PHASE = range(8)
 #: columns of a resolved-bounce row (store = "resolved"): launch time and the eight quantities
 RESOLVED_COLUMNS = ("t", "height", "rise", "distance", "flight_time", "mean_vx", "rebound_vx",
                     "incident_vy", "phase")
+#: the monitor parameters (float64 vector): roundoff, Aω [m/s], e_max, rebound tolerance
+#: [m/s], depth [m], ay [m]; and its counts' order (plausibility.CHECKS)
+MON_ROUNDOFF, MON_AW, MON_EMAX, MON_TOL, MON_DEPTH, MON_AY = range(6)
+GAIN, NON_FINITE, BELOW = range(3)
+#: row columns the monitor needs finite (plausibility.FINITE_COLUMNS: t .. vsy)
+_FINITE_FIRST, _FINITE_END = 1, 11
 
 _M = L.MANTISSA_BITS
 _MASK = (1 << _M) - 1
@@ -84,45 +94,68 @@ def _add_values(vals, k, s, q, nq, vmin, vmax, acc, hist):
     vmin[s, q], vmax[s, q] = lo, hi
 
 
+def scratch(rows: int) -> np.ndarray:
+    """A staging buffer for chunks of up to ``rows`` rows (reuse it: no page faults per chunk)."""
+    return np.empty((2, 8, max(int(rows), 1)))
+
+
 @njit(cache=True, nogil=True)
 def tally(rows, final, prev_resolved, min_ft, min_rise, tie, counts, nq, vmin, vmax, acc, hist,
-          res_out):
+          res_out, vals, mon, mon_counts):
     """Tally one chunk of one particle (module docstring); returns (prev_resolved, n_res).
 
-    rows: float64 [m, >= 13] (:data:`COLUMNS`); final: the particle's last chunk (its last
-    row is tallied too, as a row without a next event); prev_resolved: whether the row
-    before rows[0] (the previous chunk's) is a resolved flight. min_ft [s], min_rise [m]:
-    the :class:`bullet_salt.stats.Resolution`; tie [m]: ``DISTANCE_TIE``. Subset 0 is
-    "resolved", 1 "all". counts int64 [2, 5]; nq int64 [2, 8]; vmin, vmax float64 [2, 8];
-    acc int64 [2, 8, 2, 2048]; hist int64 [2, 8, N_BUCKETS]. res_out: float64 [k, 9]
-    receives up to k resolved bounces (:data:`RESOLVED_COLUMNS`; k = 0: none kept); n_res is
-    the number written. Returns the resolved-flight flag of the last row tallied.
+    rows: float64 [m, >= 13] (:data:`COLUMNS`; with >= 15 columns, 13 and 14 are checked
+    finite too: the reference's ω r); final: the particle's last chunk (its last row is
+    tallied too, as a row without a next event); prev_resolved: whether the row before
+    rows[0] (the previous chunk's) is a resolved flight. min_ft [s], min_rise [m]: the
+    :class:`bullet_salt.stats.Resolution`; tie [m]: ``DISTANCE_TIE``. Class 0: resolved
+    bounces and the impacts ending them, class 1: the other flights and impacts. counts int64
+    [2, 5]; nq int64 [2, 8]; vmin, vmax float64 [2, 8]; acc int64 [2, 8, 2, 2048]; hist int64
+    [2, 8, N_BUCKETS]. res_out: float64 [k, 9] receives up to k resolved bounces
+    (:data:`RESOLVED_COLUMNS`; k = 0: none kept), n_res of them. vals: :func:`scratch` of at
+    least m rows. mon: monitor parameters (``MON_*``); mon_counts int64 [3] (``GAIN,
+    NON_FINITE, BELOW``) gets the row checks' counts (mon[MON_DEPTH] = NaN: no checks).
+    Returns the resolved-flight flag of the last row tallied.
 
-    Two passes: the rows' values are staged per (subset, quantity), then each staged list
-    goes through one tight loop (the arrays it updates stay in cache).
+    Two passes: the rows' values are staged per (class, quantity), then each staged list goes
+    through one tight loop (the arrays it updates stay in cache).
     """
     m = rows.shape[0]
     last = m if final else m - 1
     n_res = 0
     cap = res_out.shape[0]
-    vals = np.empty((2, 8, max(last, 1)))
     k = np.zeros((2, 8), dtype=np.int64)
+    check = not math.isnan(mon[MON_DEPTH])
+    spins = rows.shape[1] >= 15
+    roundoff, aw, emax, rtol = mon[MON_ROUNDOFF], mon[MON_AW], mon[MON_EMAX], mon[MON_TOL]
+    depth, ay = mon[MON_DEPTH], mon[MON_AY]
     for i in range(last):
         r = rows[i]
+        if check:
+            bad = False
+            for c in range(_FINITE_FIRST, _FINITE_END):
+                if not math.isfinite(r[c]):
+                    bad = True
+            if spins and not (math.isfinite(r[13]) and math.isfinite(r[14])):
+                bad = True
+            if bad:
+                mon_counts[NON_FINITE] += 1
+            else:
+                vy_in, vy_out, vsy = r[6], r[8], r[10]
+                tol = roundoff * (aw + abs(vy_in) + abs(vsy)) + rtol
+                if r[0] == 0.0 and abs(vy_out - vsy) > emax * abs(vy_in - vsy) + tol:
+                    mon_counts[GAIN] += 1
+                if r[4] < ay - depth and r[4] < ay * math.sin(r[2]) - depth:
+                    mon_counts[BELOW] += 1
         if r[0] == 0.0:                                   # an impact ends the previous interval
-            inc = -r[6]
-            ph = (r[2] + math.pi) % _TWO_PI
-            down = r[10] < 0.0
-            for s in range(2):
-                if s == 0 and not prev_resolved:
-                    continue
-                counts[s, N_IMPACTS] += 1
-                if down:
-                    counts[s, N_DOWN] += 1
-                vals[s, INCIDENT_VY, k[s, INCIDENT_VY]] = inc
-                k[s, INCIDENT_VY] += 1
-                vals[s, PHASE, k[s, PHASE]] = ph
-                k[s, PHASE] += 1
+            s = 0 if prev_resolved else 1
+            counts[s, N_IMPACTS] += 1
+            if r[10] < 0.0:
+                counts[s, N_DOWN] += 1
+            vals[s, INCIDENT_VY, k[s, INCIDENT_VY]] = -r[6]
+            k[s, INCIDENT_VY] += 1
+            vals[s, PHASE, k[s, PHASE]] = (r[2] + math.pi) % _TWO_PI
+            k[s, PHASE] += 1
         resolved = False
         if i + 1 < m and r[11] <= 0.5:                    # a free flight to the next row
             nx = rows[i + 1]
@@ -132,30 +165,25 @@ def tally(rows, final, prev_resolved, min_ft, min_rise, tie, counts, nq, vmin, v
                 h = r[12]
                 rise = h - r[4]
                 mvx = dist / ft
-                rb = r[7]
-                back = dist < -tie
-                fwd = dist > tie
                 resolved = ft >= min_ft and rise >= min_rise
-                for s in range(2):
-                    if s == 0 and not resolved:
-                        continue
-                    counts[s, N_BOUNCES] += 1
-                    if back:
-                        counts[s, N_BACKWARD] += 1
-                    if fwd:
-                        counts[s, N_FORWARD] += 1
-                    j = k[s, HEIGHT]                      # the six flight quantities share a count
-                    vals[s, HEIGHT, j] = h
-                    vals[s, RISE, j] = rise
-                    vals[s, DISTANCE, j] = dist
-                    vals[s, FLIGHT_TIME, j] = ft
-                    vals[s, MEAN_VX, j] = mvx
-                    vals[s, REBOUND_VX, j] = rb
-                    k[s, HEIGHT] = j + 1
+                s = 0 if resolved else 1
+                counts[s, N_BOUNCES] += 1
+                if dist < -tie:
+                    counts[s, N_BACKWARD] += 1
+                if dist > tie:
+                    counts[s, N_FORWARD] += 1
+                j = k[s, HEIGHT]                          # the six flight quantities share a count
+                vals[s, HEIGHT, j] = h
+                vals[s, RISE, j] = rise
+                vals[s, DISTANCE, j] = dist
+                vals[s, FLIGHT_TIME, j] = ft
+                vals[s, MEAN_VX, j] = mvx
+                vals[s, REBOUND_VX, j] = r[7]
+                k[s, HEIGHT] = j + 1
                 if resolved and n_res < cap:
                     o = res_out[n_res]
                     o[0] = r[1]; o[1] = h; o[2] = rise; o[3] = dist; o[4] = ft; o[5] = mvx
-                    o[6] = rb; o[7] = -nx[6] if nx[0] == 0.0 else math.nan
+                    o[6] = r[7]; o[7] = -nx[6] if nx[0] == 0.0 else math.nan
                     o[8] = (nx[2] + math.pi) % _TWO_PI if nx[0] == 0.0 else math.nan
                     n_res += 1
         prev_resolved = resolved
