@@ -31,6 +31,12 @@ class RefusedSetting(InputError):
     code 2): the message names the limit and the way out."""
 
 
+class Terminated(KeyboardInterrupt):
+    """SIGTERM (what ``kill``, ``timeout`` and cluster schedulers send) arrived: raised in the
+    main thread by the command line's handler and treated like Ctrl-C by every cleanup (a
+    sweep keeps its finished tasks and terminates its workers); the command line exits 143."""
+
+
 class ImplausibleResult(RuntimeError):
     """``simulate(..., strict=True)``: the backend returned a result the physics cannot produce
     (:mod:`bullet_salt.plausibility`). Not an input error and not a bug in the caller's input:

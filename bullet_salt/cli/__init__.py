@@ -8,7 +8,10 @@ bullet-salt: exit code 1 with its traceback and a line asking the user to report
 with ``--strict`` whose table fails the plausibility monitor (an
 :class:`bullet_salt.errors.ImplausibleResult`: the physics cannot produce the result, and the
 user asked not to get it) ends with one line naming the first violation and exit code 3.
-Interrupted: 130. (``sweep`` also exits 1 when some task failed.)
+Interrupted: 130 (Ctrl-C); terminated by SIGTERM: 143, handled like Ctrl-C (a
+:class:`bullet_salt.errors.Terminated` raised in the main thread: outputs stay whole, a sweep
+keeps its finished tasks and ends its workers). (``sweep`` also exits 1 when some task
+failed.)
 
 Each subcommand is one module of this package (``simulate``, ``report`` for reproduce and
 validate, ``calibrate``, ``bench``, ``sweep``, ``rotation``) that parses its options, checks
@@ -20,11 +23,13 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import signal
 import sys
+import threading
 import traceback
 
 from .. import errors
-from ..errors import ImplausibleResult, InputError
+from ..errors import ImplausibleResult, InputError, Terminated
 
 #: modules providing ``add_parser(subparsers)``; missing ones are skipped
 SUBCOMMAND_MODULES = tuple(f"bullet_salt.cli.{name}" for name in
@@ -88,11 +93,21 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _on_sigterm(signum, frame):
+    raise Terminated(f"signal {signum}")
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
+    previous = None
+    if threading.current_thread() is threading.main_thread():
+        previous = signal.signal(signal.SIGTERM, _on_sigterm)
     try:
         return int(args.func(args) or 0)
+    except Terminated:
+        print("bullet-salt: terminated (SIGTERM)", file=sys.stderr)
+        return 143
     except InputError as exc:
         msg = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
         print(f"bullet-salt: error: {msg}", file=sys.stderr)
@@ -107,6 +122,9 @@ def main(argv: list[str] | None = None) -> int:
         traceback.print_exc()
         print(BUG_LINE, file=sys.stderr)
         return 1
+    finally:
+        if previous is not None:
+            signal.signal(signal.SIGTERM, previous)
 
 
 if __name__ == "__main__":

@@ -1,7 +1,8 @@
 """``bullet-salt sweep SWEEP.toml``: resumable parameter sweeps (:mod:`bullet_salt.studies.sweep`).
 
 Exit codes: 0 every task has a table; 1 some task failed (the others ran); 2 bad input;
-130 interrupted.
+130 interrupted (Ctrl-C); 143 terminated (SIGTERM: handled like Ctrl-C, finished tasks kept,
+workers terminated).
 """
 from __future__ import annotations
 

@@ -13,7 +13,8 @@ workers (which need not share the folder) send the tables back as Parquet bytes 
 process writes them. Every file is written to a temporary name and renamed.
 
 Command line (:mod:`bullet_salt.cli.sweep`) exit codes: 0 every task has a table; 1 some task
-failed (the others ran); 2 bad input; 130 interrupted.
+failed (the others ran); 2 bad input; 130 interrupted (Ctrl-C); 143 terminated (SIGTERM, handled like
+Ctrl-C: finished tasks kept, pool workers terminated).
 """
 from __future__ import annotations
 
@@ -49,8 +50,11 @@ SCENE_PARAMETERS = ("plate.ax", "plate.ay", "plate.frequency", "plate.phase", "p
 DERIVED_PARAMETERS = ("plate.gamma", "plate.ax_over_ay")
 PARAMETERS = SCENE_PARAMETERS + DERIVED_PARAMETERS
 #: Backend options a sweep file cannot set (objects, not single values).
-_NOT_SWEEPABLE = {"settings"}
-_TOP_KEYS = {"base", "particle", "backends", "seeds", "n_seeds", "n_bounces", "n_particles", "skip",
+_NOT_SWEEPABLE = {"settings", "threads", "progress"}
+#: what a task keeps (sweep-file key ``store``): the event table, only its statistics (streamed,
+#: :func:`bullet_salt.stream.partial_statistics`), or its resolved bounces' columns as float32
+STORES = ("events", "statistics", "resolved")
+_TOP_KEYS = {"base", "particle", "backends", "seeds", "n_seeds", "n_bounces", "n_particles", "skip", "store",
              "t_end", "options", "set", "vary", "mode", "grids", "description", "note", "notes",
              "name", "provenance"}
 _GRID_KEYS = {"vary", "mode", "set", "description", "note"}
@@ -75,6 +79,7 @@ class Sweep:
     t_end: float | None = None
     options: dict[str, dict[str, Any]] = field(default_factory=dict)
     description: str = ""
+    store: str = "events"
 
 
 # --- reading and expanding a sweep file ---------------------------------------------------------
@@ -229,7 +234,7 @@ def read_sweep(path: str | Path) -> Sweep:
         seeds = [_int(path, f"seeds[{i}]", s, 0) for i, s in enumerate(seeds)]
         if len(set(seeds)) != len(seeds):
             raise _err(path, "seeds", f"lists a seed twice: {seeds!r}")
-    n_bounces = _int(path, "n_bounces", data.get("n_bounces", 200), 1)
+    n_bounces = _int(path, "n_bounces", data.get("n_bounces", 200), 0) or None
     n_particles = _int(path, "n_particles", data.get("n_particles", 1), 1)
     skip = None if "skip" not in data else _int(path, "skip", data["skip"], 0)
     t_end = None
@@ -237,6 +242,11 @@ def read_sweep(path: str | Path) -> Sweep:
         t_end = _number(path, "t_end", data["t_end"])
         if t_end <= 0:
             raise _err(path, "t_end", f"must be > 0 s, got {t_end!r}")
+    if n_bounces is None and t_end is None:
+        raise _err(path, "n_bounces", "= 0 (no event cap) needs t_end, the time to stop at [s]")
+    store = data.get("store", "events")
+    if store not in STORES:
+        raise _err(path, "store", f"must be one of {', '.join(repr(v) for v in STORES)}, got {store!r}")
     options = _backend_options(path, tuple(backends), data.get("options", {}))
     top_set = data.get("set", {})
     if "grids" in data and ("vary" in data or "mode" in data):
@@ -273,7 +283,7 @@ def read_sweep(path: str | Path) -> Sweep:
         grids[name] = full
     return Sweep(path=path, base=base, grids=grids, axes=axes, backends=tuple(backends),
                  seeds=tuple(seeds), n_bounces=n_bounces, n_particles=n_particles, skip=skip,
-                 t_end=t_end, options=options, description=str(data.get("description", "")))
+                 t_end=t_end, options=options, description=str(data.get("description", "")), store=store)
 
 
 def _fixed(path: Path, where: str, table: Any) -> dict[str, Any]:
@@ -318,8 +328,8 @@ class Task:
 
 
 #: what a task result reports besides its table: (key, meaning)
-RESULT_TIMINGS = ("id", "ok", "sim_s", "sim_cpu_s", "backend_s", "task_s", "pid", "chunk", "start",
-                  "end", "error")
+RESULT_TIMINGS = ("id", "ok", "sim_s", "sim_cpu_s", "backend_s", "kernel_s", "task_s", "pid", "chunk",
+                  "start", "end", "error")
 
 
 @dataclass
@@ -328,6 +338,7 @@ class TaskResult:
     table as Parquet bytes (None when the worker wrote the file itself: ``written``); or the
     ``error`` and its ``traceback``. Times [s]: ``sim_s`` (the ``simulate`` call;
     ``sim_cpu_s`` its CPU time), ``backend_s`` (the backend's own ``wall_time_s``),
+    ``kernel_s`` (the reference's time inside its kernel, ``kernel_time_s``; None otherwise),
     ``task_s`` (the whole task up to writing the file); ``start``/``end`` epoch seconds,
     ``pid`` of the worker, ``chunk`` size of the pool call that ran it."""
     id: str
@@ -340,6 +351,7 @@ class TaskResult:
     sim_s: float | None = None
     sim_cpu_s: float | None = None
     backend_s: float | None = None
+    kernel_s: float | None = None
     task_s: float | None = None
     pid: int | None = None
     chunk: int | None = None
@@ -363,6 +375,8 @@ def make_tasks(sweep: Sweep) -> list[Task]:
                     payload = {"scene": scene, "backend": backend, "options": sweep.options[backend],
                                "seed": seed, "n_bounces": sweep.n_bounces, "n_particles": sweep.n_particles,
                                "skip": sweep.skip, "t_end": sweep.t_end}
+                    if sweep.store != "events":     # (task ids of event sweeps unchanged)
+                        payload["store"] = sweep.store
                     tid = task_id(payload)
                     tasks.setdefault(tid, Task(tid, payload)).points[grid] = point
     return list(tasks.values())
@@ -399,6 +413,27 @@ def summary_row(df: pd.DataFrame, resolution: Resolution = Resolution()) -> dict
             **{f"resolved.{k}": v for k, v in flatten(st).items()}}
 
 
+def summary_from_statistics(st: dict[str, Any]) -> dict[str, Any]:
+    """:func:`summary_row` from streamed statistics (:func:`bullet_salt.run_statistics`):
+    the same keys; counts, fractions, means, min and max identical to the table's, quantiles
+    within the stream's stated error."""
+    run = st["run"]
+    return {"transport_velocity": run["transport_velocity"], "simulated_time": run["simulated_time"],
+            "n_events": int(run["n_events"]), **{f"resolved.{k}": v for k, v in flatten(st["resolved"]).items()}}
+
+
+def statistics_frame(st: dict[str, Any]) -> pd.DataFrame:
+    """The one-row table a ``store = "statistics"`` task keeps: every statistic of both
+    subsets (``resolved.height.median`` ...), the monitor's counts (``plausibility.*``), the
+    run's events, simulated time and transport velocity, and the quantile error bounds."""
+    run = st["run"]
+    row = {**flatten({k: st[k] for k in ("resolved", "all", "plausibility")}),
+           "n_events": int(run["n_events"]), "simulated_time": run["simulated_time"],
+           "transport_velocity": run["transport_velocity"],
+           **{f"quantiles.{k}": v for k, v in st["quantiles"].items() if k != "method"}}
+    return pd.DataFrame({k: [v] for k, v in row.items()})
+
+
 def table_bytes(df: pd.DataFrame, attrs: dict[str, Any] | None = None) -> bytes:
     """The table as Parquet bytes with ``attrs`` (default ``df.attrs``), as
     :func:`bullet_salt.io.write_table` writes it."""
@@ -406,12 +441,17 @@ def table_bytes(df: pd.DataFrame, attrs: dict[str, Any] | None = None) -> bytes:
     return encode_table(df, attrs)
 
 
-def warm_worker() -> float:
-    """Load/compile the numba kernels in this process; returns the seconds it took."""
+def warm_worker(stream: bool = False) -> float:
+    """Load/compile the numba kernels in this process (with ``stream`` also the streaming
+    tally); returns the seconds it took."""
     from ..params import Particle, Plate
     from ..simulate import simulate
     t = time.perf_counter()
-    simulate(Scene(Plate(35e-6, 35e-6, 280.0), Particle(500e-6, 2500.0, 0.9, 0.1)), n_bounces=2, skip=0)
+    scene = Scene(Plate(35e-6, 35e-6, 280.0), Particle(500e-6, 2500.0, 0.9, 0.1))
+    simulate(scene, n_bounces=2, skip=0)
+    if stream:
+        from ..stream import partial_statistics
+        partial_statistics(scene, n_bounces=2, skip=0)
     return time.perf_counter() - t
 
 
@@ -425,13 +465,29 @@ def run_task(task: Task, out: str | None = None) -> TaskResult:
     res = TaskResult(task.id, pid=os.getpid(), start=time.time())
     try:
         scene = Scene.from_dict(p["scene"])
+        options = dict(p["options"])
+        if "threads" in get_backend(p["backend"]).option_names():
+            options["threads"] = 1          # a task is one core: the executors spread the tasks
+        store = p.get("store", "events")
         t1, c1 = time.perf_counter(), time.process_time()
-        df = simulate(scene, backend=p["backend"], n_bounces=p["n_bounces"], t_end=p["t_end"],
-                      n_particles=p["n_particles"], seed=p["seed"], skip=p["skip"], **p["options"])
-        res.sim_s, res.sim_cpu_s = time.perf_counter() - t1, time.process_time() - c1
-        attrs, df.attrs = df.attrs, {}  # a bare table: pandas deep-copies attrs on column access
+        if store == "events":
+            df = simulate(scene, backend=p["backend"], n_bounces=p["n_bounces"], t_end=p["t_end"],
+                          n_particles=p["n_particles"], seed=p["seed"], skip=p["skip"], **options)
+            res.sim_s, res.sim_cpu_s = time.perf_counter() - t1, time.process_time() - c1
+            attrs, df.attrs = df.attrs, {}  # a bare table: pandas deep-copies attrs on column access
+            row = summary_row(df)
+        else:
+            from ..stream import partial_statistics
+            part = partial_statistics(scene, p["backend"], p["t_end"], p["n_particles"], p["seed"], p["skip"],
+                                      n_bounces=p["n_bounces"], keep_resolved=store == "resolved", **options)
+            st = part.result()
+            res.sim_s, res.sim_cpu_s = time.perf_counter() - t1, time.process_time() - c1
+            attrs = {**st["run"]["attrs"], "plausibility": st["plausibility"],
+                     "statistics": {k: v for k, v in st.items() if k != "run"}}
+            row = summary_from_statistics(st)
+            df = statistics_frame(st) if store == "statistics" else part.resolved_table()
         res.backend_s = float(attrs.get("wall_time_s", math.nan))
-        row = summary_row(df)
+        res.kernel_s = attrs.get("kernel_time_s")
         res.ok, res.summary = True, row
         res.table = table_bytes(df, {**attrs, "sweep_task": task.to_dict(), "sweep_summary": row})
     except Exception as exc:  # a task's failure is data, not a crash of the sweep
@@ -455,10 +511,10 @@ def run_chunk(tasks: list[Task], out: str | None = None) -> list[TaskResult]:
 
 # --- executors: each yields run_task results as they complete ------------------------------------
 
-def run_serial(tasks: list[Task], warm: bool, out: Path | None = None) -> Iterator[TaskResult]:
+def run_serial(tasks: list[Task], warm: bool | str, out: Path | None = None) -> Iterator[TaskResult]:
     """In this process, one after the other."""
     if warm:
-        warm_worker()
+        warm_worker(warm == "stream")
     for task in tasks:
         yield run_task(task, None if out is None else str(out))
 
@@ -487,7 +543,7 @@ def chunk_size(durations: list[float], n_pending: int, workers: int) -> int:
     return max(1, min(size, n_pending // (IN_FLIGHT_PER_WORKER * workers)))
 
 
-def run_pool(tasks: list[Task], workers: int, warm: bool, out: Path | None = None,
+def run_pool(tasks: list[Task], workers: int, warm: bool | str, out: Path | None = None,
              call: Callable[[list[Task], str | None], list[TaskResult]] = run_chunk
              ) -> Iterator[TaskResult]:
     """On a local ``ProcessPoolExecutor`` (spawn context) of ``workers`` processes.
@@ -502,7 +558,8 @@ def run_pool(tasks: list[Task], workers: int, warm: bool, out: Path | None = Non
     from collections import deque
     from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
     ctx = multiprocessing.get_context("spawn")
-    pool = ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=warm_worker if warm else None)
+    pool = ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=warm_worker if warm else None,
+                               initargs=(warm == "stream",))
     target = None if out is None else str(out)
     pending, inflight, durations = deque(tasks), {}, []
 
@@ -534,11 +591,34 @@ def run_pool(tasks: list[Task], workers: int, warm: bool, out: Path | None = Non
                     if isinstance(r.task_s, float) and math.isfinite(r.task_s):
                         durations.append(r.task_s)
                     yield r
-    finally:  # on an interrupt: drop queued tasks, do not wait for running ones
+    except BaseException:  # Ctrl-C, SIGTERM (errors.Terminated), a closed generator: end the workers
+        terminate_workers(pool)
+        raise
+    finally:  # drop queued tasks, do not wait for running ones
         pool.shutdown(wait=False, cancel_futures=True)
 
 
-def run_dask(tasks: list[Task], address: str, warm: bool) -> Iterator[TaskResult]:
+def terminate_workers(pool, grace_s: float = 5.0) -> None:
+    """End every worker process of a ``ProcessPoolExecutor`` now (SIGTERM, then SIGKILL after
+    ``grace_s``): an interrupted sweep leaves no process behind; what a worker was writing is a
+    temporary file the next run deletes. (Python 3.14 has ``terminate_workers``; before it,
+    the executor's ``_processes`` map is the only handle on them.)"""
+    if hasattr(pool, "terminate_workers"):
+        pool.terminate_workers()
+        return
+    procs = list((getattr(pool, "_processes", None) or {}).values())
+    for p in procs:
+        if p.is_alive():
+            p.terminate()
+    deadline = time.monotonic() + grace_s
+    for p in procs:
+        p.join(max(0.0, deadline - time.monotonic()))
+        if p.is_alive():
+            p.kill()
+            p.join(1.0)
+
+
+def run_dask(tasks: list[Task], address: str, warm: bool | str) -> Iterator[TaskResult]:
     """On the Dask distributed cluster at ``address`` (its workers need bullet-salt installed)."""
     try:
         from distributed import Client, as_completed
@@ -550,7 +630,7 @@ def run_dask(tasks: list[Task], address: str, warm: bool) -> Iterator[TaskResult
         raise InputError(f"cannot connect to the Dask scheduler at {address}: {exc}") from None
     try:
         if warm:
-            client.run(warm_worker)
+            client.run(warm_worker, warm == "stream")
         futures = client.map(run_task, tasks, key=[f"bullet-salt-task-{t.id}" for t in tasks], pure=False)
         by_key = {f.key: t for f, t in zip(futures, tasks)}
         try:
@@ -784,6 +864,8 @@ def run_sweep(sweep_path: str | Path, out: str | Path, workers: int | None = Non
         if workers < 0:
             raise InputError(f"--workers must be >= 0, got {workers}")
         warm = any(t.payload["backend"] == "reference" for t in todo)
+        if any(t.payload.get("store", "events") != "events" for t in todo):
+            warm = "stream"         # the streaming tally too (any backend)
         how = f"dask:{scheduler}" if scheduler else ("serial" if workers == 0 else f"pool:{workers}")
         run = {"started": time.strftime("%Y-%m-%dT%H:%M:%S"), "executor": how, "n_to_run": len(todo)}
         write_manifest(out, sweep, tasks, status, run)
