@@ -1,5 +1,6 @@
 """Sweep: file validation, grid expansion, fixed-Γ derivation, task identity, executors agree,
-resume after SIGKILL, failing tasks recorded (docs/sweep.md)."""
+resume after SIGKILL, SIGTERM like Ctrl-C, failing tasks recorded, what a task stores
+(docs/sweep.md)."""
 import json
 import math
 import os
@@ -246,6 +247,67 @@ def test_resume_after_sigkill(tmp_path):
     assert fresh["n_ran"] == n
     pd.testing.assert_frame_equal(results(pd.read_parquet(out / "summary.parquet")),
                                   results(pd.read_parquet(tmp_path / "fresh" / "summary.parquet")))
+
+
+def _descendants(pid: int) -> list[int]:
+    """Every process below ``pid`` (from /proc: Linux)."""
+    kids: dict[int, list[int]] = {}
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            ppid = int(stat.read_text().rsplit(")", 1)[1].split()[1])
+        except (OSError, IndexError, ValueError):
+            continue
+        kids.setdefault(ppid, []).append(int(stat.parent.name))
+    out, todo = [], [pid]
+    while todo:
+        c = kids.get(todo.pop(), [])
+        out += c
+        todo += c
+    return out
+
+
+def _alive(pid: int) -> bool:
+    try:
+        return Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0] != "Z"
+    except OSError:
+        return False
+
+
+@pytest.mark.skipif(not Path("/proc/self/stat").exists(), reason="needs /proc (Linux)")
+def test_sigterm_keeps_finished_tasks_ends_the_workers_and_exits_143(tmp_path):
+    """SIGTERM (kill, timeout, cluster schedulers) to the parent only is handled like Ctrl-C:
+    exit 143, no worker (or other child) left, finished tables kept, and a resume reuses them."""
+    path = sweep_file(tmp_path, RESUME.replace("seeds = [0, 1, 2, 3]", "seeds = [0, 1]"))
+    n = len(make_tasks(read_sweep(path)))
+    out = tmp_path / "out"
+    proc = subprocess.Popen([sys.executable, "-m", "bullet_salt", "sweep", str(path), "--out", str(out),
+                             "--workers", "2", "--quiet"], stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
+                            text=True, start_new_session=True)
+    deadline = time.monotonic() + 60
+    children: set[int] = set()
+    try:
+        while time.monotonic() < deadline and proc.poll() is None:
+            children |= set(_descendants(proc.pid))
+            if [f for f in (out / "tasks").glob("*.parquet") if not f.name.startswith(".")]:
+                break
+            time.sleep(0.01)
+        children |= set(_descendants(proc.pid))
+        proc.send_signal(signal.SIGTERM)              # the parent only, not its process group
+        rc = proc.wait(30)
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+    assert rc == 143, proc.stderr.read()
+    assert "terminated" in proc.stderr.read()
+    assert len(children) >= 2                          # the two pool workers (and mp's tracker)
+    t = time.monotonic()
+    while any(_alive(c) for c in children) and time.monotonic() - t < 10:
+        time.sleep(0.05)
+    assert not [c for c in children if _alive(c)], "a child process outlived the sweep"
+    done = [f for f in (out / "tasks").glob("*.parquet") if not f.name.startswith(".")]
+    assert 1 <= len(done) < n, "SIGTERM must land mid-run"
+    res = run_sweep(path, out, workers=0, progress=False)
+    assert res["n_skipped"] == len(done) and res["n_ran"] == n - len(done) and res["n_failed"] == 0
 
 
 FAILING = """backends = ["reference", "bullet"]

@@ -1,0 +1,214 @@
+"""Long runs in bounded memory (docs/streaming.md): exact sums and fine histograms, streamed
+statistics equal to the table's, chunk-size independence, merged partials, time-limited runs on
+both backends, parallel == serial, the memory refusal and the command line."""
+import math
+import pickle
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from bullet_salt import lattice, plausibility, run_statistics, simulate, stats
+from bullet_salt.errors import InputError
+from bullet_salt.events import table_rows
+from bullet_salt.stream import PartialStatistics, StatisticsSink, partial_statistics
+
+from conftest import PAPER
+from test_cli import one_error_line, run_exe
+
+SUMMARY_EXACT = ("n", "min", "max", "mean")
+QUANTILES = ("q05", "median", "q95")
+
+
+def assert_same_statistics(table_stats: dict, streamed: dict) -> None:
+    """Counts, fractions, min, max and means identical; quantiles within one histogram bucket
+    of the exact ones (relative 2^-8, or 2^-63 absolute near zero)."""
+    for sub in stats.SUBSETS:
+        for k, v in table_stats[sub].items():
+            w = streamed[sub][k]
+            if isinstance(v, dict):
+                for f in SUMMARY_EXACT:
+                    assert v[f] == w[f] or (math.isnan(v[f]) and math.isnan(w[f])), (sub, k, f, v[f], w[f])
+                for f in QUANTILES:
+                    if v["n"]:
+                        err = abs(v[f] - w[f])
+                        assert err <= lattice.RELATIVE_ERROR * abs(v[f]) + 2 * lattice.ABSOLUTE_ERROR_NEAR_ZERO, \
+                            (sub, k, f, v[f], w[f])
+            else:
+                assert v == w or (math.isnan(v) and math.isnan(w)), (sub, k, v, w)
+
+
+# --- lattice: exact sums, fine histograms ---------------------------------------------------------
+
+def test_exact_sum_is_correctly_rounded_and_order_free():
+    rng = np.random.default_rng(3)
+    for n in (1, 7, 1999, 2001, 30000):
+        v = rng.standard_normal(n) * 10.0 ** rng.uniform(-300, 300, n)
+        v[: min(n, 4)] = [5e-324, -0.0, 1e308, -1e308][: min(n, 4)]
+        s = lattice.exact_sum(v)
+        assert s == math.fsum(v.tolist())                      # correctly rounded
+        assert lattice.exact_sum(rng.permutation(v)) == s
+        halves = lattice.exact_accumulator(v[: n // 2]) + lattice.exact_accumulator(v[n // 2:])
+        assert lattice.exact_total(halves) == s                # accumulators merge exactly
+    # a sum a float64 loop gets wrong: 1 + 1e100 - 1e100
+    assert lattice.exact_sum(np.array([1.0, 1e100, -1e100] * 1000)) == 1000.0
+
+
+def test_fine_histogram_quantiles_are_within_one_bucket():
+    rng = np.random.default_rng(4)
+    for v in (rng.standard_normal(50000) * 1e-3, rng.lognormal(-9, 2, 50000),
+              np.round(rng.random(50000), 2),                   # atoms
+              np.r_[np.zeros(1000), rng.random(2000) * 1e-5]):
+        b = lattice.bucket_of(v)
+        order = np.argsort(v, kind="stable")
+        assert (np.diff(b[order]) >= 0).all()                  # buckets are numbered in value order
+        qs, rank_err = lattice.quantile_from_histogram(lattice.histogram(v), len(v), v.min(), v.max(),
+                                                       (0.05, 0.5, 0.95))
+        exact = np.quantile(v, (0.05, 0.5, 0.95))
+        for q, e, p in zip(qs, exact, (0.05, 0.5, 0.95)):
+            assert abs(q - e) <= lattice.RELATIVE_ERROR * abs(e) + 2 * lattice.ABSOLUTE_ERROR_NEAR_ZERO
+            below, at_or_below = (v < q).mean(), (v <= q).mean()
+            assert below - rank_err - 1e-12 <= p <= at_or_below + rank_err + 1e-12   # the stated rank error
+
+
+# --- streamed statistics ---------------------------------------------------------------------------
+
+@pytest.fixture(scope="module")
+def run_1e5(paper_scenes):
+    """Paper particle A, 4 particles until t_end: about 1e5 impacts (the table and its stats)."""
+    sc = paper_scenes["A"]
+    df = simulate(sc, n_bounces=None, t_end=900.0, n_particles=4, seed=2)
+    return sc, df, stats.bounce_statistics(df)
+
+
+def test_streamed_statistics_equal_the_tables(run_1e5):
+    sc, df, full = run_1e5
+    assert (df["kind"] == "impact").sum() >= 1e5
+    st = run_statistics(sc, t_end=900.0, n_particles=4, seed=2)
+    assert_same_statistics(full, st)
+    assert st["resolution"] == full["resolution"]
+    assert st["plausibility"] == df.attrs["plausibility"]
+    run = st["run"]
+    assert run["n_events"] == len(df) and run["attrs"]["ended_by"] == df.attrs["ended_by"]
+    assert run["attrs"]["final_state"] == df.attrs["final_state"]
+    span = df.groupby("particle")["t"].agg(["first", "last"])
+    assert run["simulated_time"] == pytest.approx(float((span["last"] - span["first"]).sum()), rel=1e-15)
+    # the stated rank error holds against the exact ranks
+    for sub in stats.SUBSETS:
+        vals = stats.quantity_values(df, resolved=sub == "resolved")
+        for q, v in vals.items():
+            v = np.sort(v[np.isfinite(v)])
+            for f, p in zip(QUANTILES, (0.05, 0.5, 0.95)):
+                x = st[sub][q][f]
+                lo, hi = np.searchsorted(v, x, "left") / len(v), np.searchsorted(v, x, "right") / len(v)
+                assert lo - st["quantiles"]["rank_error"] - 1e-12 <= p <= hi + st["quantiles"]["rank_error"] + 1e-12
+
+
+def test_chunk_size_does_not_change_anything(paper_scenes, monkeypatch):
+    sc = paper_scenes["B"]
+    kw = dict(t_end=60.0, n_particles=2, seed=5)
+    small, big = (partial_statistics(sc, chunk_rows=c, **kw) for c in (1000, 100000))
+    a, b = small.result(), big.result()
+    for k in ("resolved", "all", "quantiles", "plausibility", "resolution"):
+        assert _nan_equal(a[k], b[k]), k
+    for k in ("n_events", "simulated_time", "transport_velocity"):
+        assert a["run"][k] == b["run"][k]
+    for k in ("counts", "n", "vmin", "vmax", "acc", "hist"):
+        assert np.array_equal(small.arrays[k], big.arrays[k])
+    # and the table: the kernel in chunks of 7 rows gives the one-chunk table bit for bit
+    from bullet_salt.backends import reference
+    one = simulate(sc, n_bounces=None, **kw)
+    monkeypatch.setattr(reference, "CHUNK_ROWS", 7)
+    pd.testing.assert_frame_equal(simulate(sc, n_bounces=None, **kw), one, check_exact=True)
+
+
+def _nan_equal(a, b) -> bool:
+    if isinstance(a, dict):
+        return a.keys() == b.keys() and all(_nan_equal(a[k], b[k]) for k in a)
+    return a == b or (isinstance(a, float) and math.isnan(a) and math.isnan(b))
+
+
+def test_partials_of_particle_sets_merge_into_the_full_run(paper_scenes):
+    sc = paper_scenes["C"]
+    kw = dict(t_end=40.0, n_particles=5, seed=1)
+    whole = partial_statistics(sc, **kw)
+    parts = [partial_statistics(sc, particles=ids, **kw) for ids in ([3, 0], [4], [1, 2])]
+    parts = [pickle.loads(pickle.dumps(p)) for p in parts]          # as a pool or Dask sends them
+    merged = PartialStatistics.combine(reversed(parts))
+    a, b = whole.result(), merged.result()
+    for k in ("resolved", "all", "quantiles", "plausibility"):
+        assert _nan_equal(a[k], b[k]), k
+    assert a["run"]["n_events"] == b["run"]["n_events"]
+    assert a["run"]["attrs"]["ended_by"] == b["run"]["attrs"]["ended_by"]
+    assert a["run"]["transport_velocity"] == b["run"]["transport_velocity"]
+    with pytest.raises(InputError, match="share particles"):
+        merged.merge(parts[1])
+
+
+def test_the_monitors_compiled_row_checks_count_like_the_table_monitor(paper_scenes):
+    sc = paper_scenes["A"]
+    df = simulate(sc, n_bounces=400, n_particles=2, seed=0)
+    df.attrs = {}
+    p = sc.plate
+    # plant violations: a rebound above restitution, a NaN, a row deep below the plate
+    i = int(np.flatnonzero(df["kind"].to_numpy() == "impact")[5])
+    df.loc[i, "vy_out"] = df.loc[i, "vsy"] + 3.0 * abs(df.loc[i, "vy_in"] - df.loc[i, "vsy"])
+    df.loc[17, "vx_in"] = math.nan
+    df.loc[40, "y"] = -p.ay - sc.particle.diameter
+    df.loc[41, "y"] = p.ay * math.sin(df.loc[41, "phase"]) - 0.4 * sc.particle.diameter   # allowed
+    counts, _ = plausibility.evaluate(df, sc)
+    assert counts == {"rebound_above_restitution": 1, "non_finite": 1, "below_plate": 1}
+    sink = StatisticsSink(stats.Resolution(), [0, 1], monitor_scene=sc)
+    for k, rows in enumerate(table_rows(df, 2)):
+        sink(k, rows, True)
+    assert sink.partial({}).plausibility == counts
+
+
+def test_time_limited_runs_on_both_backends(paper_scenes):
+    sc = paper_scenes["A"]
+    ref = simulate(sc, n_bounces=None, t_end=2.0, n_particles=2, seed=0, skip=5)
+    bul = simulate(sc, backend="bullet", n_bounces=None, t_end=2.0, n_particles=2, seed=0, skip=5)
+    for df in (ref, bul):
+        assert df.attrs["ended_by"] == ["t_end", "t_end"] and df.attrs["n_bounces"] is None
+        assert len(df) > 20 and df["t"].max() <= 2.0
+    # a huge cap with t_end allocates nothing up front and gives the same table
+    pd.testing.assert_frame_equal(simulate(sc, n_bounces=10**12, t_end=2.0, n_particles=2, seed=0, skip=5),
+                                  ref, check_exact=True)
+    st = run_statistics(sc, backend="bullet", t_end=2.0, n_particles=2, seed=0, skip=5)
+    assert_same_statistics(stats.bounce_statistics(bul), st)
+    assert st["plausibility"] == bul.attrs["plausibility"]
+    with pytest.raises(InputError, match="needs t_end"):
+        simulate(sc, n_bounces=None)
+
+
+def test_a_table_that_cannot_fit_is_refused_before_the_run(paper_scenes):
+    with pytest.raises(InputError, match=r"event table of 1e\+12 rows needs about .* GB.*run_statistics"):
+        simulate(paper_scenes["A"], n_bounces=10**12)
+
+
+def test_parallel_particles_equal_the_serial_run(paper_scenes):
+    sc = paper_scenes["B"]
+    kw = dict(n_bounces=3000, n_particles=5, seed=7)
+    one, two = (simulate(sc, threads=t, **kw) for t in (1, 2))
+    pd.testing.assert_frame_equal(one, two, check_exact=True)
+    a, b = (run_statistics(sc, t_end=30.0, n_particles=5, seed=7, threads=t) for t in (1, 3))
+    for k in ("resolved", "all", "quantiles", "plausibility"):
+        assert _nan_equal(a[k], b[k]), k
+
+
+def test_cli_runs_until_t_end_with_a_huge_cap_and_refuses_what_cannot_fit(tmp_path):
+    p = run_exe(["simulate", "--bounces", "1000000000", "--t-end", "0.3", "--skip", "0", "--out", "ev.parquet"],
+                tmp_path)
+    assert p.returncode == 0, p.stderr
+    from bullet_salt.io import read_table
+    assert read_table(tmp_path / "ev.parquet").attrs["ended_by"] == ["t_end"]
+    p = run_exe(["simulate", "--bounces", "0", "--out", "ev.parquet"], tmp_path)
+    assert p.returncode == 2 and "needs --t-end" in one_error_line(p.stderr)
+    p = run_exe(["simulate", "--bounces", "1000000000000", "--out", "ev.parquet"], tmp_path)
+    assert p.returncode == 2 and "run_statistics" in one_error_line(p.stderr)
+    p = run_exe(["simulate", "--bounces", "0", "--t-end", "5", "--statistics", "--quiet", "--out", "st.json"],
+                tmp_path)
+    assert p.returncode == 0, p.stderr
+    import json
+    st = json.loads((tmp_path / "st.json").read_text())
+    assert st["run"]["attrs"]["ended_by"] == ["t_end"] and st["all"]["n_impacts"] > 0
