@@ -131,15 +131,21 @@ def encode_table(df, attrs: Mapping[str, Any] | None = None) -> bytes:
     2000-event table (≈1 vs 2.8 ms), for a file about 10 % smaller. Sweeps encode one table
     per task.
     """
-    import pyarrow as pa
-    import pyarrow.parquet as pq
     attrs = df.attrs if attrs is None else attrs
     if df.attrs:
         df = df.copy(deep=False)
         df.attrs = {}  # pandas would deep-copy attrs on every column access
-    strings = [c for c, dtype in df.dtypes.items() if dtype == object]
-    table = pa.table({c: s.to_numpy() for c, s in df.items()},
-                     metadata={TABLE_META_KEY: dumps(attrs).encode()})
+    return encode_columns({c: s.to_numpy() for c, s in df.items()}, attrs)
+
+
+def encode_columns(columns: Mapping[str, Any], attrs: Mapping[str, Any]) -> bytes:
+    """:func:`encode_table` from plain column arrays ({name: 1-D numpy array}), no DataFrame:
+    the one-row statistics table of a streamed sweep task has some 130 columns, and going
+    through pandas cost 10-20 ms of its ~100 ms."""
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+    strings = [c for c, v in columns.items() if getattr(v, "dtype", None) == object]
+    table = pa.table(dict(columns), metadata={TABLE_META_KEY: dumps(attrs).encode()})
     sink = pa.BufferOutputStream()
     pq.write_table(table, sink, compression="none", use_dictionary=strings, write_statistics=False)
     return sink.getvalue().to_pybytes()

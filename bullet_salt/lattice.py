@@ -164,8 +164,9 @@ def bucket_bounds(j: int) -> tuple[float, float]:
 
 
 def quantile_from_histogram(hist: np.ndarray, n: int, vmin: float, vmax: float,
-                            qs: Sequence[float]) -> tuple[list[float], float]:
-    """Quantiles ``qs`` of the ``n`` values counted in ``hist`` (exact min ``vmin``, max ``vmax``).
+                            qs: Sequence[float], offset: int = 0) -> tuple[list[float], float]:
+    """Quantiles ``qs`` of the ``n`` values counted in ``hist`` (exact min ``vmin``, max ``vmax``;
+    ``hist[i]`` counts bucket ``offset + i``: a slice that holds the buckets of vmin..vmax will do).
 
     np.quantile's "linear" method on estimated order statistics: the j-th smallest value is
     placed uniformly inside its bucket ((r + 1/2) / count of the way, clamped to [vmin, vmax];
@@ -174,7 +175,9 @@ def quantile_from_histogram(hist: np.ndarray, n: int, vmin: float, vmax: float,
     value). Returns (quantiles, rank error bound): the largest share of the n values held by a
     bucket that was read, i.e. the exact quantile's rank is within that of the estimate's.
     """
-    cum = np.cumsum(hist)
+    first, end = (int(b) for b in bucket_of(np.array([vmin, vmax])))
+    used = hist[first - offset:end - offset + 1]       # the buckets of vmin .. vmax hold every value
+    cum = np.cumsum(used)
     rank_err = 0.0
 
     def order_stat(j: int) -> float:
@@ -184,9 +187,9 @@ def quantile_from_histogram(hist: np.ndarray, n: int, vmin: float, vmax: float,
         if j >= n - 1:
             return vmax
         b = int(np.searchsorted(cum, j, side="right"))
-        c = int(hist[b])
+        c = int(used[b])
         rank_err = max(rank_err, c / n)
-        lo, hi = bucket_bounds(b)
+        lo, hi = bucket_bounds(first + b)
         lo, hi = max(lo, vmin), min(hi, vmax)
         r = j - (int(cum[b]) - c)
         return min(max(lo + (r + 0.5) / c * (hi - lo), vmin), vmax)

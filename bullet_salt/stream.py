@@ -128,13 +128,15 @@ class PartialStatistics:
         rank_err = 0.0
         for name in SUBSETS:
             if name == "resolved":
-                n, lo, hi, acc, hist, counts = (a[k][0] for k in ("n", "vmin", "vmax", "acc", "hist", "counts"))
+                n, lo, hi, acc, counts = (a[k][0] for k in ("n", "vmin", "vmax", "acc", "counts"))
+                classes = a["hist"][:1]
             else:                               # all = resolved + the rest (exact merge)
-                n, acc, hist, counts = (a[k][0] + a[k][1] for k in ("n", "acc", "hist", "counts"))
+                n, acc, counts = (a[k][0] + a[k][1] for k in ("n", "acc", "counts"))
+                classes = a["hist"]
                 lo, hi = np.minimum(a["vmin"][0], a["vmin"][1]), np.maximum(a["vmax"][0], a["vmax"][1])
             sub: dict[str, Any] = {}
             for q, qname in enumerate(QUANTITIES):
-                summary, r = _summary(int(n[q]), lo[q], hi[q], acc[q], hist[q])
+                summary, r = _summary(int(n[q]), lo[q], hi[q], acc[q], classes[:, q])
                 sub[qname] = summary
                 rank_err = max(rank_err, r)
             sub.update(_ratios(counts))
@@ -190,11 +192,14 @@ class PartialStatistics:
         self.__dict__.update(state)
 
 
-def _summary(n: int, vmin: float, vmax: float, acc: np.ndarray, hist: np.ndarray) -> tuple[dict, float]:
-    """One quantity's summary (the fields of stats.summarize) and the rank error reached."""
+def _summary(n: int, vmin: float, vmax: float, acc: np.ndarray, hists: np.ndarray) -> tuple[dict, float]:
+    """One quantity's summary (the fields of stats.summarize) and the rank error reached;
+    ``hists``: its histogram in each class to merge, [classes, N_BUCKETS]."""
     if n == 0:
         return {"n": 0, **{k: math.nan for k in ("min", "q05", "median", "q95", "max", "mean")}}, 0.0
-    (q05, med, q95), rank_err = L.quantile_from_histogram(hist, n, float(vmin), float(vmax), _QS)
+    first, end = (int(b) for b in L.bucket_of(np.array([vmin, vmax])))
+    hist = hists[:, first:end + 1].sum(axis=0)         # only the buckets of vmin .. vmax are used
+    (q05, med, q95), rank_err = L.quantile_from_histogram(hist, n, float(vmin), float(vmax), _QS, first)
     return {"n": n, "min": float(vmin), "q05": q05, "median": med, "q95": q95, "max": float(vmax),
             "mean": L.exact_total(acc) / n}, rank_err
 
@@ -243,11 +248,9 @@ class StatisticsSink:
     """
 
     def __init__(self, resolution: Resolution, ids: list[int], keep_resolved: bool = False,
-                 progress=None, by_time: bool = True, monitor_scene: Scene | None = None,
-                 chunk_rows: int = CHUNK_ROWS):
+                 progress=None, by_time: bool = True, monitor_scene: Scene | None = None):
         from .backends import tally as T
-        self._tally, self._scratch_rows = T.tally, chunk_rows
-        self._scratch = T.scratch
+        self._tally, self._scratch = T.tally, T.scratch
         mon = np.full(6, math.nan)
         if monitor_scene is not None:
             sc = monitor_scene
@@ -270,7 +273,7 @@ class StatisticsSink:
         p = getattr(self._local, "partial", None)
         if p is None:
             p = self._local.partial = PartialStatistics(self.resolution)
-            self._local.vals = self._scratch(self._scratch_rows)
+            self._local.vals = self._scratch()
             self._local.mon = np.zeros(3, dtype=np.int64)
             with self._lock:
                 self._partials.append(p)
@@ -296,8 +299,6 @@ class StatisticsSink:
             a = p.arrays
             res = np.empty((m if self.keep_resolved else 0, 9))
             vals = self._local.vals
-            if vals.shape[2] < m:
-                vals = self._local.vals = self._scratch(m)
             min_ft, min_rise, tie = self._params
             tr["prev_resolved"], n_res = self._tally(
                 rows, final, tr["prev_resolved"], min_ft, min_rise, tie, a["counts"], a["n"],
@@ -315,7 +316,9 @@ class StatisticsSink:
         for p, checks in zip(self._partials, self._checks):
             for name, v in zip(plausibility.CHECKS, checks.tolist()):
                 p.plausibility[name] += v
-        out = PartialStatistics.combine(self._partials) if self._partials else PartialStatistics(self.resolution)
+        out = self._partials[0] if self._partials else PartialStatistics(self.resolution)
+        for p in self._partials[1:]:
+            out.merge(p)
         per = {k: attrs.pop(k) for k in _PER_PARTICLE if k in attrs}
         for i, pid in enumerate(self.ids):
             tr = self.tracks.get(pid, {"n_events": 0, "t_first": math.nan, "x_first": math.nan,

@@ -94,9 +94,13 @@ def _add_values(vals, k, s, q, nq, vmin, vmax, acc, hist):
     vmin[s, q], vmax[s, q] = lo, hi
 
 
-def scratch(rows: int) -> np.ndarray:
-    """A staging buffer for chunks of up to ``rows`` rows (reuse it: no page faults per chunk)."""
-    return np.empty((2, 8, max(int(rows), 1)))
+#: rows staged at a time: the staging buffer (2 x 8 x BLOCK float64, 512 kB) stays in cache
+BLOCK = 4096
+
+
+def scratch() -> np.ndarray:
+    """The staging buffer of :func:`tally` (one per thread; reused for every chunk)."""
+    return np.empty((2, 8, BLOCK))
 
 
 @njit(cache=True, nogil=True)
@@ -112,13 +116,13 @@ def tally(rows, final, prev_resolved, min_ft, min_rise, tie, counts, nq, vmin, v
     bounces and the impacts ending them, class 1: the other flights and impacts. counts int64
     [2, 5]; nq int64 [2, 8]; vmin, vmax float64 [2, 8]; acc int64 [2, 8, 2, 2048]; hist int64
     [2, 8, N_BUCKETS]. res_out: float64 [k, 9] receives up to k resolved bounces
-    (:data:`RESOLVED_COLUMNS`; k = 0: none kept), n_res of them. vals: :func:`scratch` of at
-    least m rows. mon: monitor parameters (``MON_*``); mon_counts int64 [3] (``GAIN,
+    (:data:`RESOLVED_COLUMNS`; k = 0: none kept), n_res of them. vals: :func:`scratch`.
+    mon: monitor parameters (``MON_*``); mon_counts int64 [3] (``GAIN,
     NON_FINITE, BELOW``) gets the row checks' counts (mon[MON_DEPTH] = NaN: no checks).
     Returns the resolved-flight flag of the last row tallied.
 
-    Two passes: the rows' values are staged per (class, quantity), then each staged list goes
-    through one tight loop (the arrays it updates stay in cache).
+    Two passes per block of BLOCK rows: the rows' values are staged per (class, quantity),
+    then each staged list goes through one tight loop (the arrays it updates stay in cache).
     """
     m = rows.shape[0]
     last = m if final else m - 1
@@ -130,6 +134,8 @@ def tally(rows, final, prev_resolved, min_ft, min_rise, tie, counts, nq, vmin, v
     roundoff, aw, emax, rtol = mon[MON_ROUNDOFF], mon[MON_AW], mon[MON_EMAX], mon[MON_TOL]
     depth, ay = mon[MON_DEPTH], mon[MON_AY]
     for i in range(last):
+        if i % BLOCK == 0 and i > 0:                      # flush the staged block
+            _flush(vals, k, nq, vmin, vmax, acc, hist)
         r = rows[i]
         if check:
             bad = False
@@ -187,8 +193,16 @@ def tally(rows, final, prev_resolved, min_ft, min_rise, tie, counts, nq, vmin, v
                     o[8] = (nx[2] + math.pi) % _TWO_PI if nx[0] == 0.0 else math.nan
                     n_res += 1
         prev_resolved = resolved
+    _flush(vals, k, nq, vmin, vmax, acc, hist)
+    return prev_resolved, n_res
+
+
+@njit(cache=True, nogil=True)
+def _flush(vals, k, nq, vmin, vmax, acc, hist):
+    """Add every staged value and empty the stage."""
     for s in range(2):
-        for q in range(8):
+        for q in range(8):          # the six flight quantities share the count k[s, HEIGHT]
             kk = k[s, HEIGHT] if q < INCIDENT_VY else k[s, q]
             _add_values(vals[s, q], kk, s, q, nq, vmin, vmax, acc, hist)
-    return prev_resolved, n_res
+        for q in range(8):
+            k[s, q] = 0

@@ -31,7 +31,7 @@ from typing import Any, Callable, Iterable, Iterator
 import numpy as np
 import pandas as pd
 
-from ..io import atomic_write, dumps, null_to_nan, prepare_out_dir, table_meta
+from ..io import atomic_write, dumps, encode_columns, null_to_nan, prepare_out_dir, table_meta
 from .. import errors
 from ..errors import InputError
 from ..backends import get as get_backend, names as backend_names
@@ -422,16 +422,16 @@ def summary_from_statistics(st: dict[str, Any]) -> dict[str, Any]:
             "n_events": int(run["n_events"]), **{f"resolved.{k}": v for k, v in flatten(st["resolved"]).items()}}
 
 
-def statistics_frame(st: dict[str, Any]) -> pd.DataFrame:
-    """The one-row table a ``store = "statistics"`` task keeps: every statistic of both
-    subsets (``resolved.height.median`` ...), the monitor's counts (``plausibility.*``), the
-    run's events, simulated time and transport velocity, and the quantile error bounds."""
+def statistics_columns(st: dict[str, Any]) -> dict[str, np.ndarray]:
+    """The one-row table a ``store = "statistics"`` task keeps, as columns: every statistic of
+    both subsets (``resolved.height.median`` ...), the monitor's counts (``plausibility.*``),
+    the run's events, simulated time and transport velocity, and the quantile error bounds."""
     run = st["run"]
     row = {**flatten({k: st[k] for k in ("resolved", "all", "plausibility")}),
            "n_events": int(run["n_events"]), "simulated_time": run["simulated_time"],
            "transport_velocity": run["transport_velocity"],
            **{f"quantiles.{k}": v for k, v in st["quantiles"].items() if k != "method"}}
-    return pd.DataFrame({k: [v] for k, v in row.items()})
+    return {k: np.array([v], dtype=np.int64 if isinstance(v, int) else np.float64) for k, v in row.items()}
 
 
 def table_bytes(df: pd.DataFrame, attrs: dict[str, Any] | None = None) -> bytes:
@@ -485,11 +485,12 @@ def run_task(task: Task, out: str | None = None) -> TaskResult:
             attrs = {**st["run"]["attrs"], "plausibility": st["plausibility"],
                      "statistics": {k: v for k, v in st.items() if k != "run"}}
             row = summary_from_statistics(st)
-            df = statistics_frame(st) if store == "statistics" else part.resolved_table()
+            df = statistics_columns(st) if store == "statistics" else part.resolved_table()
         res.backend_s = float(attrs.get("wall_time_s", math.nan))
         res.kernel_s = attrs.get("kernel_time_s")
         res.ok, res.summary = True, row
-        res.table = table_bytes(df, {**attrs, "sweep_task": task.to_dict(), "sweep_summary": row})
+        meta = {**attrs, "sweep_task": task.to_dict(), "sweep_summary": row}
+        res.table = encode_columns(df, meta) if isinstance(df, dict) else table_bytes(df, meta)
     except Exception as exc:  # a task's failure is data, not a crash of the sweep
         res.ok, res.error, res.traceback = False, f"{type(exc).__name__}: {exc}", traceback.format_exc()
     res.task_s = time.perf_counter() - t0
