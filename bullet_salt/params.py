@@ -57,12 +57,16 @@ class Particle:
     """A spherical particle treated as a mass point (no rotation).
 
     diameter D [m], density ρ [kg/m³], normal restitution e in [0, 1],
-    Coulomb friction coefficient μ >= 0.
+    Coulomb friction coefficient μ >= 0. ``restitution_spread`` s in [0, 1): relative standard
+    deviation of e from impact to impact, e_i = clip(e (1 + s z_i), 0, 1) with z_i standard
+    normal (:mod:`bullet_salt.scatter`, docs/recurrence.md); 0 (default) is the paper's
+    constant e.
     """
     diameter: float
     density: float
     restitution: float
     friction: float
+    restitution_spread: float = 0.0
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "diameter",
@@ -72,6 +76,9 @@ class Particle:
         object.__setattr__(self, "restitution",
                            number("Particle.restitution", self.restitution, 0.0, 1.0))
         object.__setattr__(self, "friction", number("Particle.friction", self.friction, 0.0, 1e3))
+        object.__setattr__(self, "restitution_spread",
+                           number("Particle.restitution_spread", self.restitution_spread, 0.0, 1.0,
+                                  hi_open=True))
 
     @property
     def mass(self) -> float:
@@ -143,8 +150,15 @@ class Scene:
         return Scene(**parts)
 
     def to_dict(self) -> dict[str, Any]:
-        """JSON-serialisable nested dict (recorded in every event table's attrs)."""
-        return asdict(self)
+        """JSON-serialisable nested dict (recorded in every event table's attrs).
+
+        ``particle.restitution_spread`` is left out when it is 0 (the default), so scenes
+        without scatter keep the dict, attrs and sweep task ids they had before the option.
+        """
+        d = asdict(self)
+        if d["particle"]["restitution_spread"] == 0.0:
+            del d["particle"]["restitution_spread"]
+        return d
 
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> "Scene":
@@ -164,7 +178,8 @@ def max_restitution(scene: Any) -> float:
 # --- TOML scene files -------------------------------------------------------------------------
 
 _PLATE_KEYS = {"ax": True, "ay": True, "frequency": True, "phase": False}
-_PARTICLE_KEYS = {"diameter": True, "density": True, "restitution": True, "friction": True}
+_PARTICLE_KEYS = {"diameter": True, "density": True, "restitution": True, "friction": True,
+                  "restitution_spread": False}
 _FLUID_KEYS = {"viscosity": False}
 _SCENE_KEYS = {"gravity": False, "drag": False}
 # Free-text keys allowed anywhere for provenance; they never change the physics.

@@ -14,7 +14,7 @@ import numpy as np
 import pandas as pd
 
 from . import backends, plausibility
-from .errors import ImplausibleResult, InputError, flag, integer, number
+from .errors import ImplausibleResult, InputError, RefusedSetting, flag, integer, number
 from .params import Scene
 
 #: Events discarded per particle before recording when starting from a random state.
@@ -74,6 +74,18 @@ def check_starts(scene: Scene, initial_state: Any, n_particles: int | None) -> p
     return df
 
 
+def _scatter_backends() -> list[str]:
+    """Registered backends that model the restitution scatter (loadable here)."""
+    out = []
+    for name in backends.names():
+        try:
+            if backends.get(name).capabilities.restitution_scatter:
+                out.append(name)
+        except InputError:           # its optional extra is missing
+            pass
+    return out
+
+
 def simulate(scene: Scene, backend: str = "reference", n_bounces: int = 200,
              t_end: float | None = None, n_particles: int = 1, seed: int = 0,
              skip: int | None = None, initial_state: Any = None, strict: bool = False,
@@ -84,7 +96,8 @@ def simulate(scene: Scene, backend: str = "reference", n_bounces: int = 200,
     if given (whichever comes first). Without ``initial_state`` each particle starts from a
     seeded random drop (:func:`random_starts`) and its first ``skip`` events (default
     ``DEFAULT_SKIP``) are discarded as transient; with ``initial_state`` the particles start
-    exactly there and ``skip`` defaults to 0. ``backend`` names a registered backend
+    exactly there and ``skip`` defaults to 0. ``seed`` also keys the per-impact scatter of e
+    (``Particle.restitution_spread``) of backends that model it. ``backend`` names a registered backend
     (:func:`bullet_salt.backends.names`); ``backend_options`` are its declared options (e.g.
     the PyBullet ``dt``), checked before the run; a backend that cannot run a setting
     accurately refuses it with :class:`bullet_salt.errors.RefusedSetting` (an ``InputError``).
@@ -111,6 +124,13 @@ def simulate(scene: Scene, backend: str = "reference", n_bounces: int = 200,
         skip = 0 if skip is None else skip
     skip = integer("skip", skip, 0)
     strict = flag("strict", strict)
+    if engine.capabilities.restitution_scatter:
+        options["seed"] = int(seed)          # keys the per-impact scatter of e (bullet_salt.scatter)
+    elif scene.particle.restitution_spread > 0.0:
+        raise RefusedSetting(f"backend {backend!r} does not model Particle.restitution_spread (the "
+                             f"per-impact scatter of e): it would run the constant e; use restitution_spread "
+                             f"= 0 or a backend that has it ("
+                             f"{', '.join(_scatter_backends()) or 'none registered'})")
     df = engine.run(scene, starts, int(n_bounces), t_end, int(skip), **options)
     counts, first = plausibility.evaluate(df, scene)
     df.attrs["plausibility"] = counts

@@ -372,3 +372,8 @@ def attractors(tables: pd.DataFrame | Sequence[pd.DataFrame], resolution: Resolu
         })
     return {"feature": feature, "statistic": statistic, "min_gap": min_gap, "n_samples": len(samples),
             "clusters": clusters}
+
+
+# --- exact recurrences (implemented in bullet_salt.recurrence; issue 11) ----------------------
+
+from .recurrence import KickResult, Recurrence, recurrence  # noqa: E402,F401  (public here)

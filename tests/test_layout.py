@@ -10,15 +10,17 @@ from pathlib import Path
 
 PACKAGE = Path(__file__).resolve().parent.parent / "bullet_salt"
 
-GROUND = {"errors", "events", "physics", "params", "stats", "theory", "plausibility"}
+GROUND = {"errors", "events", "physics", "params", "scatter", "stats", "theory", "plausibility", "recurrence"}
 #: top-level part of a module -> the top-level parts it may import (docs/architecture.md)
 ALLOWED = {
-    "errors": set(), "events": set(), "physics": set(),
+    "errors": set(), "events": set(), "physics": set(), "scatter": set(),
     "params": {"errors"},
-    "stats": {"errors", "events"},
+    "stats": {"errors", "events", "recurrence"},
+    # the kicked re-runs of stats.recurrence: the exact reference through the registry only
+    "recurrence": {"errors", "events", "params", "physics", "backends"},
     "theory": {"errors", "events", "params", "stats"},
     "plausibility": {"errors", "params"},
-    "backends": {"errors", "events", "params", "physics", "backends"},
+    "backends": {"errors", "events", "params", "physics", "scatter", "backends"},
     "simulate": {"errors", "params", "backends", "plausibility"},
     "io": {"errors"},
     "studies": GROUND | {"backends", "simulate", "io", "studies", "__init__"},
@@ -80,6 +82,8 @@ def test_every_module_imports_only_from_the_layers_below():
                 sub = ".".join(t.split(".")[1:3])
                 if (mine == "studies" and sub.startswith("backends.") and sub != "backends.base"
                         and sub not in ENGINE_MODULES.get(me, set())):
+                    bad.append(f"{me}:{line} imports the engine module {t} (use the registry)")
+                if mine == "recurrence" and sub.startswith("backends."):
                     bad.append(f"{me}:{line} imports the engine module {t} (use the registry)")
                 if mine == "simulate" and sub.startswith("backends."):
                     bad.append(f"{me}:{line} imports {t} (simulate reads the registry only)")

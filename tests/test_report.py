@@ -148,6 +148,11 @@ def test_summary_json_keys_and_finite_numbers(quick_run):
         assert f["n_cases"] == 4 and f["max_dvy"] < 0.05     # docs/bullet.md: max 0.016 Aω at dt = 1e-5
         assert summ["particles"][p]["bullet"]["attrs"]["solver"]["settings"]
     assert summ["versions"]["pybullet_api"] and summ["wall_times_s"]["total_s"] > 0
+    # recurrence section: paper C's samples all sit on its robust 13-cycle orbit
+    rc = summ["particles"]["C"]["recurrence"]
+    n_c = summ["particles"]["C"]["reference"]["attrs"]["n_particles"]
+    assert rc["reference"]["periods"][0] == [13, 13, n_c] and rc["reference"]["n_robust"] == n_c
+    assert rc["long_reference_run"]["n_robust"] == 1 and rc["bullet"]["n_fragile"] == 0
     assert summ["scene_tables"]["particles"]["A"]["provenance"]
 
 

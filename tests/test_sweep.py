@@ -162,7 +162,14 @@ def test_serial_run_writes_tables_summary_manifest_plots(serial_smoke):
     row = summary.set_index("id").loc[t.id]
     assert row["transport_velocity"] == pytest.approx(v, rel=1e-12)
     assert row["plate.gamma"] == pytest.approx(11.0, rel=0.01)
+    # recurrence flags per task (stats.recurrence) and the knife-edge share per map point
+    for col in ("periodic", "period_events", "period_cycles", "robust", "n_periodic", "n_fragile", "knife_edge"):
+        assert col in summary.columns, col
+    assert set(summary["knife_edge"]) <= {0.0, 1.0}
+    assert ((summary["knife_edge"] == 1.0) == (summary["n_fragile"] > 0)).all()
+    assert (summary.loc[~summary["periodic"].astype(bool), "knife_edge"] == 0.0).all()
     maps = pd.read_csv(out / "maps.csv")
+    assert "knife_edge.mean" in maps.columns
     fg = maps[maps["grid"] == "f_fixed_gamma"]
     assert sorted(fg["plate.frequency"]) == [200.0, 280.0] and (fg["transport_velocity.count"] == 2).all()
     for grid in sweep.grids:

@@ -40,10 +40,15 @@ class Capabilities:
 
     rotation: accepts ``rotation=True`` (a rotating sphere; tables gain ``spin_in``,
     ``spin_out`` [rad/s]); time_step: has a physical time step option ``dt`` [s] (the
-    command line's ``--dt``).
+    command line's ``--dt``); restitution_scatter: models ``Particle.restitution_spread`` > 0
+    (impact j of particle i uses e_j from :mod:`bullet_salt.scatter`'s stream keyed by (seed,
+    i, j)), and its ``run`` takes the keyword ``seed``: the run's seed, which ``simulate``
+    passes (it is not an option: there is one seed per run). ``simulate`` refuses a scene
+    with a spread on a backend without it, which would run the constant e silently.
     """
     rotation: bool = False
     time_step: bool = False
+    restitution_scatter: bool = False
 
 
 class Backend:
@@ -73,7 +78,8 @@ class Backend:
         on or above the plate at its start time (checked by ``simulate``). ``n_bounces``:
         events to record per particle (>= 1); ``t_end``: absolute stop time [s] or None;
         ``skip``: events per particle discarded before recording. ``options``: every declared
-        option, already checked by :meth:`check_options` (defaults filled in).
+        option, already checked by :meth:`check_options` (defaults filled in); with
+        ``capabilities.restitution_scatter`` also ``seed`` (int >= 0, the run's seed).
 
         Returns the event table made by :func:`bullet_salt.events.build_table`: the
         ``EVENT_SCHEMA`` columns sorted by (particle, t), particle ids 0..n-1 in the order of
@@ -123,17 +129,20 @@ class Backend:
 class ModuleBackend(Backend):
     """A backend from a module that only defines ``run(scene, starts, n_bounces, t_end, skip,
     **options)``: the options are its keyword parameters (defaults from the signature; values
-    checked by ``run`` itself), capabilities from their names (``rotation``, ``dt``)."""
+    checked by ``run`` itself), capabilities from their names (``rotation``, ``dt``; a
+    ``seed`` parameter means ``restitution_scatter`` and is not an option)."""
 
     def __init__(self, module: ModuleType, name: str, extra: str | None = None):
         self._run = module.run
         params = list(inspect.signature(module.run).parameters.values())[5:]
         self._any = any(p.kind is p.VAR_KEYWORD for p in params)
         self.name, self.extra = name, extra
+        keywords = [p for p in params if p.kind in (p.POSITIONAL_OR_KEYWORD, p.KEYWORD_ONLY)]
         self.options = tuple(Option(p.name, None if p.default is p.empty else p.default)
-                             for p in params if p.kind in (p.POSITIONAL_OR_KEYWORD, p.KEYWORD_ONLY))
+                             for p in keywords if p.name != "seed")
         names = self.option_names()
-        self.capabilities = Capabilities(rotation="rotation" in names, time_step="dt" in names)
+        self.capabilities = Capabilities(rotation="rotation" in names, time_step="dt" in names,
+                                         restitution_scatter=any(p.name == "seed" for p in keywords))
 
     def check_options(self, options: Mapping[str, Any]) -> dict[str, Any]:
         if self._any:

@@ -73,6 +73,7 @@ from ..errors import InputError
 from ..events import build_table
 from ..errors import RefusedSetting
 from ..params import Scene, max_restitution
+from ..scatter import restitution_draw, scatter_attrs, stream_key
 from ..physics import (SPIN_CONVENTION, apex_time, flight, flight_velocity, release_phases,
                        rotation_rates)
 from .base import (ROTATION_OPTIONS, Backend, Capabilities, Option, check_choice, check_flag,
@@ -487,6 +488,11 @@ class BulletWorld:
         if collide:
             pb.performCollisionDetection(self.cid)
 
+    def set_restitution(self, i: int, e: float) -> None:
+        """Restitution of sphere i from its next contact on (Bullet multiplies it by the
+        plate's 1): the per-impact scatter of e (:class:`RestitutionScatter`)."""
+        pb.changeDynamics(self.spheres[i], -1, restitution=e, physicsClientId=self.cid)
+
     def sphere_state(self, i: int) -> tuple[float, float, float, float]:
         """(x, bottom height, vx, vz) of sphere i now (internal units)."""
         b = self.spheres[i]
@@ -694,6 +700,29 @@ def _gap_root(t_n: float, dt: float, x_n: float, y_n: float, vx_m: float, vy_m: 
 
 # ---------------------------------------------------------------------------------------------
 
+class RestitutionScatter:
+    """Per-impact restitution e_i of each particle (``Particle.restitution_spread`` > 0).
+
+    ``set(i, sphere)`` gives world sphere ``sphere`` (the one that runs start row i) the
+    restitution of particle i's next impact, e_j = :func:`bullet_salt.scatter.restitution_draw`
+    (key of (seed, i), j = impacts of i so far), with one engine call
+    (:meth:`BulletWorld.set_restitution`). Called once per particle before its first impact and
+    again right after each of its impacts (fixed stepping), or just before each impact step
+    (event stepping).
+    """
+
+    def __init__(self, scene: Scene, seed: int, n: int, world: BulletWorld):
+        q = scene.particle
+        self.e, self.spread, self.world = q.restitution, q.restitution_spread, world
+        self.keys = [stream_key(seed, i) for i in range(n)]
+        self.count = [0] * n
+
+    def set(self, i: int, sphere: int) -> None:
+        e_i = restitution_draw(self.keys[i], self.count[i], self.e, self.spread)
+        self.count[i] += 1
+        self.world.set_restitution(sphere, e_i)
+
+
 def _check_settings(v: Any) -> BulletSettings | None:
     if v is None or isinstance(v, BulletSettings):
         return v
@@ -719,6 +748,9 @@ class BulletBackend(Backend):
     per step), no rolling/spinning friction; adds ``spin_in``, ``spin_out`` [rad/s] (clockwise
     positive as the reference; :data:`SPIN_AXIS`); fixed stepping only. ``initial_spin``
     [rad/s]: scalar or per particle (a ``spin`` column of the starts wins).
+    ``seed`` (the run's seed, from ``simulate``): with ``Particle.restitution_spread`` > 0 it
+    keys particle i's e_i (:class:`RestitutionScatter`: the sphere's restitution is set before
+    each contact).
     ``refuse_inaccurate`` (default True): fixed stepping with the exact drag coupling raises
     :class:`bullet_salt.errors.RefusedSetting` for dt > :func:`max_accurate_dt` (False only to
     measure the refused region, as scripts/dt_tau_map.py does; the "force" coupling is never
@@ -732,7 +764,7 @@ class BulletBackend(Backend):
     allowance (the plate half thickness).
     """
     name = "bullet"
-    capabilities = Capabilities(rotation=True, time_step=True)
+    capabilities = Capabilities(rotation=True, time_step=True, restitution_scatter=True)
     options = (
         Option("dt", DEFAULT_DT, lambda v: errors.number("dt [s]", v, 0.0, lo_open=True),
                "physical time step [s]"),
@@ -749,7 +781,7 @@ class BulletBackend(Backend):
     def run(self, scene: Scene, starts: pd.DataFrame, n_bounces: int, t_end: float | None,
             skip: int, *, dt: float, settings: BulletSettings | None, drag_coupling: str,
             max_steps: int | None, stepping: str, rotation: bool, inertia_factor: float,
-            initial_spin, refuse_inaccurate: bool) -> pd.DataFrame:
+            initial_spin, refuse_inaccurate: bool, seed: int = 0) -> pd.DataFrame:
         """Run the batch in one Bullet world (the contract: :class:`Backend`)."""
         dt = float(dt)
         if dt > 0.05 * scene.plate.period:
@@ -765,7 +797,7 @@ class BulletBackend(Backend):
             check_accuracy(scene, dt)
         settings = BulletSettings() if settings is None else settings
         return _run(scene, starts, n_bounces, t_end, skip, dt, settings, drag_coupling, max_steps,
-                    stepping, rotation, c, spins)
+                    stepping, rotation, c, spins, seed)
 
 
 #: the registry's object (``bullet_salt.backends.get("bullet")``)
@@ -773,14 +805,15 @@ BACKEND = BulletBackend()
 
 
 def run(scene: Scene, starts: pd.DataFrame, n_bounces: int, t_end: float | None, skip: int,
-        **options) -> pd.DataFrame:
+        seed: int = 0, **options) -> pd.DataFrame:
     """:meth:`BulletBackend.run` with ``options`` checked (the module-level contract)."""
-    return BACKEND.run(scene, starts, n_bounces, t_end, skip, **BACKEND.check_options(options))
+    return BACKEND.run(scene, starts, n_bounces, t_end, skip, seed=seed,
+                       **BACKEND.check_options(options))
 
 
 def _run(scene: Scene, starts: pd.DataFrame, n_bounces: int, t_end: float | None, skip: int,
          dt: float, settings: BulletSettings, drag_coupling: str, max_steps: int | None,
-         stepping: str, rotation: bool, c: float, spins: np.ndarray) -> pd.DataFrame:
+         stepping: str, rotation: bool, c: float, spins: np.ndarray, seed: int) -> pd.DataFrame:
     """One world for the batch (fixed stepping) or one sphere after another (event); the
     event table with its attrs."""
     units = choose_units(scene, dt, settings)
@@ -788,12 +821,14 @@ def _run(scene: Scene, starts: pd.DataFrame, n_bounces: int, t_end: float | None
     t_wall = _time.perf_counter()
     world = BulletWorld(scene, n if stepping == "fixed" else 1, dt, settings, units, drag_coupling, c,
                         damp_plate=(stepping == "fixed"))
+    spread = scene.particle.restitution_spread
+    scatter = RestitutionScatter(scene, seed, n, world) if spread > 0.0 else None
     try:
         if stepping == "fixed":
             out = _run_world(world, scene, starts, n_bounces, t_end, skip, dt, max_steps,
-                             spins if rotation else None)
+                             spins if rotation else None, scatter)
         else:
-            out = _run_event(world, scene, starts, n_bounces, t_end, skip, dt, max_steps)
+            out = _run_event(world, scene, starts, n_bounces, t_end, skip, dt, max_steps, scatter)
     finally:
         world.close()
     data, ends, counters = out
@@ -814,6 +849,7 @@ def _run(scene: Scene, starts: pd.DataFrame, n_bounces: int, t_end: float | None
             "presolve_error": counters["presolve_error"]} if stepping == "event" else {}),
         "rotation": {"enabled": bool(rotation), "inertia_factor": c if rotation else None,
                      "spin_convention": SPIN_CONVENTION},
+        "restitution_scatter": scatter_attrs(spread, seed),
         "monitor": _monitor_attrs(scene, dt, stepping, units, world, counters),
         "wall_time_s": _time.perf_counter() - t_wall,
     }
@@ -969,8 +1005,10 @@ class _FixedRun:
     (layout: :func:`_to_si`); rotating spheres carry spin_in, spin_out [1/T] at 13, 14.
     """
 
-    def __init__(self, world: BulletWorld, scene: Scene, n_bounces: int, skip: int):
+    def __init__(self, world: BulletWorld, scene: Scene, n_bounces: int, skip: int,
+                 scatter: RestitutionScatter | None = None):
         u, p, n = world.units, scene.plate, world.n
+        self.scatter = scatter          # per-impact restitution: set before the first impact, after each
         self.world, self.scene, self.n = world, scene, n
         self.n_bounces, self.skip = n_bounces, skip
         self.dt, self.g, self.k = world.dt, world.g, world.k
@@ -1071,6 +1109,8 @@ class _FixedRun:
             self.x_offset[i] += shift
         self.mode[i] = PENDING
         self.gen[i] += 1
+        if self.scatter is not None:
+            self.scatter.set(i, i)
 
     def contact_begins(self, i: int) -> None:
         """Sphere i is in contact at the step after its impact: the impact row gets
@@ -1150,6 +1190,9 @@ class _FixedRun:
         ended_by, counters)."""
         world, n = self.world, self.n
         n0, entries, watch_from = _entry_states(world, self.scene, starts, dt_si, spins)
+        if self.scatter is not None:
+            for i in range(n):
+                self.scatter.set(i, i)
         n_entered = 0
         next_entry = entries[0][0] if entries else -1     # one int compare per step in the loop
         end_step = None if t_end is None else int(math.ceil(t_end / dt_si))
@@ -1221,11 +1264,12 @@ class _FixedRun:
 
 def _run_world(world: BulletWorld, scene: Scene, starts: pd.DataFrame, n_bounces: int,
                t_end: float | None, skip: int, dt_si: float, max_steps: int | None,
-               spins: np.ndarray | None = None):
+               spins: np.ndarray | None = None, scatter: RestitutionScatter | None = None):
     """The fixed-stepping loop (:class:`_FixedRun`). Returns (data dict in SI, ended_by list,
-    counters). ``spins``: initial spin per start [rad/s] (rotating sphere only)."""
-    rows, ends, counters = _FixedRun(world, scene, n_bounces, skip).run(starts, t_end, dt_si,
-                                                                       max_steps, spins)
+    counters). ``spins``: initial spin per start [rad/s] (rotating sphere only); ``scatter``:
+    per-impact restitution (None: constant e)."""
+    rows, ends, counters = _FixedRun(world, scene, n_bounces, skip, scatter).run(starts, t_end, dt_si,
+                                                                                max_steps, spins)
     u = world.units
     return _to_si(rows, world, scene, u.time, u.length, u.velocity), ends, counters
 
@@ -1325,8 +1369,10 @@ class _EventRun:
     """
 
     def __init__(self, world: BulletWorld, scene: Scene, n_bounces: int, skip: int,
-                 dt_si: float, max_steps: int | None):
+                 dt_si: float, max_steps: int | None, scatter: RestitutionScatter | None = None):
         u, p = world.units, scene.plate
+        self.scatter = scatter          # per-impact restitution: set just before each impact step
+        self.particle = 0               # start row of the sphere being run
         self.world, self.scene = world, scene
         self.n_bounces, self.skip, self.dt_si = n_bounces, skip, dt_si
         self.P = params_vector(scene)
@@ -1354,6 +1400,8 @@ class _EventRun:
         vx1i, vy1i = vx1 / V, vy1 / V
         vxs, vzs = flight_velocity(-dt, vx1i, vy1i, g, k)          # Bullet's step turns it into v_in
         world.set_sphere(0, 0.0, yc - EVENT_PENETRATION, vxs, vzs)
+        if self.scatter is not None:
+            self.scatter.set(self.particle, 0)
         self.step()
         counters["steps"] += 1
         counters["contact_queries"] += 1
@@ -1467,7 +1515,8 @@ class _EventRun:
         world.collide()
         t_loop = _time.perf_counter()
         rows_all, ends = [], []
-        for start in starts.itertuples(index=False):
+        for i, start in enumerate(starts.itertuples(index=False)):
+            self.particle = i
             rows, end = self.sphere(start, t_end)
             rows_all.append(rows)
             ends.append(end)
@@ -1476,8 +1525,10 @@ class _EventRun:
 
 
 def _run_event(world: BulletWorld, scene: Scene, starts: pd.DataFrame, n_bounces: int,
-               t_end: float | None, skip: int, dt_si: float, max_steps: int | None):
+               t_end: float | None, skip: int, dt_si: float, max_steps: int | None,
+               scatter: RestitutionScatter | None = None):
     """The event-stepping loop (:class:`_EventRun`); returns what :func:`_run_world` returns."""
-    rows, ends, counters = _EventRun(world, scene, n_bounces, skip, dt_si, max_steps).run(starts, t_end)
+    rows, ends, counters = _EventRun(world, scene, n_bounces, skip, dt_si, max_steps,
+                                     scatter).run(starts, t_end)
     u = world.units
     return _to_si(rows, world, scene, u.time, u.length, u.velocity), ends, counters

@@ -45,13 +45,13 @@ LOCK_FRACTION = 1e-6
 GAP, SLIP, SLIPR, ROLL = 0, 1, 2, 3
 
 # parameter vector layout; Q = m r²/I (0: mass point), R radius, KR rotational drag rate,
-# LAM relaxation rate of v_x while rolling
-G, K, AX, AY, W, E, MU, ULOCK, Q, R, KR, LAM = range(12)
+# LAM relaxation rate of v_x while rolling, SPREAD relative spread of e per impact (0: constant)
+G, K, AX, AY, W, E, MU, ULOCK, Q, R, KR, LAM, SPREAD = range(13)
 
 
 def params_vector(scene: Scene, lock_velocity: float | None = None,
                   inertia_factor: float = math.inf) -> np.ndarray:
-    """The kernel's parameter vector [g, k, ax, ay, ω, e, μ, lock speed, Q, r, k_r, λ].
+    """The kernel's parameter vector [g, k, ax, ay, ω, e, μ, lock speed, Q, r, k_r, λ, spread].
 
     ``inertia_factor`` c (I = c m r²); the default inf is the paper's mass point (Q = 0).
     """
@@ -60,7 +60,8 @@ def params_vector(scene: Scene, lock_velocity: float | None = None,
         lock_velocity = max(LOCK_FRACTION * p.speed_amplitude, 1e-9)
     qq, kr, lam = rotation_rates(scene, inertia_factor)
     return np.array([scene.gravity, scene.kdrag, p.ax, p.ay, p.omega, q.restitution, q.friction,
-                     float(lock_velocity), qq, 0.5 * q.diameter, kr, lam], dtype=np.float64)
+                     float(lock_velocity), qq, 0.5 * q.diameter, kr, lam, q.restitution_spread],
+                    dtype=np.float64)
 
 
 @njit(cache=True)

@@ -39,9 +39,10 @@ from ..events import build_table
 from ..physics import SPIN_CONVENTION, apex_time, flight_axis, impact_law, impact_law_spin
 from ..physics import rotation_rates  # noqa: F401  (public here since rotation was added)
 from ..params import Scene
+from ..scatter import restitution_draw, scatter_attrs, stream_key
 from .base import ROTATION_OPTIONS, Backend, Capabilities, Option, inertia_of, initial_spins
 from .contact import (AX, AY, E, G, GAP, K, KR, LAM, MAX_ITER, MU, Q, ROLL, SLIP, SLIPR,
-                      TWO_PI, ULOCK, W, XTOL, first_root, forced_solution, next_down,
+                      SPREAD, TWO_PI, ULOCK, W, XTOL, first_root, forced_solution, next_down,
                       params_vector)
 
 # end reasons
@@ -182,7 +183,7 @@ def _stick_or_slide(mu, nval, ax, w, k, sn, cs, sigma):
 
 
 @njit(cache=True)
-def run_particle(P, phase0, t0, x0, y0, vx0, vy0, wr0, n_rows, t_end, skip, out, counters, fin):
+def run_particle(P, phase0, t0, x0, y0, vx0, vy0, wr0, n_rows, t_end, skip, out, counters, fin, rkey):
     """Simulate one particle; write up to ``n_rows`` events into ``out`` (rows × ``N_OUT``).
 
     out columns: kind, t, phase, x, y, vx_in, vy_in, vx_out, vy_out, vsx, vsy, contact, height,
@@ -190,10 +191,14 @@ def run_particle(P, phase0, t0, x0, y0, vx0, vy0, wr0, n_rows, t_end, skip, out,
     Returns (rows written, end reason). ``counters[1]`` counts root searches that hit the
     iteration cap, ``counters[2]`` forced steps out of degenerate roll/slide transitions.
     ``fin`` receives the state at the last event (or at t_end / at rest):
-    [t, x, y, vx, vy, in_contact, wr].
+    [t, x, y, vx, vy, in_contact, wr]. ``rkey``: the particle's scatter stream key
+    (:func:`bullet_salt.scatter.stream_key`); impact j uses e_j = restitution_draw(rkey, j, e,
+    P[SPREAD]) when P[SPREAD] > 0, else e.
     """
     g, k, ax, ay, w, e, mu, ulock = P[G], P[K], P[AX], P[AY], P[W], P[E], P[MU], P[ULOCK]
     qq, kr = P[Q], P[KR]
+    spread = P[SPREAD]
+    nimp = 0  # impacts so far (the scatter counter)
     rot = qq > 0.0
     wr = wr0
     nzero = 0  # consecutive zero-length rotating contact segments
@@ -251,13 +256,15 @@ def run_particle(P, phase0, t0, x0, y0, vx0, vy0, wr0, n_rows, t_end, skip, out,
             y = ys
             if y > cmax:
                 cmax = y
+            ei = e if spread == 0.0 else restitution_draw(rkey, nimp, e, spread)
+            nimp += 1
             if rot:
                 wr = wr * math.exp(-kr * s_hit)
                 wr1 = wr
-                vx2, vy2, wr = impact_law_spin(vx1, vy1, wr1, vsx, vsy, e, mu, qq)
+                vx2, vy2, wr = impact_law_spin(vx1, vy1, wr1, vsx, vsy, ei, mu, qq)
             else:
                 wr1 = wr
-                vx2, vy2 = impact_law(vx1, vy1, vsx, vsy, e, mu)
+                vx2, vy2 = impact_law(vx1, vy1, vsx, vsy, ei, mu)
             urel = vy2 - vsy
             nval = g + na * sn + nb * cs
             contact = False
@@ -437,36 +444,42 @@ class ReferenceBackend(Backend):
     sphere) instead of the mass point, adding columns ``spin_in``, ``spin_out`` [rad/s]
     (ω > 0 clockwise with x right and y up, i.e. forward rolling for v_x > 0; docs/rotation.md);
     ``initial_spin`` [rad/s]: scalar or per particle (a ``spin`` column of the starts wins).
+    Models ``Particle.restitution_spread`` (``Capabilities.restitution_scatter``): ``seed``, the
+    run's seed, keys particle i's stream of e_i (:mod:`bullet_salt.scatter`).
     attrs: ``solver``, ``ended_by``, ``final_state`` (per particle, at its last event, t_end or
-    rest), ``forced_roots``, ``forced_transition_steps``, ``rotation``, ``wall_time_s``.
+    rest), ``forced_roots``, ``forced_transition_steps``, ``rotation``,
+    ``restitution_scatter``, ``wall_time_s``.
     """
     name = "reference"
-    capabilities = Capabilities(rotation=True, time_step=False)
+    capabilities = Capabilities(rotation=True, time_step=False, restitution_scatter=True)
     options = (Option("lock_velocity", None, _check_lock_velocity,
                       "[m/s] lock speed of the chatter collapse (None: 1e-6 Aω, floor 1e-9 m/s)"),
                *ROTATION_OPTIONS)
 
     def run(self, scene: Scene, starts, n_bounces: int, t_end: float | None, skip: int, *,
-            lock_velocity: float | None, rotation: bool, inertia_factor: float, initial_spin):
+            lock_velocity: float | None, rotation: bool, inertia_factor: float, initial_spin,
+            seed: int = 0):
         """Run the exact reference for every start row (the contract: :class:`Backend`)."""
         c = inertia_of(rotation, inertia_factor)
         P = params_vector(scene, lock_velocity, c)
         radius = 0.5 * scene.particle.diameter
         spins = initial_spins(starts, len(starts), initial_spin, rotation)
-        return _run(scene, starts, n_bounces, t_end, skip, P, c, radius, spins, rotation)
+        return _run(scene, starts, n_bounces, t_end, skip, P, c, radius, spins, rotation, seed)
 
 
 #: the registry's object (``bullet_salt.backends.get("reference")``)
 BACKEND = ReferenceBackend()
 
 
-def run(scene: Scene, starts, n_bounces: int, t_end: float | None, skip: int, **options):
+def run(scene: Scene, starts, n_bounces: int, t_end: float | None, skip: int, seed: int = 0,
+        **options):
     """:meth:`ReferenceBackend.run` with ``options`` checked (the module-level contract)."""
-    return BACKEND.run(scene, starts, n_bounces, t_end, skip, **BACKEND.check_options(options))
+    return BACKEND.run(scene, starts, n_bounces, t_end, skip, seed=seed,
+                       **BACKEND.check_options(options))
 
 
 def _run(scene: Scene, starts, n_bounces: int, t_end: float | None, skip: int, P: np.ndarray,
-         c: float, radius: float, spins: np.ndarray, rotation: bool):
+         c: float, radius: float, spins: np.ndarray, rotation: bool, seed: int):
     """Every start row through :func:`run_particle`; the event table with its attrs."""
     te = -1.0 if t_end is None else float(t_end)
     cols: list[np.ndarray] = []
@@ -480,7 +493,7 @@ def _run(scene: Scene, starts, n_bounces: int, t_end: float | None, skip: int, P
         out = np.full((n_bounces, N_OUT), np.nan)
         n, reason = run_particle(P, scene.plate.phase, float(row.t), float(row.x), float(row.y),
                                  float(row.vx), float(row.vy), float(spins[i]) * radius, n_bounces,
-                                 te, skip, out, counters, fin)
+                                 te, skip, out, counters, fin, stream_key(seed, i))
         final = dict(zip(("t", "x", "y", "vx", "vy"), map(float, fin[:5])), in_contact=bool(fin[5]))
         if rotation:
             final["spin"] = float(fin[6]) / radius
@@ -506,6 +519,7 @@ def _run(scene: Scene, starts, n_bounces: int, t_end: float | None, skip: int, P
         "forced_transition_steps": int(counters[2]),
         "rotation": {"enabled": bool(rotation), "inertia_factor": c if rotation else None,
                      "spin_convention": SPIN_CONVENTION},
+        "restitution_scatter": scatter_attrs(scene.particle.restitution_spread, seed),
         "wall_time_s": wall,
     }
     df = build_table(data, attrs)

@@ -30,7 +30,9 @@ class RunPlan:
     ``ref_groups`` times as many (disjoint groups shaped like an engine's batch: the KS noise
     floor); ``spread_samples`` reference samples enter the sampling spread and the attractor
     check (each ``bounce_statistics`` call costs ~20 ms). ``fidelity``: the single-impact
-    grid run on each engine (validate only).
+    grid run on each engine (validate only). ``recurrence_events``: events of the one long
+    reference run per particle kind whose exact recurrences the report examines
+    (:func:`bullet_salt.stats.recurrence`).
     """
     target_bounces: int
     engine_particles: int
@@ -43,6 +45,7 @@ class RunPlan:
     pilot_events: int
     t_end_factor: float
     fidelity: FidelityGrid
+    recurrence_events: int = 20000
     engines: tuple[str, ...] = ("bullet",)
     engine_options: Mapping[str, Mapping[str, Any]] = field(
         default_factory=lambda: {"bullet": {"dt": 1e-5}})
@@ -59,5 +62,6 @@ PLANS = QuickFull(
                  t_end_factor=3.0, fidelity=FidelityGrid(12, (0.3, 1.0, 3.0), ("forward", "backward", "cap"))),
     quick=RunPlan(target_bounces=30, engine_particles=4, ref_groups=8, spread_samples=32, skip=20,
                   event_margin=1.1, ref_event_margin=2.0, pilot_particles=8, pilot_events=300,
-                  t_end_factor=3.0, fidelity=FidelityGrid(2, (1.0,), ("forward", "cap"))),
+                  t_end_factor=3.0, fidelity=FidelityGrid(2, (1.0,), ("forward", "cap")),
+                  recurrence_events=4000),
 )

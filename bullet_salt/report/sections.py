@@ -302,6 +302,40 @@ def section_attractors(study: Study, summ: Mapping[str, Any], figs: Mapping[str,
                           "max [ms]"], rows))
 
 
+def section_recurrence(study: Study, summ: Mapping[str, Any], figs: Mapping[str, Any]) -> str:
+    """Exact recurrences (:func:`bullet_salt.stats.recurrence`): the samples of every backend
+    and one long reference run per particle kind, with the kick verdict (docs/recurrence.md)."""
+    def per(d):
+        top = d.get("periods") or []
+        period = "; ".join(f"{e} events / {c} cycles ×{n}" for e, c, n in top) or "–"
+        return [d.get("n_particles"), d.get("n_periodic"), period, d.get("n_robust"), d.get("n_fragile"),
+                d.get("n_untested"), d.get("n_release_particles"), d.get("n_release_states")]
+    rows, cls = [], []
+    for n, p in study.particles.items():
+        tables = [("long reference run", p.recurrence_long)]
+        tables += [(f"{label(b)} samples", p[b].recurrence) for b in study.backends]
+        for name, d in tables:
+            if d:
+                rows.append([n, name] + per(d))
+                cls.append("bad" if d.get("n_fragile") else "")
+    long_n = (next(iter(study.particles.values())).recurrence_long or {}).get("n_events")
+    return ("<p>A particle is <i>periodic</i> when its events end in an exactly repeating sequence (every "
+            "column of row i equals row i + p to 1e-9 of its scale, the period seen at least twice). The "
+            "reference keeps the phase as cycles + θ, so every release (normal force falling to 0) happens "
+            "at a bit-identical phase with the plate's vertical velocity, and the normal motion does not "
+            "depend on v_x: a run can repeat one release-to-release segment forever. <i>Robust</i>: re-runs of the "
+            "reference with the post-release vertical velocity kicked by 1e-12 and 1e-9 (relative) follow "
+            "the same orbit for two periods; <i>fragile</i> (shaded): a kick changes the segment, so the "
+            "statistics are those of one segment selected by round-off (a physical scatter of e, "
+            "<code>restitution_spread</code>, removes it). Engine periods are detected but not kicked. "
+            "'release states': distinct bit-identical (phase, v_y) release states over all particles: "
+            "particles released at the same state have identical flights from then on, so they are not "
+            f"independent samples. Long run: one particle, {long_n} events after the default transient "
+            "(samples are often shorter than one period).</p>"
+            + html_table(["particle", "table", "particles", "periodic", "periods (most common)", "robust",
+                          "fragile", "not kicked", "particles with a release", "release states"], rows, cls))
+
+
 def plausibility_table(study: Study) -> str:
     """Plausibility-monitor counts (``attrs["plausibility"]``, :mod:`bullet_salt.plausibility`)
     per particle and backend."""
@@ -347,6 +381,7 @@ BUILTIN: tuple[tuple[str, str, Callable[..., str]], ...] = (
     ("theory", "Theory: Fig. 5, Fig. 7, Tables 2 and 3", section_theory),
     ("fidelity", "Single-impact fidelity", section_fidelity),
     ("attractors", "Attractors", section_attractors),
+    ("recurrence", "Exact recurrences and their robustness", section_recurrence),
     ("settings", "Settings, versions, seeds and wall times", section_settings),
 )
 #: (id, title) of the built-in sections, in page order

@@ -29,7 +29,8 @@ from ..stats import Resolution
 from .compare import ks_table, reported_numbers
 from .plan import PLANS, RunPlan
 from .sections import Section, section_providers
-from .tasks import Analysis, FidelityTask, SectionTask, SimulationTask, events_per_sample, log, run_tasks
+from .tasks import (Analysis, FidelityTask, RecurrenceTask, SectionTask, SimulationTask, events_per_sample,
+                    log, run_tasks)
 
 #: the backend every engine is compared with
 REFERENCE = "reference"
@@ -49,10 +50,12 @@ class Pilot:
 
 @dataclass
 class ParticleResults:
-    """One particle kind: the :class:`Analysis` per backend (the reference first) and the
-    single-impact fidelity per engine (validate only)."""
+    """One particle kind: the :class:`Analysis` per backend (the reference first), the
+    single-impact fidelity per engine (validate only) and the recurrence digest of one long
+    reference run (``recurrence_long``, :class:`RecurrenceTask`)."""
     backends: dict[str, Analysis]
     fidelity: dict[str, dict[str, Any]] = field(default_factory=dict)
+    recurrence_long: dict[str, Any] | None = None
 
     def __getitem__(self, backend: str) -> Analysis:
         return self.backends[backend]
@@ -97,7 +100,8 @@ def run_study(scene_path: str | Path, quick: bool = False, workers: int = 2, see
     """Pilot, engines, reference, fidelity and optional sections for every particle of a scene
     (``plan``: default :data:`PLANS` ``.pick(quick)``).
 
-    Seeds: pilot ``seed + 2``, reference ``seed``, engines ``seed + 1`` (independent drops).
+    Seeds: pilot ``seed + 2``, reference ``seed``, engines ``seed + 1``, the long recurrence
+    run ``seed + 3`` (independent drops).
     """
     from ..simulate import simulate
     t0 = time.perf_counter()
@@ -137,6 +141,9 @@ def run_study(scene_path: str | Path, quick: bool = False, workers: int = 2, see
             for name in order:
                 tasks.append((f"fidelity {engine} {name}", FidelityTask(
                     scenes[name].to_dict(), engine, plan.options(engine), plan.fidelity)))
+    for name in order:
+        tasks.append((f"recurrence {name}", RecurrenceTask(scenes[name].to_dict(), plan.recurrence_events,
+                                                           seed + 3)))
     t1 = time.perf_counter()
     load0 = os.getloadavg()[0]
     results = run_tasks(tasks, workers, t0)
@@ -146,7 +153,8 @@ def run_study(scene_path: str | Path, quick: bool = False, workers: int = 2, see
     walls["load_average_1min"] = {"before_tasks": load0, "after_tasks": os.getloadavg()[0]}
     particles = {n: ParticleResults(
         backends={b: results[f"{b} {n}"] for b in (REFERENCE,) + plan.engines},
-        fidelity={e: results[f"fidelity {e} {n}"] for e in plan.engines if f"fidelity {e} {n}" in results})
+        fidelity={e: results[f"fidelity {e} {n}"] for e in plan.engines if f"fidelity {e} {n}" in results},
+        recurrence_long=results[f"recurrence {n}"])
         for n in scenes}
     study = Study(scene_path=str(scene_path), quick=quick, seed=seed, workers=workers, plan=plan,
                   resolution=res, pilots=pilots, scenes=scenes, particles=particles,

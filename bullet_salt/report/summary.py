@@ -42,7 +42,8 @@ def scene_info(scene_path: str | Path) -> dict[str, Any]:
 def summary(study: Study) -> dict[str, Any]:
     """The JSON form of a study (no raw values): every reported number, KS rows, fidelity,
     Tables 2-3, attractors, settings, versions, seeds and wall times; per particle one entry
-    per backend (``reference`` and each engine, an engine's with its ``fidelity``)."""
+    per backend (``reference`` and each engine, an engine's with its ``fidelity``) and
+    ``recurrence`` (the digest per backend and of the long reference run)."""
     parts = {}
     for n, p in study.particles.items():
         parts[n] = {}
@@ -54,9 +55,12 @@ def summary(study: Study) -> dict[str, Any]:
                            "wall_simulate_s": a.wall_simulate_s, "wall_analyze_s": a.wall_analyze_s}
             if b in p.fidelity:
                 parts[n][b]["fidelity"] = p.fidelity[b]
+        parts[n]["recurrence"] = {"long_reference_run": p.recurrence_long,
+                                  **{b: p[b].recurrence for b in study.backends}}
         parts[n]["scene"] = study.scenes[n].to_dict()
     fig7 = {b: {n: v["threshold"] for n, v in fig7_data(study, b)["particles"].items()} for b in study.backends}
-    seeds = {"reference": study.seed, **{e: study.seed + 1 for e in study.engines}, "pilot": study.seed + 2}
+    seeds = {"reference": study.seed, **{e: study.seed + 1 for e in study.engines}, "pilot": study.seed + 2,
+             "recurrence": study.seed + 3}
     return json_clean({
         "scene_file": study.scene_path, "scene_tables": scene_info(study.scene_path),
         "quick": study.quick, "backends": list(study.backends), "seeds": seeds,

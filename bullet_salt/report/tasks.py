@@ -12,6 +12,7 @@ from typing import Any, Sequence
 import numpy as np
 
 from .. import stats, theory
+from ..recurrence import digest
 from ..stats import Resolution
 from .paper import QUANTITIES
 from .plan import FidelityGrid
@@ -66,7 +67,8 @@ class Analysis:
     (the KS tables); ``spread``: :func:`bullet_salt.stats.sampling_spread` over the first
     samples (each particle one sample, all its events); ``attractors`` over the same samples;
     pooled ``statistics``, ``table2``, ``table3``; the first rows of particle 0 for Fig. 1
-    (``trajectory``); the run record (``attrs``: settings, seeds, counts, times)."""
+    (``trajectory``); the run record (``attrs``: settings, seeds, counts, times); the
+    :func:`bullet_salt.stats.recurrence` digest of the whole table (``recurrence``)."""
     groups: list[dict[str, np.ndarray]]
     spread: dict[str, Any]
     attractors: dict[str, Any]
@@ -75,6 +77,7 @@ class Analysis:
     table3: dict[str, Any]
     trajectory: list[dict[str, Any]]
     attrs: dict[str, Any]
+    recurrence: dict[str, Any] = field(default_factory=dict)
     wall_simulate_s: float = math.nan
     wall_analyze_s: float = math.nan
     cpu_s: float = math.nan
@@ -101,6 +104,7 @@ def analyze_table(df, scene, res: Resolution, group_size: int, spread_samples: i
     first cut to that many resolved bounces (:func:`truncate_to_bounces`), ``group_size``
     particles per KS group, the first ``spread_samples`` particles for spread and attractors."""
     attrs = _attrs_summary(df)
+    rec = digest(stats.recurrence(df))     # before the attrs go: kicks re-run the scene they record
     df = df.copy()
     df.attrs = {}        # pandas deep-copies attrs on every column access: drop them for speed
     if n_bounces is not None:
@@ -123,7 +127,7 @@ def analyze_table(df, scene, res: Resolution, group_size: int, spread_samples: i
                     attractors=stats.attractors(sub, res, n_events=None),
                     statistics=stats.bounce_statistics(df, res),
                     table2=theory.table2_from_events(scene, df, res), table3=theory.table3(df, res),
-                    trajectory=first.to_dict("records"), attrs=attrs)
+                    trajectory=first.to_dict("records"), attrs=attrs, recurrence=rec)
 
 
 # --- the tasks ---------------------------------------------------------------------------------
@@ -182,6 +186,26 @@ class FidelityTask:
                        "n": int(len(g))} for s, g in err.groupby("slip")}
         return {"summary": summarize(err), "by_slip": by_slip, "dt": dt, "grid": asdict(self.grid),
                 "wall_s": time.perf_counter() - t0, "cpu_s": time.process_time() - c0}
+
+
+@dataclass(frozen=True)
+class RecurrenceTask:
+    """One long reference run of one particle kind (after the default transient) and its
+    :func:`bullet_salt.stats.recurrence` digest: the report's samples are often shorter than
+    one period."""
+    scene: dict[str, Any]
+    n_events: int
+    seed: int
+
+    def run(self) -> dict[str, Any]:
+        from ..params import Scene
+        from ..simulate import simulate
+        t0, c0 = time.perf_counter(), time.process_time()
+        df = simulate(Scene.from_dict(self.scene), n_bounces=self.n_events, seed=self.seed)
+        out = digest(stats.recurrence(df))
+        out.update(n_events=self.n_events, seed=self.seed, wall_s=time.perf_counter() - t0,
+                   cpu_s=time.process_time() - c0)
+        return out
 
 
 @dataclass(frozen=True)

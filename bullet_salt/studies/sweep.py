@@ -23,7 +23,7 @@ import math
 import os
 import time
 import traceback
-from dataclasses import dataclass, field
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any, Callable, Iterable, Iterator
 
@@ -35,7 +35,7 @@ from .. import errors
 from ..errors import InputError
 from ..backends import get as get_backend, names as backend_names
 from ..params import Scene, load_scene, read_toml
-from ..stats import Resolution, flatten, subset_statistics
+from ..stats import Resolution, flatten, recurrence, subset_statistics
 from ..stats import key as stat_key
 
 #: Version of the task payload; part of every task id.
@@ -43,6 +43,7 @@ TASK_FORMAT = 1
 #: Scene parameters a grid may vary (dotted as in :meth:`Scene.replace`).
 SCENE_PARAMETERS = ("plate.ax", "plate.ay", "plate.frequency", "plate.phase", "particle.diameter",
                     "particle.density", "particle.restitution", "particle.friction",
+                    "particle.restitution_spread",
                     "fluid.viscosity", "gravity", "drag")
 #: Derived parameters: applied after the scene parameters of a point, in this order.
 #: plate.gamma sets ay = Γ g / ω²; plate.ax_over_ay sets ax = r ay.
@@ -399,6 +400,20 @@ def summary_row(df: pd.DataFrame, resolution: Resolution = Resolution()) -> dict
             **{f"resolved.{k}": v for k, v in flatten(st).items()}}
 
 
+def recurrence_row(df: pd.DataFrame, attrs: dict[str, Any]) -> dict[str, Any]:
+    """The task's recurrence flags (:func:`stats.recurrence` of the table with ``attrs``):
+    ``periodic`` (some particle repeats exactly), ``period_events``, ``period_cycles`` (most
+    common period; None if not periodic), ``robust`` (None: not periodic or not tested),
+    ``n_periodic``, ``n_fragile`` (particles) and ``knife_edge`` (1.0 when a periodic particle
+    is fragile: its statistics are those of one round-off-selected segment, else 0.0)."""
+    table = df.copy(deep=False)
+    table.attrs = attrs
+    r = recurrence(table)
+    return {"periodic": r.periodic, "period_events": r.period_events, "period_cycles": r.period_cycles,
+            "robust": r.robust, "n_periodic": r.n_periodic, "n_fragile": r.n_fragile,
+            "knife_edge": float(r.n_fragile > 0)}
+
+
 def table_bytes(df: pd.DataFrame, attrs: dict[str, Any] | None = None) -> bytes:
     """The table as Parquet bytes with ``attrs`` (default ``df.attrs``), as
     :func:`bullet_salt.io.write_table` writes it."""
@@ -431,7 +446,7 @@ def run_task(task: Task, out: str | None = None) -> TaskResult:
         res.sim_s, res.sim_cpu_s = time.perf_counter() - t1, time.process_time() - c1
         attrs, df.attrs = df.attrs, {}  # a bare table: pandas deep-copies attrs on column access
         res.backend_s = float(attrs.get("wall_time_s", math.nan))
-        row = summary_row(df)
+        row = {**summary_row(df), **recurrence_row(df, attrs)}
         res.ok, res.summary = True, row
         res.table = table_bytes(df, {**attrs, "sweep_task": task.to_dict(), "sweep_summary": row})
     except Exception as exc:  # a task's failure is data, not a crash of the sweep
@@ -678,7 +693,7 @@ def summary_table(out: Path, tasks: list[dict[str, Any]],
         scene = Scene.from_dict(p["scene"])
         rows.append({"id": t.id, "backend": p["backend"], "seed": p["seed"],
                      "grids": ";".join(sorted(t.points)), "n_particles": p["n_particles"],
-                     "n_bounces": p["n_bounces"], **flatten(p["scene"]), **derived_values(scene),
+                     "n_bounces": p["n_bounces"], **flatten(asdict(scene)), **derived_values(scene),
                      **summary, "backend_wall_time_s": wall})
     return pd.DataFrame(rows)
 
@@ -694,13 +709,17 @@ def map_table(summary: pd.DataFrame, tasks: list[dict[str, Any]], grid: str, axe
     keys = ["backend"] + [f"axis:{a}" for a in axes]
     agg = sub.groupby(keys, sort=True)[list(MAP_QUANTITIES)].agg(["mean", "std", "count"])
     agg.columns = [f"{q}.{s}" for q, s in agg.columns]
+    if "knife_edge" in sub:  # share of the point's seeds on a fragile exact recurrence
+        agg["knife_edge.mean"] = sub.groupby(keys, sort=True)["knife_edge"].mean()
     agg = agg.reset_index().rename(columns={f"axis:{a}": a for a in axes})
     agg.insert(0, "grid", grid)
     return agg
 
 
 def plot_map(maps: pd.DataFrame, grid: str, axes: list[str], path: Path) -> None:
-    """Heat maps (2 axes) or curves (1 axis) of the seed-mean map quantities, one row per backend."""
+    """Heat maps (2 axes) or curves (1 axis) of the seed-mean map quantities, one row per backend;
+    points where some seed sits on a fragile exact recurrence (``knife_edge.mean`` > 0) are
+    marked with a red ×."""
     from ..io import pyplot
     plt = pyplot()
     backends = list(dict.fromkeys(maps["backend"]))
@@ -710,8 +729,13 @@ def plot_map(maps: pd.DataFrame, grid: str, axes: list[str], path: Path) -> None
         m = maps[maps["backend"] == b]
         for j, (q, (label, scale)) in enumerate(MAP_QUANTITIES.items()):
             ax = axs[i][j]
+            knife = m["knife_edge.mean"].fillna(0).to_numpy() > 0 if "knife_edge.mean" in m else None
             if len(axes) == 1:
                 ax.errorbar(m[axes[0]], m[f"{q}.mean"] * scale, yerr=m[f"{q}.std"].fillna(0) * scale, marker="o")
+                if knife is not None and knife.any():
+                    ax.plot(m[axes[0]][knife], m[f"{q}.mean"][knife] * scale, "x", color="red", ms=10,
+                            label="knife-edge (fragile recurrence)")
+                    ax.legend(fontsize=7)
                 ax.set_xlabel(axes[0])
                 ax.set_ylabel(label)
             else:
@@ -722,6 +746,10 @@ def plot_map(maps: pd.DataFrame, grid: str, axes: list[str], path: Path) -> None
                 ax.set_xlabel(axes[0])
                 ax.set_ylabel(axes[1])
                 fig.colorbar(im, ax=ax, label=label)
+                if knife is not None and knife.any():
+                    kp = m.pivot_table(index=axes[1], columns=axes[0], values="knife_edge.mean").to_numpy()
+                    for yi, xi in zip(*np.nonzero(np.nan_to_num(kp) > 0)):
+                        ax.text(xi, yi, "×", color="red", ha="center", va="center", fontsize=12)
             ax.set_title(f"{grid} · {b}", fontsize=9)
     fig.tight_layout()
     atomic_write(path, lambda tmp: fig.savefig(tmp, dpi=110, format="png"))

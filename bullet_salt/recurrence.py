@@ -1,0 +1,455 @@
+"""Exact recurrences of an event table, and whether they survive a tiny kick (docs/recurrence.md).
+
+The reference keeps the plate phase as integer cycles + θ, so a release (the normal force
+falls to 0) always happens at the same bit-identical phase with the plate's vertical velocity,
+and after sticking with its tangential velocity too. The vertical motion does not depend on
+v_x, so a run can repeat one release-to-release segment forever: its statistics are then
+those of one segment. Whether such a segment is a real attractor or a round-off artifact is
+decided by kicking it.
+
+*Periodic.* A particle's events (the rows of complete flights, in order) have settled onto a
+period of p events when the last ``min_repeats`` · p rows repeat with period p: every compared
+column of row i equals that of row i + p to within ``tol`` times the column's scale, and
+``kind`` and ``contact`` are equal. Scales: plate speed amplitude Aω for velocities, max(ax, ay)
+for y, height, rise and distance, the plate period T for flight_time, 2π for the phase
+(compared on the circle), Aω / r for spin columns. flight_time and distance are differences of
+absolute t and x, whose round-off grows with the run: they also get 16 ulp of the largest
+|t| (|x|) of the particle. In the reference the other columns repeat bit for bit, so any tol far
+below the physics works; the default 1e-9 also accepts a backend whose arithmetic carries
+round-off around a stable orbit. The period in plate cycles is round(Δt / T) over one period;
+the onset is the first event from which the table repeats to its end.
+
+*Robust.* From the first release of the period (else its longest free flight) the reference is
+re-run with the post-event vertical velocity kicked upward, v_y + κ |v_y| for each κ in
+``kicks``. The kicked state is carried in closed form to half that flight and restarted there
+with the plate phase set to the event's phase (:func:`kicked_start`), so the restart itself adds
+only round-off of about 1e-16. The kicked run follows the same orbit when, for ``KICK_PERIODS``
+periods, its events have the period's kinds and contact flags, each period takes the same whole
+number of plate cycles (to ``kick_tol``) and at the end it is back at the anchor's state (every
+column within ``kick_tol`` of its scale). ``robust``: every kick follows the same orbit. Only
+reference tables are re-run: for other backends ``robust`` is None (``robust_note`` says so);
+a fixed-step engine restarted from a kicked state would not be on its own time grid, so it would
+test a different run.
+
+Public as :func:`bullet_salt.stats.recurrence` (issue 11). Layer: an analysis module of the
+table; the kicked re-runs use the exact reference through the backend registry
+(``backends.get("reference")``, the :class:`~bullet_salt.backends.Backend` contract), never an
+engine module, and everything that loads numba is imported only when a kick runs.
+"""
+from __future__ import annotations
+
+import math
+from collections import Counter
+from dataclasses import dataclass
+from typing import Any, Sequence
+
+import numpy as np
+import pandas as pd
+
+from .errors import InputError
+
+#: default relative tolerance between repeats (see the module docstring)
+DEFAULT_TOL = 1e-9
+#: default relative kicks of the post-event vertical velocity
+DEFAULT_KICKS = (1e-12, 1e-9)
+#: largest deviation (in column scales, and in plate cycles) of a kicked run from the orbit at the
+#: end of KICK_PERIODS periods that still counts as the same orbit (docs/recurrence.md: paper
+#: C's orbit is back to 1e-14 for κ up to 1e-6; fragile segments change their events outright)
+DEFAULT_KICK_TOL = 1e-3
+#: rows per period that must repeat: 2 = the period is seen twice in a row
+DEFAULT_MIN_REPEATS = 2
+#: periods a kicked re-run is followed (a kick of a stable orbit may need more than one to decay,
+#: e.g. paper C's sliding release speed after κ = 1e-6)
+KICK_PERIODS = 2
+
+VELOCITY_COLUMNS = ("vx_in", "vy_in", "vx_out", "vy_out", "vsx", "vsy")
+LENGTH_COLUMNS = ("y", "height", "rise", "distance")
+SPIN_COLUMNS = ("spin_in", "spin_out")
+
+
+@dataclass(frozen=True)
+class KickResult:
+    """One kicked re-run of a period.
+
+    kick: κ (relative, upward); same: it followed the same orbit (same kinds and contact flags
+    for KICK_PERIODS periods, each after the period's plate cycles, and back at the anchor's
+    state within kick_tol at the end); n_events: events compared; max_deviation: largest
+    difference over them and return_deviation: at the last one (the anchor's recurrence), both
+    in column scales (inf when kinds, contact flags or the number of events differ);
+    period_cycles: plate cycles of the kicked run from the anchor to its p-th event."""
+    kick: float
+    same: bool
+    n_events: int
+    max_deviation: float
+    return_deviation: float
+    period_cycles: float
+
+
+@dataclass(frozen=True)
+class Recurrence:
+    """Recurrence of one particle (``particle`` set) or of a whole table (``particle`` None).
+
+    periodic: the events end in an exactly repeating sequence; period_events, period_cycles:
+    its period in events and whole plate cycles (None when not periodic); robust: every kick
+    followed the same orbit (None when not periodic or not tested); onset_event: ``bounce`` of
+    the first row of the repeating tail; n_repeats: periods seen in the tail; period_releases:
+    releases per period; anchor: kind of the kicked event; anchor_phase [rad]; max_mismatch: the
+    largest difference between repeats in column scales (0: bit-identical); kicks: the kicked
+    re-runs; robust_note: how ``robust`` was decided or why it is None. n_releases: release rows
+    of the particle(s).
+
+    Whole table: periodic if any particle is; period = the most common (events, cycles) among
+    the periodic particles; robust False if any periodic particle is fragile, True if all are
+    robust, else None; n_periodic, n_fragile count particles; ``particles`` holds the
+    per-particle records; n_release_states counts distinct (bit-identical) release states
+    (phase, v_y) over all particles: the normal motion does not depend on v_x, so particles
+    released at the same state have identical flights (heights, flight times, impact phases)
+    from then on and are not independent samples of them.
+    """
+    periodic: bool
+    period_events: int | None
+    period_cycles: int | None
+    robust: bool | None
+    particle: int | None = None
+    onset_event: int | None = None
+    n_repeats: float | None = None
+    period_releases: int | None = None
+    anchor: str | None = None
+    anchor_phase: float | None = None
+    max_mismatch: float | None = None
+    kicks: tuple[KickResult, ...] = ()
+    robust_note: str = ""
+    n_releases: int = 0
+    n_particles: int = 1
+    n_periodic: int = 0
+    n_fragile: int = 0
+    n_release_states: int = 0
+    particles: tuple["Recurrence", ...] = ()
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain JSON-able dict (kicks and particles as lists of dicts)."""
+        d = {k: getattr(self, k) for k in self.__dataclass_fields__ if k not in ("kicks", "particles")}
+        d["kicks"] = [vars(k).copy() for k in self.kicks]
+        d["particles"] = [p.to_dict() for p in self.particles]
+        return d
+
+
+# --- scales and row comparison ------------------------------------------------------------
+
+def _scales(table: pd.DataFrame) -> dict[str, float]:
+    """Column scales from ``attrs["scene"]`` (else from the table's own plate columns)."""
+    sc = table.attrs.get("scene")
+    if sc:
+        p = sc["plate"]
+        amp = max(p["ax"], p["ay"])
+        w = 2.0 * math.pi * p["frequency"]
+        r = 0.5 * sc["particle"]["diameter"]
+        period = 1.0 / p["frequency"]
+    else:  # no record of the run: plate amplitude and speed as the table shows them
+        amp = float(np.nanmax(np.abs(table["y"].to_numpy()))) if len(table) else 1.0
+        vmax = float(np.nanmax(np.abs(table[["vsx", "vsy"]].to_numpy()))) if len(table) else 1.0
+        w = vmax / amp if amp > 0 else 1.0
+        r, period = amp, 2.0 * math.pi / w
+    amp = amp if amp > 0 else 2.0 * r           # still plate: lengths on the particle's scale
+    vel = amp * w if amp * w > 0 else 1.0
+    return {"velocity": vel, "length": amp, "time": period, "spin": vel / r, "omega": w}
+
+
+def _columns(table: pd.DataFrame) -> list[tuple[str, str]]:
+    cols = [(c, "velocity") for c in VELOCITY_COLUMNS] + [(c, "length") for c in LENGTH_COLUMNS]
+    cols += [("flight_time", "time"), ("phase", "phase")]
+    cols += [(c, "spin") for c in SPIN_COLUMNS if c in table.columns]
+    return cols
+
+
+class _Rows:
+    """One particle's complete rows as a normalised matrix plus the discrete columns.
+
+    ``g``: column name -> that particle's values (numpy arrays, rows in event order)."""
+
+    def __init__(self, g: dict[str, np.ndarray], scales: dict[str, float], cols: list[tuple[str, str]]):
+        n = max(len(g["t"]) - 1, 0)                     # the last row has no flight: dropped
+        self.n = n
+        self.kind = g["kind"][:n]
+        self.contact = g["contact"][:n].astype(bool)
+        self.t = g["t"]
+        self.bounce = g["bounce"]
+        self.cols = [c for c, _ in cols]
+        mat, atol, circ = [], [], []
+        t_ulp = 16.0 * np.spacing(np.nanmax(np.abs(self.t))) if len(self.t) else 0.0
+        x = g["x"]
+        x_ulp = 16.0 * np.spacing(np.nanmax(np.abs(x))) if len(x) else 0.0
+        for c, kind in cols:
+            v = g[c][:n]
+            s = 2.0 * math.pi if kind == "phase" else scales[kind]
+            mat.append(v / s)
+            extra = t_ulp if c == "flight_time" else (x_ulp if c == "distance" else 0.0)
+            atol.append(extra / s)
+            circ.append(kind == "phase")
+        self.mat = np.array(mat).T if n else np.empty((0, len(cols)))
+        self.extra = np.array(atol)
+        self.circular = np.array(circ)
+
+    def diff(self, i: np.ndarray, j: np.ndarray) -> np.ndarray:
+        """|row i - row j| per column in scale units (phase on the circle); NaN pairs give 0."""
+        d = np.abs(self.mat[i] - self.mat[j])
+        if self.circular.any():
+            d[:, self.circular] = np.minimum(d[:, self.circular], 1.0 - d[:, self.circular])
+        both_nan = np.isnan(self.mat[i]) & np.isnan(self.mat[j])
+        d = np.where(both_nan, 0.0, d)
+        return np.where(np.isnan(d), np.inf, d)
+
+    def match(self, i: np.ndarray, j: np.ndarray, tol: float) -> tuple[np.ndarray, np.ndarray]:
+        """(rows equal within tol plus the round-off allowance, their largest difference in scales)."""
+        d = self.diff(i, j)
+        ok = (self.kind[i] == self.kind[j]) & (self.contact[i] == self.contact[j])
+        ok &= (d <= tol + self.extra).all(axis=1)
+        return ok, d.max(axis=1) if d.shape[1] else np.zeros(len(i))
+
+
+# --- detection --------------------------------------------------------------------------------
+
+def _period(rows: _Rows, tol: float, min_repeats: int) -> int | None:
+    """Smallest p whose last min_repeats·p rows repeat with period p, or None."""
+    n = rows.n
+    if n < 2:
+        return None
+    last = n - 1
+    ph = rows.mat[:, rows.cols.index("phase")]       # cheap pre-filter: same phase and kind
+    dph = np.abs(ph[:last] - ph[last])
+    cand = np.flatnonzero((np.minimum(dph, 1.0 - dph) <= tol) & (rows.kind[:last] == rows.kind[last]))
+    ok, _ = rows.match(cand, np.full(len(cand), last), tol)
+    for j in cand[ok][::-1]:                         # nearest earlier copy of the last row first
+        p = int(last - j)
+        if min_repeats * p > n:
+            return None
+        i = np.arange(n - min_repeats * p, n - p)
+        if rows.match(i, i + p, tol)[0].all():
+            return p
+    return None
+
+
+def _detect(g: dict[str, np.ndarray], scales: dict[str, float], cols, tol: float, min_repeats: int):
+    """(rows, period p, onset row index, max mismatch) of one particle; p None if not periodic."""
+    rows = _Rows(g, scales, cols)
+    p = _period(rows, tol, min_repeats)
+    if p is None:
+        return rows, None, None, None
+    i = np.arange(rows.n - p)
+    ok, dev = rows.match(i, i + p, tol)
+    bad = np.flatnonzero(~ok)
+    onset = int(bad[-1] + 1) if len(bad) else 0
+    return rows, p, onset, float(dev[onset:].max()) if rows.n - p > onset else 0.0
+
+
+# --- robustness -------------------------------------------------------------------------------
+
+def _anchor(rows: _Rows, onset: int, p: int) -> int | None:
+    """Row to kick: the first release of the period, else its longest free flight."""
+    idx = np.arange(onset, onset + p)
+    rel = idx[rows.kind[idx] == "release"]
+    if len(rel):
+        return int(rel[0])
+    free = idx[~rows.contact[idx]]
+    if not len(free):
+        return None
+    ft = rows.mat[free, rows.cols.index("flight_time")]
+    return int(free[np.argmax(ft)])
+
+
+def _rerun_options(attrs: dict[str, Any]) -> dict[str, Any]:
+    opts: dict[str, Any] = {}
+    lock = (attrs.get("solver") or {}).get("lock_velocity")
+    if lock is not None:
+        opts["lock_velocity"] = float(lock)
+    rot = attrs.get("rotation") or {}
+    if rot.get("enabled"):
+        opts["rotation"] = True
+        opts["inertia_factor"] = float(rot["inertia_factor"])
+    return opts
+
+
+def kicked_start(scene, attrs: dict[str, Any], g: dict[str, np.ndarray], a: int, kick: float):
+    """(scene, start, s0): the reference re-run of the flight after row ``a`` with v_y kicked.
+
+    The kicked state v_y + κ |v_y| is carried in closed form to half the row's flight time s0
+    (a restart on the plate itself would be decided by the round-off of a zero gap, which
+    erases kicks below about 1e-9) and restarted there, with the plate phase set to the row's
+    phase so that the restart carries θ bit for bit: t = 0 is the event, t = s0 the start.
+    """
+    from .physics import flight, rotation_rates
+    vy = float(g["vy_out"][a])
+    vy_k = vy + kick * (abs(vy) if vy != 0.0 else scene.plate.speed_amplitude or 1.0)
+    s0 = 0.5 * float(g["flight_time"][a])
+    k = scene.kdrag
+    x, y, vx, vyk = flight(s0, 0.0, float(g["y"][a]), float(g["vx_out"][a]), vy_k, scene.gravity, k)
+    start = {"t": [s0], "x": [x], "y": [y], "vx": [vx], "vy": [vyk]}
+    if "spin_out" in g:
+        c = float((attrs.get("rotation") or {}).get("inertia_factor") or math.inf)
+        kr = rotation_rates(scene, c)[1]
+        start["spin"] = [float(g["spin_out"][a]) * math.exp(-kr * s0)]
+    return scene.replace(**{"plate.phase": float(g["phase"][a])}), start, s0
+
+
+def _rerun_reference(scene, start: dict[str, list[float]], n_bounces: int, t_end: float,
+                     options: dict[str, Any]) -> pd.DataFrame:
+    """The exact reference from ``start`` (one particle, nothing skipped), through the registry
+    (the Backend contract: options checked by the backend; the seed is irrelevant here, kicks
+    run only without a restitution scatter)."""
+    from . import backends
+    engine = backends.get("reference")
+    opts = engine.check_options(options)
+    if engine.capabilities.restitution_scatter:
+        opts["seed"] = 0
+    return engine.run(scene, pd.DataFrame(start), n_bounces, t_end, 0, **opts)
+
+
+def _kick(attrs: dict[str, Any], g: dict[str, np.ndarray], rows: _Rows, a: int, p: int,
+          cycles: int, kick: float, kick_tol: float, scales: dict[str, float], cols) -> KickResult:
+    """Re-run the reference after row a with v_y kicked by ``kick`` for KICK_PERIODS periods and
+    compare event j with the period's row a + 1 + (j mod p) (module docstring)."""
+    from .params import Scene
+    scene = Scene.from_dict(attrs["scene"])
+    kscene, start, _s0 = kicked_start(scene, attrs, g, a, kick)
+    period = scales["time"]
+    n = KICK_PERIODS * p
+    k = _rerun_reference(kscene, start, n + 1, 2.0 * KICK_PERIODS * (cycles + 1) * period,
+                         _rerun_options(attrs))
+    if len(k) < n + 1:
+        return KickResult(kick, False, int(len(k)), math.inf, math.inf, math.nan)
+    k.attrs = {}
+    kc = _Rows({c: k[c].to_numpy() for c in k.columns}, scales, cols)   # kc.n = n complete rows
+    ref = a + 1 + np.arange(n) % p
+    kinds_ok = bool((kc.kind == rows.kind[ref]).all() and (kc.contact == rows.contact[ref]).all())
+    d = np.abs(kc.mat[:n] - rows.mat[ref])
+    d[:, kc.circular] = np.minimum(d[:, kc.circular], 1.0 - d[:, kc.circular])
+    d = np.where(np.isnan(d), np.inf, d)
+    first = abs(float(k["t"].iloc[0]) - float(g["flight_time"][a])) / period
+    dev = max(float(d.max()), first)
+    ret = float(d[-1].max())
+    t = k["t"].to_numpy()
+    k_cycles = float(t[p - 1]) / period
+    cyc_ok = all(abs(float(t[j * p - 1]) / period - j * cycles) <= kick_tol
+                 for j in range(1, KICK_PERIODS + 1))
+    same = kinds_ok and cyc_ok and ret <= kick_tol
+    return KickResult(kick, same, n, dev if kinds_ok else math.inf, ret if kinds_ok else math.inf,
+                      k_cycles)
+
+
+# --- public entry -----------------------------------------------------------------------------
+
+def recurrence(table: pd.DataFrame, tol: float = DEFAULT_TOL,
+               kicks: Sequence[float] = DEFAULT_KICKS, kick_tol: float = DEFAULT_KICK_TOL,
+               min_repeats: int = DEFAULT_MIN_REPEATS) -> Recurrence:
+    """Detect exact recurrences in an event table and kick them (module docstring).
+
+    ``table``: an event table of any backend (attrs as ``simulate`` records them; the kicked
+    re-runs need ``attrs["backend"] == "reference"`` and ``attrs["scene"]``). ``tol``: relative
+    tolerance between repeats; ``kicks``: relative kicks of the post-event vertical velocity
+    (empty: robustness not tested); ``kick_tol``: largest deviation of a kicked period that
+    still counts as the same orbit; ``min_repeats``: periods that must be seen (>= 2).
+    Returns the whole table's :class:`Recurrence` with one record per particle in
+    ``particles``. Identical periods (same anchor state) are kicked once.
+    """
+    if isinstance(tol, bool) or not (isinstance(tol, (int, float)) and 0.0 <= tol < 1.0):
+        raise InputError(f"tol must be a number in [0, 1), got {tol!r}")
+    if isinstance(kick_tol, bool) or not (isinstance(kick_tol, (int, float)) and kick_tol > 0.0):
+        raise InputError(f"kick_tol must be a number > 0, got {kick_tol!r}")
+    if isinstance(min_repeats, bool) or not isinstance(min_repeats, int) or min_repeats < 2:
+        raise InputError(f"min_repeats must be an integer >= 2, got {min_repeats!r}")
+    kicks = tuple(float(k) for k in kicks)
+    if any(not (k > 0.0 and math.isfinite(k)) for k in kicks):
+        raise InputError(f"kicks must be finite relative kicks > 0, got {kicks!r}")
+    scales = _scales(table)
+    cols = _columns(table)
+    backend = table.attrs.get("backend")
+    can_kick = backend == "reference" and bool(table.attrs.get("scene"))
+    spread = ((table.attrs.get("scene") or {}).get("particle") or {}).get("restitution_spread", 0.0)
+    bare = table.copy(deep=False)
+    bare.attrs = {}                              # pandas deep-copies attrs on column access
+    bare = bare.sort_values(["particle", "bounce"], kind="stable")
+    need = {"particle", "kind", "contact", "t", "x", "bounce", "phase", "y", "vx_out", "vy_out"} | {c for c, _ in cols}
+    arr = {c: bare[c].to_numpy() for c in need}
+    pid_all = arr["particle"]
+    is_rel = arr["kind"] == "release"
+    # the normal motion never depends on v_x: a release's (phase, v_y) fixes every later flight
+    states = np.stack([arr["phase"][is_rel], arr["vy_out"][is_rel]], axis=1)
+    n_states = int(len(np.unique(states, axis=0))) if len(states) else 0
+    cuts = np.flatnonzero(np.diff(pid_all)) + 1 if len(pid_all) else np.empty(0, dtype=int)
+    bounds = zip(np.r_[0, cuts], np.r_[cuts, len(pid_all)]) if len(pid_all) else iter(())
+    cache: dict[bytes, tuple[KickResult, ...]] = {}
+    per: list[Recurrence] = []
+    for lo, hi in bounds:
+        g = {c: v[lo:hi] for c, v in arr.items()}
+        pid = int(pid_all[lo])
+        n_rel = int(is_rel[lo:hi].sum())
+        rows, p, onset, mism = _detect(g, scales, cols, tol, min_repeats)
+        if p is None:
+            per.append(Recurrence(False, None, None, None, particle=pid, n_releases=n_rel,
+                                  robust_note="not periodic"))
+            continue
+        cycles = int(round((rows.t[onset + p] - rows.t[onset]) / scales["time"]))
+        n_rel = int((rows.kind[onset:onset + p] == "release").sum())
+        a = _anchor(rows, onset, p)
+        results: tuple[KickResult, ...] = ()
+        if not kicks:
+            robust, note = None, "not tested (no kicks)"
+        elif not can_kick:
+            robust, note = None, (f"not tested: kicked re-runs use the exact reference; this table "
+                                  f"is from backend {backend!r}")
+        elif spread:
+            robust, note = None, "not tested: restitution_spread > 0 (every re-run draws other e_i)"
+        elif a is None:
+            robust, note = None, "not tested: no event of the period starts a free flight"
+        else:
+            key = np.array([g[c][a] for c in ("phase", "y", "vx_out", "vy_out")]
+                           + [g[c][a] for c in SPIN_COLUMNS[1:] if c in g] + [p]).tobytes()
+            if key not in cache:
+                cache[key] = tuple(_kick(table.attrs, g, rows, a, p, cycles, k, kick_tol, scales,
+                                         cols) for k in kicks)
+            results = cache[key]
+            robust = all(r.same for r in results)
+            note = (f"kicked v_y after the {rows.kind[a]} by "
+                    f"{', '.join(f'{k:g}' for k in kicks)}: "
+                    + ("same orbit every time" if robust else "the orbit changed"))
+        per.append(Recurrence(True, int(p), cycles, robust, particle=pid,
+                              onset_event=int(rows.bounce[onset]), n_repeats=(rows.n - onset) / p,
+                              period_releases=n_rel, anchor=None if a is None else str(rows.kind[a]),
+                              anchor_phase=None if a is None else float(g["phase"][a]),
+                              max_mismatch=mism, kicks=results, robust_note=note,
+                              n_releases=n_rel, n_periodic=1, n_fragile=int(robust is False)))
+    return _overall(per, n_states)
+
+
+def _overall(per: list[Recurrence], n_states: int) -> Recurrence:
+    """The whole table's record from the per-particle ones (see :class:`Recurrence`)."""
+    periodic = [r for r in per if r.periodic]
+    n_rel = sum(r.n_releases for r in per)
+    if not periodic:
+        return Recurrence(False, None, None, None, n_releases=n_rel, n_particles=len(per),
+                          n_release_states=n_states, particles=tuple(per),
+                          robust_note="no particle is periodic")
+    (pe, pc), _ = Counter((r.period_events, r.period_cycles) for r in periodic).most_common(1)[0]
+    flags = [r.robust for r in periodic]
+    robust = False if False in flags else (True if all(f is True for f in flags) else None)
+    n_frag = sum(f is False for f in flags)
+    note = (f"{len(periodic)} of {len(per)} particles periodic, {n_frag} fragile, "
+            f"{sum(f is True for f in flags)} robust")
+    return Recurrence(True, pe, pc, robust, n_releases=n_rel, n_particles=len(per),
+                      n_periodic=len(periodic), n_fragile=n_frag, n_release_states=n_states,
+                      particles=tuple(per), robust_note=note)
+
+
+def digest(rec: Recurrence, top: int = 3) -> dict[str, Any]:
+    """Plain-data summary of a whole table's record (for reports): counts of particles that are
+    periodic, robust, fragile, released at least once; distinct release states; the ``top`` most
+    common periods as [events, cycles, particles]."""
+    per = rec.particles or (rec,)
+    periods = Counter((r.period_events, r.period_cycles) for r in per if r.periodic)
+    return {"n_particles": len(per), "n_periodic": sum(r.periodic for r in per),
+            "n_robust": sum(r.robust is True for r in per), "n_fragile": sum(r.robust is False for r in per),
+            "n_untested": sum(r.periodic and r.robust is None for r in per),
+            "n_release_particles": sum(r.n_releases > 0 for r in per),
+            "n_release_states": rec.n_release_states,
+            "periods": [[int(e), int(c), int(n)] for (e, c), n in periods.most_common(top)],
+            "notes": sorted({r.robust_note for r in per if r.periodic})[:3]}

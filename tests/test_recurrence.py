@@ -1,0 +1,103 @@
+"""stats.recurrence: exact recurrences of the reference and their kick test (docs/recurrence.md).
+
+Verdicts on a robust periodic scene (paper C), fragile periodic scenes (the issue's sweep
+points and paper A's long run) and a chaotic stretch (paper A before any release); periods
+are checked against an independent count: the gaps between release rows of the table.
+"""
+import math
+
+import numpy as np
+import pytest
+
+from bullet_salt.simulate import simulate
+from bullet_salt.stats import Recurrence, recurrence
+from bullet_salt.studies.sweep import recurrence_row
+
+
+def release_gaps(df, scene):
+    """(events, plate cycles) between consecutive releases: the independent count."""
+    rel = df[df["kind"] == "release"]
+    return np.diff(rel["bounce"].to_numpy()), np.diff(rel["t"].to_numpy()) * scene.plate.frequency
+
+
+def test_paper_c_orbit_is_periodic_and_robust(paper_scenes):
+    sc = paper_scenes["C"]
+    df = simulate(sc, n_bounces=400, seed=0)
+    r = recurrence(df)
+    assert isinstance(r, Recurrence) and len(r.particles) == 1
+    q = r.particles[0]
+    ev, cyc = release_gaps(df, sc)
+    assert (ev == 13).all() and np.allclose(cyc, 13, atol=1e-9)
+    assert q.periodic and q.period_events == 13 and q.period_cycles == 13 and q.period_releases == 1
+    assert q.robust is True and [k.kick for k in q.kicks] == [1e-12, 1e-9]
+    assert all(k.same and k.return_deviation < 1e-9 for k in q.kicks)
+    assert q.n_repeats >= 2 and q.max_mismatch < 1e-9 and q.anchor == "release"
+    assert (r.periodic, r.period_events, r.period_cycles, r.robust) == (True, 13, 13, True)
+    # the issue's claim: kicks up to 1e-6 return to it (within two periods)
+    assert recurrence(df, kicks=(1e-6,)).robust is True
+
+
+@pytest.mark.parametrize("name, changes, n_bounces, releases_per_period", [
+    ("e=0.6, D=232 um", {"particle.restitution": 0.6, "particle.diameter": 232e-6}, 1200, 1),
+    ("e=0.75, D=300 um", {"particle.restitution": 0.75, "particle.diameter": 300e-6}, 6500, 2),
+    ("paper A, long run", {}, 20000, 1),
+])
+def test_fragile_recurrences(paper_scenes, name, changes, n_bounces, releases_per_period):
+    """Exact repeats that a relative kick of 1e-12 of the post-release v_y already breaks."""
+    sc = paper_scenes["A"].replace(**changes) if changes else paper_scenes["A"]
+    df = simulate(sc, n_bounces=n_bounces, seed=0)
+    q = recurrence(df).particles[0]
+    assert q.periodic, name
+    ev, cyc = release_gaps(df, sc)
+    # independent count: the last releases_per_period gaps sum to the period
+    k = releases_per_period
+    assert q.period_events == ev[-k:].sum() == ev[-2 * k:-k].sum()
+    assert q.period_cycles == round(cyc[-k:].sum()) and abs(cyc[-k:].sum() - q.period_cycles) < 1e-6
+    assert q.period_releases == k
+    assert q.robust is False and not any(r.same for r in q.kicks)
+    if changes.get("particle.diameter") == 232e-6:          # the issue's numbers
+        assert (q.period_events, q.period_cycles) == (307, 1462)
+    if changes.get("particle.diameter") == 300e-6:
+        assert sorted(np.round(cyc[-2:]).astype(int)) == [3840, 8581]
+
+
+def test_chaotic_stretch_of_paper_a_is_not_periodic(paper_scenes):
+    df = simulate(paper_scenes["A"], n_bounces=1500, n_particles=3, seed=0)
+    r = recurrence(df)
+    assert not r.periodic and r.robust is None and r.period_events is None and r.n_periodic == 0
+    for q in r.particles[1:]:                       # particles 1, 2: no release in the table
+        assert q.n_releases == 0 and not q.periodic and q.robust is None
+        # independent: no impact phase recurs (a period would repeat phases exactly)
+        ph = np.sort(df[(df.particle == q.particle) & (df.kind == "impact")]["phase"].to_numpy())
+        assert np.diff(ph).min() > 1e-9 * 2 * math.pi
+
+
+def test_several_particles_aggregate(paper_scenes):
+    df = simulate(paper_scenes["C"], n_bounces=200, n_particles=3, seed=1)
+    r = recurrence(df)
+    assert r.n_particles == 3 and r.n_periodic == 3 and r.n_fragile == 0 and r.robust is True
+    assert [q.particle for q in r.particles] == [0, 1, 2]
+    assert r.n_release_states == 1              # every release is the same bit-identical state
+    assert recurrence(df, kicks=()).robust is None
+    d = r.to_dict()
+    assert d["periodic"] and len(d["particles"]) == 3 and d["particles"][0]["kicks"][0]["same"]
+    row = recurrence_row(df, df.attrs)
+    assert row["periodic"] and row["period_cycles"] == 13 and row["robust"] is True
+    assert row["knife_edge"] == 0.0 and row["n_periodic"] == 3
+
+
+def test_pybullet_table_periodic_but_not_kicked(paper_scenes):
+    """Detection works on any backend's table; kicks need the reference, so robust is None."""
+    sc = paper_scenes["C"]
+    df = simulate(sc, backend="bullet", n_bounces=250, seed=0, dt=1e-5, stepping="event")
+    q = recurrence(df).particles[0]
+    ev, cyc = release_gaps(df, sc)
+    assert q.periodic and q.period_events == ev[-1] and q.period_cycles == round(cyc[-1])
+    assert q.robust is None and "bullet" in q.robust_note and q.kicks == ()
+
+
+def test_arguments_are_checked(paper_scenes):
+    df = simulate(paper_scenes["C"], n_bounces=30, seed=0)
+    for kw in ({"tol": -1.0}, {"kicks": (0.0,)}, {"min_repeats": 1}, {"kick_tol": 0.0}):
+        with pytest.raises(ValueError):
+            recurrence(df, **kw)
