@@ -16,7 +16,7 @@ import numpy as np
 import pandas as pd
 
 from . import backends, plausibility
-from .errors import ImplausibleResult, InputError, flag, integer, memory, number
+from .errors import ImplausibleResult, InputError, RefusedSetting, flag, integer, memory, number
 from .events import TABLE_BYTES_PER_EVENT
 from .params import Scene
 
@@ -84,14 +84,28 @@ def check_table_memory(n_events: int, what: str) -> None:
            "record fewer events, stop at a t_end, or stream the statistics (bullet_salt.run_statistics)")
 
 
+def _scatter_backends() -> list[str]:
+    """Registered backends that model the restitution scatter (loadable here)."""
+    out = []
+    for name in backends.names():
+        try:
+            if backends.get(name).capabilities.restitution_scatter:
+                out.append(name)
+        except InputError:           # its optional extra is missing
+            pass
+    return out
+
+
 def prepare_run(scene: Scene, backend: str, n_bounces: int | None, t_end: float | None,
                 n_particles: int, seed: int, skip: int | None, initial_state: Any,
                 backend_options: Mapping[str, Any]):
     """Check the arguments shared by :func:`simulate` and :func:`bullet_salt.run_statistics`.
 
     Returns (engine, options, starts, n_bounces, t_end, skip): the backend object, its
-    checked options, the start states (random or given), the event cap (None: none), t_end
-    [s] or None, and the events skipped per particle.
+    checked options (with ``seed`` for a backend that models the restitution scatter), the
+    start states (random or given), the event cap (None: none), t_end [s] or None, and the
+    events skipped per particle. A scene with a restitution spread on a backend that does not
+    model it is refused (:class:`bullet_salt.errors.RefusedSetting`).
     """
     if not isinstance(scene, Scene):
         raise InputError(f"scene must be a Scene, got {type(scene).__name__}")
@@ -112,6 +126,13 @@ def prepare_run(scene: Scene, backend: str, n_bounces: int | None, t_end: float 
         starts = check_starts(scene, initial_state, int(n_particles))
         skip = 0 if skip is None else skip
     skip = integer("skip", skip, 0)
+    if engine.capabilities.restitution_scatter:
+        options["seed"] = int(seed)          # keys the per-impact scatter of e (bullet_salt.scatter)
+    elif scene.particle.restitution_spread > 0.0:
+        raise RefusedSetting(f"backend {backend!r} does not model Particle.restitution_spread (the "
+                             f"per-impact scatter of e): it would run the constant e; use restitution_spread "
+                             f"= 0 or a backend that has it ("
+                             f"{', '.join(_scatter_backends()) or 'none registered'})")
     return engine, options, starts, n_bounces, t_end, skip
 
 
@@ -151,8 +172,10 @@ def simulate(scene: Scene, backend: str = "reference", n_bounces: int | None = 2
     before the run (:func:`check_table_memory`). Without ``initial_state`` each particle
     starts from a seeded random drop (:func:`random_starts`) and its first ``skip`` events
     (default ``DEFAULT_SKIP``) are discarded as transient; with ``initial_state`` the
-    particles start exactly there and ``skip`` defaults to 0. ``backend`` names a registered
-    backend (:func:`bullet_salt.backends.names`); ``backend_options`` are its declared options
+    particles start exactly there and ``skip`` defaults to 0. ``seed`` also keys the
+    per-impact scatter of e (``Particle.restitution_spread``) of backends that model it.
+    ``backend`` names a registered backend (:func:`bullet_salt.backends.names`);
+    ``backend_options`` are its declared options
     (e.g. the PyBullet ``dt``), checked before the run; a backend that cannot run a setting
     accurately refuses it with :class:`bullet_salt.errors.RefusedSetting` (an ``InputError``).
     ``progress``: a progress bar on stderr for runs longer than a second (backends with a

@@ -45,6 +45,9 @@ from .stats import QUANTITIES, RATIO_NAMES, SUBSETS, Resolution
 QUANTILE_RELATIVE_ERROR = L.RELATIVE_ERROR
 #: rows per chunk of a streaming backend (the reference's default)
 CHUNK_ROWS = 1 << 16
+#: events per particle kept by ``keep_tail`` (the sweep's recurrence flags of a streamed task:
+#: periods of up to half of it are found)
+TAIL_ROWS = 20000
 _QS = (0.05, 0.5, 0.95)
 #: attrs added up over partials (the others are per particle or must agree)
 _SUMMED = ("forced_roots", "forced_transition_steps", "wall_time_s", "kernel_time_s")
@@ -69,7 +72,8 @@ class PartialStatistics:
     :data:`bullet_salt.stats.QUANTITIES` order): ``counts`` [2, 5] (flights, backward, forward,
     impacts, impacts on a descending plate), ``n`` [2, 8] finite values, ``vmin`` / ``vmax``
     [2, 8], ``acc`` [2, 8, 2, 2048] exact sums, ``hist`` [2, 8, N_BUCKETS] fine histograms;
-    ``plausibility``: {check: count} of :mod:`bullet_salt.plausibility`. ``particles``: {particle id:
+    ``plausibility``: {check: count} of :mod:`bullet_salt.plausibility`; ``tails``: {particle id:
+    its last rows} when kept (``keep_tail``). ``particles``: {particle id:
     {t_first, t_last, x_first, x_last [s, m], n_events, ended_by, final_state}}; ``attrs``:
     the run record (:func:`partial_statistics`); ``resolved_rows``: {particle id: DataFrame}
     of resolved bounces when kept.
@@ -83,6 +87,7 @@ class PartialStatistics:
         self.particles: dict[int, dict[str, Any]] = {}
         self.attrs: dict[str, Any] = {}
         self.resolved_rows: dict[int, pd.DataFrame] = {}
+        self.tails: dict[int, np.ndarray] = {}
         self.plausibility = {name: 0 for name in plausibility.CHECKS}
 
     # --- combining --------------------------------------------------------------------------
@@ -101,6 +106,7 @@ class PartialStatistics:
         np.maximum(a["vmax"], b["vmax"], out=a["vmax"])
         self.particles.update(other.particles)
         self.resolved_rows.update(other.resolved_rows)
+        self.tails.update(other.tails)
         for name, v in other.plausibility.items():
             self.plausibility[name] = self.plausibility.get(name, 0) + v
         self.attrs = _merge_attrs(self.attrs, other.attrs)
@@ -165,6 +171,19 @@ class PartialStatistics:
         return {"n_events": int(sum(self.particles[i]["n_events"] for i in ids)),
                 "n_particles": len(ids), "particles": ids, "simulated_time": span,
                 "transport_velocity": disp / span if span > 0 else math.nan, "attrs": attrs}
+
+    def tail_table(self) -> pd.DataFrame:
+        """The event table of each particle's last :data:`TAIL_ROWS` events (``keep_tail``;
+        particles renumbered 0.. in id order; no spin columns), with the run's attrs."""
+        from .events import build_table
+        ids = sorted(self.tails)
+        parts = [self.tails[i] for i in ids]
+        arr = np.concatenate(parts) if parts else np.empty((0, len(ROW_COLUMNS)))
+        data = {c: arr[:, j] for j, c in enumerate(ROW_COLUMNS)}
+        data["kind_code"] = arr[:, 0].astype(np.int64)
+        data["contact"] = arr[:, 11] > 0.5
+        data["particle"] = np.repeat(np.arange(len(parts), dtype=np.int64), [len(p) for p in parts])
+        return build_table(data, self.run_summary()["attrs"])
 
     def resolved_table(self) -> pd.DataFrame:
         """The kept resolved bounces of every particle (``keep_resolved``), particle order."""
@@ -248,7 +267,8 @@ class StatisticsSink:
     """
 
     def __init__(self, resolution: Resolution, ids: list[int], keep_resolved: bool = False,
-                 progress=None, by_time: bool = True, monitor_scene: Scene | None = None):
+                 progress=None, by_time: bool = True, monitor_scene: Scene | None = None,
+                 keep_tail: bool = False):
         from .backends import tally as T
         self._tally, self._scratch = T.tally, T.scratch
         mon = np.full(6, math.nan)
@@ -259,6 +279,7 @@ class StatisticsSink:
             mon[T.MON_DEPTH], mon[T.MON_AY] = 0.5 * sc.particle.diameter, sc.plate.ay
         self._mon = mon
         self.resolution = resolution
+        self.keep_tail = keep_tail
         self.ids = ids
         self.keep_resolved = keep_resolved
         self.progress, self.by_time = progress, by_time
@@ -305,6 +326,12 @@ class StatisticsSink:
                 a["vmin"], a["vmax"], a["acc"], a["hist"], res, vals, self._mon, self._local.mon)
             if n_res:
                 tr["resolved"].append(res[:n_res].copy())
+            if self.keep_tail:
+                new = rows[max(0, keep - TAIL_ROWS):keep, :len(ROW_COLUMNS)].copy()
+                old = tr.get("tail")
+                if old is not None and len(new) < TAIL_ROWS:
+                    new = np.concatenate([old[len(old) - (TAIL_ROWS - len(new)):], new])
+                tr["tail"] = new
             if self.progress is not None:
                 if self.by_time:
                     self.progress(tr["t_last"] - (tr["t_first"] if math.isnan(before) else before))
@@ -330,6 +357,8 @@ class StatisticsSink:
             if self.keep_resolved:
                 rows = np.concatenate(tr["resolved"]) if tr["resolved"] else np.empty((0, 9))
                 out.resolved_rows[pid] = _resolved_frame(rows, pid)
+            if self.keep_tail:
+                out.tails[pid] = tr.get("tail", np.empty((0, len(ROW_COLUMNS))))
         out.attrs = attrs
         return out
 
@@ -339,13 +368,17 @@ def partial_statistics(scene: Scene, backend: str = "reference", t_end: float | 
                        particles: Iterable[int] | None = None, n_bounces: int | None = None,
                        initial_state: Any = None, resolution: Resolution = Resolution(),
                        chunk_rows: int = CHUNK_ROWS, keep_resolved: bool = False,
-                       progress: bool = False, **backend_options: Any) -> PartialStatistics:
+                       keep_tail: bool = False, progress: bool = False,
+                       **backend_options: Any) -> PartialStatistics:
     """The :class:`PartialStatistics` of a run (arguments: :func:`run_statistics`).
 
     ``particles``: run only these particle ids of the ``n_particles`` (default all): each
-    starts exactly as in the full run, so partials of disjoint sets merge into the full run's.
+    starts exactly as in the full run (and, in the reference, draws the same restitution
+    scatter: it keys it by the id), so partials of disjoint sets merge into the full run's.
+    A backend that packs its particles in one world (PyBullet) runs the subset as its own batch.
     ``chunk_rows``: rows per chunk of a streaming backend (>= 2; the results do not depend
-    on it); ``keep_resolved``: keep the resolved bounces' rows (``resolved_table``).
+    on it); ``keep_resolved``: keep the resolved bounces' rows (``resolved_table``);
+    ``keep_tail``: keep each particle's last :data:`TAIL_ROWS` events (``tail_table``).
     """
     engine, options, starts, n_bounces, t_end, skip = prepare_run(
         scene, backend, n_bounces, t_end, n_particles, seed, skip, initial_state, backend_options)
@@ -356,14 +389,16 @@ def partial_statistics(scene: Scene, backend: str = "reference", t_end: float | 
         bad = [p for p in ids if p >= len(starts)]
         if bad or not ids:
             raise InputError(f"particles must be ids in 0..{len(starts) - 1}, got {list(particles)!r}")
-        starts = starts.iloc[ids].reset_index(drop=True)
+        starts = starts.iloc[ids]              # the row labels stay the run's particle ids
+        if not engine.capabilities.streams:
+            starts = starts.reset_index(drop=True)
     by_time = t_end is not None
     total = (sum(t_end - float(t) for t in starts["t"]) if by_time else n_bounces * len(starts))
     bar = progress_bar(total, "s" if by_time else "events", progress)
     streams = engine.capabilities.streams
     try:
         sink = StatisticsSink(resolution, ids, keep_resolved, bar.update if progress else None, by_time,
-                              scene if streams else None)
+                              scene if streams else None, keep_tail)
         if streams:
             if "progress" in options:
                 options["progress"] = None         # the sink reports progress itself

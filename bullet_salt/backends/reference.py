@@ -43,9 +43,10 @@ from ..events import TABLE_BYTES_PER_EVENT, build_table
 from ..physics import SPIN_CONVENTION, apex_time, flight_axis, impact_law, impact_law_spin
 from ..physics import rotation_rates  # noqa: F401  (public here since rotation was added)
 from ..params import Scene
+from ..scatter import restitution_draw, scatter_attrs, stream_key
 from .base import ROTATION_OPTIONS, Backend, Capabilities, Option, inertia_of, initial_spins
 from .contact import (AX, AY, E, G, GAP, K, KR, LAM, MAX_ITER, MU, Q, ROLL, SLIP, SLIPR,
-                      TWO_PI, ULOCK, W, XTOL, first_root, forced_solution, next_down,
+                      SPREAD, TWO_PI, ULOCK, W, XTOL, first_root, forced_solution, next_down,
                       params_vector)
 
 # end reasons
@@ -186,7 +187,7 @@ def _stick_or_slide(mu, nval, ax, w, k, sn, cs, sigma):
 
 
 @njit(cache=True)
-def run_particle(P, phase0, t0, x0, y0, vx0, vy0, wr0, n_rows, t_end, skip, out, counters, fin):
+def run_particle(P, phase0, t0, x0, y0, vx0, vy0, wr0, n_rows, t_end, skip, out, counters, fin, rkey):
     """Simulate one particle; write up to ``n_rows`` events into ``out`` (rows × ``N_OUT``).
 
     out columns: kind, t, phase, x, y, vx_in, vy_in, vx_out, vy_out, vsx, vsy, contact, height,
@@ -194,10 +195,14 @@ def run_particle(P, phase0, t0, x0, y0, vx0, vy0, wr0, n_rows, t_end, skip, out,
     Returns (rows written, end reason). ``counters[1]`` counts root searches that hit the
     iteration cap, ``counters[2]`` forced steps out of degenerate roll/slide transitions.
     ``fin`` receives the state at the last event (or at t_end / at rest):
-    [t, x, y, vx, vy, in_contact, wr].
+    [t, x, y, vx, vy, in_contact, wr]. ``rkey``: the particle's scatter stream key
+    (:func:`bullet_salt.scatter.stream_key`); impact j uses e_j = restitution_draw(rkey, j, e,
+    P[SPREAD]) when P[SPREAD] > 0, else e.
     """
     g, k, ax, ay, w, e, mu, ulock = P[G], P[K], P[AX], P[AY], P[W], P[E], P[MU], P[ULOCK]
     qq, kr = P[Q], P[KR]
+    spread = P[SPREAD]
+    nimp = 0  # impacts so far (the scatter counter)
     rot = qq > 0.0
     wr = wr0
     nzero = 0  # consecutive zero-length rotating contact segments
@@ -255,13 +260,15 @@ def run_particle(P, phase0, t0, x0, y0, vx0, vy0, wr0, n_rows, t_end, skip, out,
             y = ys
             if y > cmax:
                 cmax = y
+            ei = e if spread == 0.0 else restitution_draw(rkey, nimp, e, spread)
+            nimp += 1
             if rot:
                 wr = wr * math.exp(-kr * s_hit)
                 wr1 = wr
-                vx2, vy2, wr = impact_law_spin(vx1, vy1, wr1, vsx, vsy, e, mu, qq)
+                vx2, vy2, wr = impact_law_spin(vx1, vy1, wr1, vsx, vsy, ei, mu, qq)
             else:
                 wr1 = wr
-                vx2, vy2 = impact_law(vx1, vy1, vsx, vsy, e, mu)
+                vx2, vy2 = impact_law(vx1, vy1, vsx, vsy, ei, mu)
             urel = vy2 - vsy
             nval = g + na * sn + nb * cs
             contact = False
@@ -467,16 +474,20 @@ class ReferenceBackend(Backend):
     may use; each particle's rows are the same whatever the number); ``progress``, a callable
     ``(events, seconds)`` told after every chunk of a particle how many events it recorded and
     how much simulated time it advanced.
+    Models ``Particle.restitution_spread`` (``Capabilities.restitution_scatter``): ``seed``, the
+    run's seed, keys the stream of e_i of the particle whose id is its row label in ``starts``
+    (0..n-1 from ``simulate``; a subset of a run keeps the run's ids, :mod:`bullet_salt.scatter`).
     attrs: ``solver``, ``ended_by``, ``final_state`` (per particle, at its last event, t_end or
-    rest), ``forced_roots``, ``forced_transition_steps``, ``rotation``, ``wall_time_s``,
-    ``kernel_time_s`` (time inside the kernel, summed over threads).
+    rest), ``forced_roots``, ``forced_transition_steps``, ``rotation``,
+    ``restitution_scatter``, ``wall_time_s``, ``kernel_time_s`` (time inside the kernel,
+    summed over threads).
 
     Rows are made in chunks of at most :data:`CHUNK_ROWS` (:func:`run_particle` returns when its
     buffer is full and resumes from its saved state), so memory grows with the rows recorded,
     and :meth:`run_chunks` streams them in O(chunk) memory.
     """
     name = "reference"
-    capabilities = Capabilities(rotation=True, time_step=False, streams=True)
+    capabilities = Capabilities(rotation=True, time_step=False, restitution_scatter=True, streams=True)
     options = (Option("lock_velocity", None, _check_lock_velocity,
                       "[m/s] lock speed of the chatter collapse (None: 1e-6 Aω, floor 1e-9 m/s)"),
                *ROTATION_OPTIONS,
@@ -495,7 +506,7 @@ class ReferenceBackend(Backend):
     def run_chunks(self, scene: Scene, starts, n_bounces: int | None, t_end: float | None,
                    skip: int, sink, chunk_rows: int, *, lock_velocity: float | None,
                    rotation: bool, inertia_factor: float, initial_spin, threads: int | None,
-                   progress) -> dict:
+                   progress, seed: int = 0) -> dict:
         """The run's rows through ``sink`` in chunks of at most ``chunk_rows`` (>= 2) rows
         (the contract: :class:`Backend`); returns the table's attrs."""
         c = inertia_of(rotation, inertia_factor)
@@ -503,19 +514,21 @@ class ReferenceBackend(Backend):
         radius = 0.5 * scene.particle.diameter
         spins = initial_spins(starts, len(starts), initial_spin, rotation)
         return _drive(scene, starts, n_bounces, t_end, skip, P, c, radius, spins, rotation, sink,
-                      max(int(chunk_rows), 2), threads, progress)
+                      max(int(chunk_rows), 2), threads, progress, seed)
 
 
 #: the registry's object (``bullet_salt.backends.get("reference")``)
 BACKEND = ReferenceBackend()
 
 
-def run(scene: Scene, starts, n_bounces: int | None, t_end: float | None, skip: int, **options):
+def run(scene: Scene, starts, n_bounces: int | None, t_end: float | None, skip: int, seed: int = 0,
+        **options):
     """:meth:`ReferenceBackend.run` with ``options`` checked (the module-level contract)."""
-    return BACKEND.run(scene, starts, n_bounces, t_end, skip, **BACKEND.check_options(options))
+    return BACKEND.run(scene, starts, n_bounces, t_end, skip, seed=seed,
+                       **BACKEND.check_options(options))
 
 
-def _particle(P, phase0, start, wr0, n_bounces, te, skip, chunk_rows, sink, i, progress, stop):
+def _particle(P, phase0, start, wr0, n_bounces, te, skip, chunk_rows, sink, i, progress, stop, rkey):
     """One particle through :func:`run_particle`, chunk after chunk, each handed to ``sink``.
 
     Returns (end reason, counters, final state, seconds inside the kernel)."""
@@ -526,7 +539,7 @@ def _particle(P, phase0, start, wr0, n_bounces, te, skip, chunk_rows, sink, i, p
     t0 = _time.perf_counter()
     n, reason = run_particle(P, phase0, float(start.t), float(start.x), float(start.y),
                              float(start.vx), float(start.vy), wr0, n_bounces, te, skip, buf,
-                             counters, fin)
+                             counters, fin, rkey)
     kernel_s = _time.perf_counter() - t0
     sink(i, buf[:n], True)
     if progress is not None:
@@ -536,10 +549,11 @@ def _particle(P, phase0, start, wr0, n_bounces, te, skip, chunk_rows, sink, i, p
 
 def _drive(scene: Scene, starts, n_bounces: int | None, t_end: float | None, skip: int,
            P: np.ndarray, c: float, radius: float, spins: np.ndarray, rotation: bool, sink,
-           chunk_rows: int, threads: int | None, progress) -> dict:
+           chunk_rows: int, threads: int | None, progress, seed: int) -> dict:
     """Every start row through :func:`_particle` (in ``threads`` threads); the attrs."""
     te = -1.0 if t_end is None else float(t_end)
     rows = list(starts.itertuples(index=False))
+    ids = [int(v) for v in starts.index]      # particle ids: they key the scatter streams
     n = len(rows)
     stop = threading.Event()
     phase0 = scene.plate.phase
@@ -549,7 +563,7 @@ def _drive(scene: Scene, starts, n_bounces: int | None, t_end: float | None, ski
             return None
         try:
             return _particle(P, phase0, rows[i], float(spins[i]) * radius, n_bounces, te, skip,
-                             chunk_rows, sink, i, progress, stop)
+                             chunk_rows, sink, i, progress, stop, stream_key(seed, ids[i]))
         except BaseException:
             stop.set()
             raise
@@ -581,6 +595,7 @@ def _drive(scene: Scene, starts, n_bounces: int | None, t_end: float | None, ski
         "forced_transition_steps": int(counters[2]),
         "rotation": {"enabled": bool(rotation), "inertia_factor": c if rotation else None,
                      "spin_convention": SPIN_CONVENTION},
+        "restitution_scatter": scatter_attrs(scene.particle.restitution_spread, seed),
         "wall_time_s": wall,
         "kernel_time_s": float(sum(r[3] for r in results)),
     }
