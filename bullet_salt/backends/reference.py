@@ -45,9 +45,12 @@ from .contact import (AX, AY, E, G, GAP, K, KR, LAM, MAX_ITER, MU, Q, ROLL, SLIP
                       SPREAD, TWO_PI, ULOCK, W, XTOL, first_root, forced_solution, next_down,
                       params_vector)
 
-# end reasons
-END_EVENTS, END_TIME, END_REST = 0, 1, 2
+# end reasons (END_CHUNK: the buffer is full, the loop state saved: call again to resume)
+END_EVENTS, END_TIME, END_REST, END_CHUNK = 0, 1, 2, 3
 END_NAMES = ("n_bounces", "t_end", "at_rest")
+#: the kernel's saved loop state (:func:`run_particle`): int64 [I_SIZE], float64 [F_SIZE]
+I_RESUME, I_CYC, I_NEV, I_NREC, I_NZERO, I_NIMP, I_FLAGS, I_SIZE = 0, 1, 2, 3, 4, 5, 6, 8
+F_TH, F_X, F_Y, F_VX, F_VY, F_WR, F_SIGMA, F_CMAX, F_SIZE = range(9)
 
 #: kernel output columns (the last two are the spin surface speed ω r before/after the event)
 N_OUT = 15
@@ -100,7 +103,7 @@ def _emit(out, nrow, cmax, kind, t, th, x, y, vx_in, vy_in, vx_out, vy_out, vsx,
     o = out[nrow]
     o[0] = kind; o[1] = t; o[2] = th; o[3] = x; o[4] = y
     o[5] = vx_in; o[6] = vy_in; o[7] = vx_out; o[8] = vy_out; o[9] = vsx; o[10] = vsy
-    o[11] = contact; o[13] = wr_in; o[14] = wr_out
+    o[11] = contact; o[12] = math.nan; o[13] = wr_in; o[14] = wr_out
     return nrow + 1
 
 
@@ -182,41 +185,66 @@ def _stick_or_slide(mu, nval, ax, w, k, sn, cs, sigma):
     return True, sigma
 
 
-@njit(cache=True)
-def run_particle(P, phase0, t0, x0, y0, vx0, vy0, wr0, n_rows, t_end, skip, out, counters, fin, rkey):
-    """Simulate one particle; write up to ``n_rows`` events into ``out`` (rows × ``N_OUT``).
+@njit(cache=True, nogil=True)
+def run_particle(P, phase0, t0, x0, y0, vx0, vy0, wr0, n_rows, t_end, skip, out, counters, fin, rkey,
+                 istate, fstate):
+    """Simulate one particle; write its events into ``out`` (rows × ``N_OUT``), resumably.
 
     out columns: kind, t, phase, x, y, vx_in, vy_in, vx_out, vy_out, vsx, vsy, contact, height,
-    wr_in, wr_out (wr = ω r, the spin's surface speed; 0 for the mass point, P[Q] = 0).
-    Returns (rows written, end reason). ``counters[1]`` counts root searches that hit the
-    iteration cap, ``counters[2]`` forced steps out of degenerate roll/slide transitions.
-    ``fin`` receives the state at the last event (or at t_end / at rest):
-    [t, x, y, vx, vy, in_contact, wr]. ``rkey``: the particle's scatter stream key
-    (:func:`bullet_salt.scatter.stream_key`); impact j uses e_j = restitution_draw(rkey, j, e,
-    P[SPREAD]) when P[SPREAD] > 0, else e.
+    wr_in, wr_out (wr = ω r, the spin's surface speed; 0 for the mass point, P[Q] = 0); a row's
+    height is NaN until its flight ends (the next event). ``n_rows``: events to record in all
+    (-1: no cap). Returns (rows written, end reason). When ``out`` is full and more rows may
+    come, it returns END_CHUNK with its whole loop state in ``istate`` (int64 [I_SIZE]) and
+    ``fstate`` (float64 [F_SIZE]); the last row's height is still open. To resume, copy that
+    row to ``out[0]`` and call again with the same arguments and ``istate[I_RESUME] = 1``:
+    the rows that follow are exactly those of one call with a large enough ``out``.
+    ``counters[1]`` counts root searches that hit the iteration cap, ``counters[2]`` forced
+    steps out of degenerate roll/slide transitions. ``fin`` receives the state at the last
+    event (or at t_end / at rest): [t, x, y, vx, vy, in_contact, wr]. ``rkey``: the particle's
+    scatter stream key (:func:`bullet_salt.scatter.stream_key`); impact j uses e_j =
+    restitution_draw(rkey, j, e, P[SPREAD]) when P[SPREAD] > 0, else e (j counts impacts over
+    all calls).
     """
     g, k, ax, ay, w, e, mu, ulock = P[G], P[K], P[AX], P[AY], P[W], P[E], P[MU], P[ULOCK]
     qq, kr = P[Q], P[KR]
     spread = P[SPREAD]
-    nimp = 0  # impacts so far (the scatter counter)
     rot = qq > 0.0
-    wr = wr0
-    nzero = 0  # consecutive zero-length rotating contact segments
-    full = w * t0 + phase0
-    cyc = np.int64(math.floor(full / TWO_PI))
-    th = full - cyc * TWO_PI
-    cyc, th = _advance_phase(cyc, th, 0.0)
-    x, y, vx, vy = x0, y0, vx0, vy0
-    nrow = 0
-    nev = 0
-    in_contact = False
-    start_free = False  # flight starting at h = h' = 0 with N <= 0: jump to N's next zero
-    stick = True
-    sigma = 0.0
-    cmax = -math.inf  # running max of y for the pending row
+    cap = out.shape[0]
+    if istate[I_RESUME] == 0:
+        nimp = 0  # impacts so far (the scatter counter)
+        wr = wr0
+        nzero = 0  # consecutive zero-length rotating contact segments
+        full = w * t0 + phase0
+        cyc = np.int64(math.floor(full / TWO_PI))
+        th = full - cyc * TWO_PI
+        cyc, th = _advance_phase(cyc, th, 0.0)
+        x, y, vx, vy = x0, y0, vx0, vy0
+        nrow = 0
+        nev = 0
+        nrec = 0  # rows recorded, all calls
+        in_contact = False
+        start_free = False  # flight starting at h = h' = 0 with N <= 0: jump to N's next zero
+        stick = True
+        sigma = 0.0
+        cmax = -math.inf  # running max of y for the pending row
+    else:  # resume: out[0] is the previous call's last row, its height still open
+        cyc, nev, nrec, nzero = istate[I_CYC], istate[I_NEV], istate[I_NREC], istate[I_NZERO]
+        nimp, flags = istate[I_NIMP], istate[I_FLAGS]
+        in_contact, start_free, stick = (flags & 1) != 0, (flags & 2) != 0, (flags & 4) != 0
+        th, x, y, vx, vy = fstate[F_TH], fstate[F_X], fstate[F_Y], fstate[F_VX], fstate[F_VY]
+        wr, sigma, cmax = fstate[F_WR], fstate[F_SIGMA], fstate[F_CMAX]
+        nrow = 1
     # constants of N/m = g + a_sy + k v_sy = g - ay w² sinθ + k ay w cosθ
     na, nb = -ay * w * w, k * ay * w
     while True:
+        if nrow == cap and (n_rows < 0 or nrec < n_rows):   # full: save the loop state
+            istate[I_RESUME] = 1
+            istate[I_CYC], istate[I_NEV], istate[I_NREC], istate[I_NZERO] = cyc, nev, nrec, nzero
+            istate[I_NIMP] = nimp
+            istate[I_FLAGS] = (1 if in_contact else 0) | (2 if start_free else 0) | (4 if stick else 0)
+            fstate[F_TH], fstate[F_X], fstate[F_Y], fstate[F_VX], fstate[F_VY] = th, x, y, vx, vy
+            fstate[F_WR], fstate[F_SIGMA], fstate[F_CMAX] = wr, sigma, cmax
+            return nrow, END_CHUNK
         t_now = (cyc * TWO_PI + th - phase0) / w
         fin[0] = t_now; fin[1] = x; fin[2] = y; fin[3] = vx; fin[4] = vy
         fin[5] = 1.0 if in_contact else 0.0
@@ -275,9 +303,10 @@ def run_particle(P, phase0, t0, x0, y0, vx0, vy0, wr0, n_rows, t_end, skip, out,
                 else:
                     start_free = True
             if nev >= skip:
-                if nrow >= n_rows:
+                if nrec == n_rows:
                     _close_row(out, nrow, cmax)
                     return nrow, END_EVENTS
+                nrec += 1
                 nrow = _emit(out, nrow, cmax, 0.0, (cyc * TWO_PI + th - phase0) / w, th, x, y,
                              vx1, vy1, vx2, vy2, vsx, vsy, 1.0 if contact else 0.0, wr1, wr)
             nev += 1
@@ -416,9 +445,10 @@ def run_particle(P, phase0, t0, x0, y0, vx0, vy0, wr0, n_rows, t_end, skip, out,
             y = ys
             vy = vsy
             if nev >= skip:
-                if nrow >= n_rows:
+                if nrec == n_rows:
                     _close_row(out, nrow, cmax)
                     return nrow, END_EVENTS
+                nrec += 1
                 nrow = _emit(out, nrow, cmax, 1.0, (cyc * TWO_PI + th - phase0) / w, th, x, y,
                              vx, vy, vx, vy, vsx, vsy, 0.0, wr, wr)
             nev += 1
@@ -490,10 +520,11 @@ def _run(scene: Scene, starts, n_bounces: int, t_end: float | None, skip: int, P
     fin = np.zeros(7)
     t_start = _time.perf_counter()
     for i, row in enumerate(starts.itertuples(index=False)):
-        out = np.full((n_bounces, N_OUT), np.nan)
+        out = np.full((n_bounces, N_OUT), np.nan)   # one call: the buffer holds every row
         n, reason = run_particle(P, scene.plate.phase, float(row.t), float(row.x), float(row.y),
                                  float(row.vx), float(row.vy), float(spins[i]) * radius, n_bounces,
-                                 te, skip, out, counters, fin, stream_key(seed, i))
+                                 te, skip, out, counters, fin, stream_key(seed, i),
+                                 np.zeros(I_SIZE, dtype=np.int64), np.zeros(F_SIZE))
         final = dict(zip(("t", "x", "y", "vx", "vy"), map(float, fin[:5])), in_contact=bool(fin[5]))
         if rotation:
             final["spin"] = float(fin[6]) / radius
