@@ -122,6 +122,32 @@ def test_chunk_size_does_not_change_anything(paper_scenes, monkeypatch):
     pd.testing.assert_frame_equal(simulate(sc, n_bounces=None, **kw), one, check_exact=True)
 
 
+@pytest.mark.parametrize("case", ["scatter", "rotation", "at_rest", "cap"])
+def test_the_resumed_kernel_gives_the_one_call_table(paper_scenes, monkeypatch, case):
+    """Chunks of 3 rows (state saved and resumed after every 2 new rows): the same table, ends and
+    final states, with the per-impact scatter (its impact counter), a rotating sphere (ω r), a
+    run that ends at rest, and an event cap."""
+    from bullet_salt.backends import reference
+    sc, kw = paper_scenes["A"], dict(n_bounces=None, t_end=8.0, n_particles=2, seed=4)
+    if case == "scatter":
+        sc = sc.replace(**{"particle.restitution_spread": 0.05})
+    elif case == "rotation":
+        kw["rotation"] = True
+    elif case == "at_rest":      # Γ = 0.5: the plate always pushes once the chatter has collapsed
+        sc = sc.replace(**{"plate.ay": 0.5 * sc.gravity / sc.plate.omega ** 2})
+        kw.update(t_end=None, n_bounces=5000, skip=0)
+    else:
+        kw.update(t_end=None, n_bounces=333)
+    one = simulate(sc, **kw)
+    monkeypatch.setattr(reference, "CHUNK_ROWS", 3)
+    chunked = simulate(sc, **kw)
+    pd.testing.assert_frame_equal(chunked, one, check_exact=True)
+    for k in ("ended_by", "final_state", "forced_roots", "forced_transition_steps"):
+        assert chunked.attrs[k] == one.attrs[k], k
+    if case == "at_rest":
+        assert "at_rest" in one.attrs["ended_by"]
+
+
 def _nan_equal(a, b) -> bool:
     if isinstance(a, dict):
         return a.keys() == b.keys() and all(_nan_equal(a[k], b[k]) for k in a)
