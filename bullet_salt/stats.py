@@ -21,6 +21,14 @@ Resolved impacts are impacts that end a resolved bounce (the previous row of the
 particle is a resolved flight); an impact whose preceding interval is unknown (first row)
 counts only under ``"all"``.
 
+What counts as a bounce is an explicit choice, ``definition`` (:data:`DEFINITIONS`,
+``docs/conventions.md`` §6a): ``"flight"`` (the default of every function here, above: one
+flight long and high enough) or ``"landing"`` (the camera's: everything between two visible
+landings is one bounce, chatter and sliding contact included; :func:`landing_bounces`). The
+event table is the same for both. :data:`PAPER_DEFINITION` (``"landing"``) is the one the
+paper scene was fitted under and the default of the paper-facing commands (``validate``,
+``reproduce``, ``calibrate``); Python functions and sweeps default to ``"flight"``.
+
 All results are plain dicts / lists (JSON-serialisable) or DataFrames.
 """
 from __future__ import annotations
@@ -39,6 +47,13 @@ FLIGHT_QUANTITIES = ("height", "rise", "distance", "flight_time", "mean_vx", "re
 IMPACT_QUANTITIES = ("incident_vy", "phase")
 QUANTITIES = FLIGHT_QUANTITIES + IMPACT_QUANTITIES
 SUBSETS = ("resolved", "all")
+#: What counts as a bounce: "flight" (one visible flight) or "landing" (visible landing to
+#: visible landing, :func:`landing_bounces`).
+DEFINITIONS = ("flight", "landing")
+#: The definition models/paper.toml's particles were fitted under (docs/table1.md): the default
+#: of the paper-facing commands (validate, reproduce, calibrate). The Python functions default
+#: to "flight".
+PAPER_DEFINITION = "landing"
 #: the fields of one quantity's summary (:func:`summarize`)
 SUMMARY_FIELDS = ("n", "min", "q05", "median", "q95", "max", "mean")
 #: the Table 3 counts and ratios of a subset (:func:`ratios`)
@@ -67,6 +82,13 @@ def key(subset: str, name: str, field: str | None = None) -> str:
 #: every flat statistic key (:func:`key`)
 STAT_KEYS = frozenset([key(s, q, f) for s in SUBSETS for q in QUANTITIES for f in SUMMARY_FIELDS]
                       + [key(s, r) for s in SUBSETS for r in RATIO_NAMES])
+
+
+def check_definition(definition: Any) -> str:
+    """``definition`` if it is one of :data:`DEFINITIONS`, else InputError naming the choices."""
+    if not isinstance(definition, str) or definition not in DEFINITIONS:
+        raise InputError(f"definition must be one of {', '.join(DEFINITIONS)}, got {definition!r}")
+    return definition
 
 
 def check_key(k: str) -> str:
@@ -143,9 +165,113 @@ def _values(df: pd.DataFrame, fm: np.ndarray, im: np.ndarray) -> dict[str, np.nd
 
 
 def quantity_values(df: pd.DataFrame, resolution: Resolution = Resolution(),
-                    resolved: bool = True) -> dict[str, np.ndarray]:
-    """Arrays of every quantity in :data:`QUANTITIES` for resolved bounces or all flights."""
+                    resolved: bool = True, definition: str = "flight") -> dict[str, np.ndarray]:
+    """Arrays of every quantity in :data:`QUANTITIES` for resolved bounces or all flights
+    (``definition="landing"``: :func:`landing_values`)."""
+    if check_definition(definition) == "landing":
+        return landing_values(df, resolution, resolved)
     return _values(df, *_subset_masks(df, resolution, resolved))
+
+
+# --- the landing definition: what a camera calls a bounce ---------------------------------------
+
+def landing_bounces(df: pd.DataFrame, resolution: Resolution = Resolution(),
+                    resolved: bool = True) -> dict[str, np.ndarray]:
+    """Row positions of the bounces of the ``"landing"`` definition (docs/conventions.md §6a).
+
+    A *visible landing* is an impact that ends a visible flight of the same particle: a flight
+    with ``flight_time >= min_flight_time`` and ``rise >= min_rise`` (``resolved``), or any
+    flight (``resolved`` False: every impact row, the particle's first row included, since every
+    impact ends a free flight). These are exactly the resolved impacts of the ``"flight"``
+    definition (:func:`impact_mask`). A bounce runs from one visible landing to the particle's
+    next one; the chatter flights, contact intervals and releases in between belong to it. The
+    particle's first row also opens a bounce when it starts a visible flight (what came before
+    the record is unknown, the take-off is seen). The last visible landing of a particle closes
+    a bounce but opens none.
+
+    Returns {"start": (n_bounces,) row positions of the event opening each bounce, "end":
+    (n_bounces,) row positions of the visible landing closing it, "landing": (n_rows,) bool
+    mask of the visible landings}. Rows must be sorted by (particle, t), as every backend writes them.
+    """
+    fm, im = _subset_masks(df, resolution, resolved)
+    pid = df["particle"].to_numpy()
+    first = np.r_[True, pid[1:] != pid[:-1]] if len(pid) else np.zeros(0, dtype=bool)
+    start = np.flatnonzero(im | (first & fm))
+    land = np.flatnonzero(im)
+    if not len(land):
+        return {"start": start[:0], "end": start[:0], "landing": im}
+    pos = np.searchsorted(land, start, side="right")      # the first landing after each start
+    ok = pos < len(land)
+    end = land[np.minimum(pos, len(land) - 1)]
+    ok &= pid[end] == pid[start]
+    return {"start": start[ok], "end": end[ok], "landing": im}
+
+
+def _segment_max(values: np.ndarray, start: np.ndarray, end: np.ndarray) -> np.ndarray:
+    """max(values[start_k:end_k]) for sorted, non-overlapping segments with start_k < end_k."""
+    if not len(start):
+        return np.empty(0)
+    idx = np.empty(2 * len(start), dtype=np.int64)
+    idx[0::2], idx[1::2] = start, end
+    return np.maximum.reduceat(values, idx)[0::2]
+
+
+def _landing_parts(df: pd.DataFrame, resolution: Resolution, resolved: bool
+                   ) -> tuple[dict[str, np.ndarray], dict[str, float]]:
+    """(quantity arrays, Table 3 ratios) of the landing definition, from one :func:`landing_bounces`."""
+    b = landing_bounces(df, resolution, resolved)
+    s, e, im = b["start"], b["end"], b["landing"]
+    x, t, y = (df[c].to_numpy(dtype=float) for c in ("x", "t", "y"))
+    dist = x[e] - x[s]
+    dur = t[e] - t[s]
+    height = _segment_max(df["height"].to_numpy(dtype=float), s, e)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        mean_vx = dist / dur
+    vals = {"height": height, "rise": height - y[s], "distance": dist, "flight_time": dur,
+            "mean_vx": mean_vx, "rebound_vx": df["vx_out"].to_numpy(dtype=float)[s],
+            "incident_vy": -df["vy_in"].to_numpy(dtype=float)[im],
+            "phase": np.asarray(paper_phase(df["phase"].to_numpy(dtype=float)[im]))}
+    nb, ni = len(s), int(im.sum())
+    back = int((dist < -DISTANCE_TIE).sum())
+    down = int(df["plate_down"].to_numpy(dtype=bool)[im].sum())
+    rat = {"n_bounces": nb, "n_backward": back, "backward_fraction": back / nb if nb else math.nan,
+           "n_impacts": ni, "n_down": down, "down_fraction": down / ni if ni else math.nan,
+           "forward_fraction": float((dist > DISTANCE_TIE).sum()) / nb if nb else math.nan}
+    return vals, rat
+
+
+def landing_keep_mask(df: pd.DataFrame, n_bounces: int, resolution: Resolution = Resolution()) -> np.ndarray:
+    """Rows of each particle up to and including the visible landing that closes its
+    ``n_bounces``-th landing-definition bounce (all its rows if it has fewer), so the cut table
+    holds exactly ``n_bounces`` bounces per particle (rows sorted by (particle, t))."""
+    b = landing_bounces(df, resolution, True)
+    pid = df["particle"].to_numpy()
+    keep = np.ones(len(pid), dtype=bool)
+    if not len(b["start"]):
+        return keep
+    bp = pid[b["start"]]
+    new = np.r_[True, bp[1:] != bp[:-1]]
+    first = np.maximum.accumulate(np.where(new, np.arange(len(bp)), 0))
+    number = np.arange(len(bp)) - first + 1                  # bounce number within its particle
+    nth = number == n_bounces
+    last_row = np.full(int(pid.max()) + 1 if len(pid) else 0, np.iinfo(np.int64).max, dtype=np.int64)
+    last_row[bp[nth]] = b["end"][nth]
+    return np.arange(len(pid)) <= last_row[pid]
+
+
+def landing_values(df: pd.DataFrame, resolution: Resolution = Resolution(),
+                   resolved: bool = True) -> dict[str, np.ndarray]:
+    """Every quantity of :data:`QUANTITIES` per landing-definition bounce (SI units).
+
+    Per bounce (visible landing ``s`` to the next visible landing ``e``, :func:`landing_bounces`):
+    ``distance`` = x_e - x_s and ``flight_time`` = t_e - t_s cover the whole interval, contact
+    and chatter included; ``mean_vx`` = distance / flight_time; ``height`` = the highest y of
+    every row in [s, e) (flights and contact alike, from the oscillation centre); ``rise`` =
+    height - y_s (above the landing point); ``rebound_vx`` = vx_out of the landing that opens
+    it. ``incident_vy`` and ``phase`` are over every visible landing (the flight definition's
+    resolved impacts), so they do not depend on the definition.
+    """
+    return _landing_parts(df, resolution, resolved)[0]
 
 
 # --- summaries --------------------------------------------------------------------------------
@@ -181,14 +307,18 @@ def _linear_quantiles(sorted_v: np.ndarray, qs: Sequence[float]) -> list[float]:
     return out
 
 
-def ratios(df: pd.DataFrame, resolution: Resolution = Resolution(), resolved: bool = True) -> dict[str, float]:
+def ratios(df: pd.DataFrame, resolution: Resolution = Resolution(), resolved: bool = True,
+           definition: str = "flight") -> dict[str, float]:
     """Table 3: N_back/N_total over bounces (distance < -DISTANCE_TIE) and N_down/N_total over
     collisions.
 
     Also ``forward_fraction`` (distance > DISTANCE_TIE) and the counts. NaN when the
     denominator is 0. (:data:`bullet_salt.events.DISTANCE_TIE` = 10 pm: smaller displacements
-    are ties, not backward or forward bounces.)
+    are ties, not backward or forward bounces.) ``definition``: what counts as a bounce
+    (:data:`DEFINITIONS`).
     """
+    if check_definition(definition) == "landing":
+        return _landing_parts(df, resolution, resolved)[1]
     return _ratios(df, *_subset_masks(df, resolution, resolved))
 
 
@@ -203,12 +333,15 @@ def _ratios(df: pd.DataFrame, fm: np.ndarray, im: np.ndarray) -> dict[str, float
 
 
 def subset_statistics(df: pd.DataFrame, resolution: Resolution = Resolution(),
-                      resolved: bool = True) -> dict[str, Any]:
+                      resolved: bool = True, definition: str = "flight") -> dict[str, Any]:
     """One subset of :func:`bounce_statistics`: {quantity: summary, ratio: value} over resolved
-    bounces (``resolved``) or every flight / impact."""
+    bounces (``resolved``) or every flight / impact, under ``definition``."""
     if df.attrs:  # pandas deep-copies attrs on every column access
         df = df.copy(deep=False)
         df.attrs = {}
+    if check_definition(definition) == "landing":
+        vals, rat = _landing_parts(df, resolution, resolved)
+        return {**{q: summarize(vals[q]) for q in QUANTITIES}, **rat}
     fm, im = _subset_masks(df, resolution, resolved)
     vals = _values(df, fm, im)
     out: dict[str, Any] = {q: summarize(vals[q]) for q in QUANTITIES}
@@ -216,13 +349,16 @@ def subset_statistics(df: pd.DataFrame, resolution: Resolution = Resolution(),
     return out
 
 
-def bounce_statistics(df: pd.DataFrame, resolution: Resolution = Resolution()) -> dict[str, Any]:
+def bounce_statistics(df: pd.DataFrame, resolution: Resolution = Resolution(),
+                      definition: str = "flight") -> dict[str, Any]:
     """Ranges, quantiles and medians of every quantity plus Table 3 ratios, resolved and all.
 
-    Returns {"resolution": {...}, "resolved": {quantity: summary, ratio: value}, "all": {...}}.
+    Returns {"definition": str, "resolution": {...}, "resolved": {quantity: summary, ratio:
+    value}, "all": {...}}.
     """
-    return {"resolution": asdict(resolution),
-            **{key: subset_statistics(df, resolution, key == "resolved") for key in SUBSETS}}
+    check_definition(definition)
+    return {"definition": definition, "resolution": asdict(resolution),
+            **{s: subset_statistics(df, resolution, s == "resolved", definition) for s in SUBSETS}}
 
 
 def ecdf(values: Any) -> dict[str, list[float]]:
@@ -231,10 +367,11 @@ def ecdf(values: Any) -> dict[str, list[float]]:
     return {"x": v.tolist(), "F": (np.arange(1, len(v) + 1) / max(len(v), 1)).tolist()}
 
 
-def distributions(df: pd.DataFrame, resolution: Resolution = Resolution()) -> dict[str, dict[str, Any]]:
+def distributions(df: pd.DataFrame, resolution: Resolution = Resolution(),
+                  definition: str = "flight") -> dict[str, dict[str, Any]]:
     """Empirical CDF of every quantity (incl. the impact-phase CDF of Fig. 5), resolved and all."""
-    return {key: {q: ecdf(v) for q, v in quantity_values(df, resolution, key == "resolved").items()}
-            for key in SUBSETS}
+    return {s: {q: ecdf(v) for q, v in quantity_values(df, resolution, s == "resolved", definition).items()}
+            for s in SUBSETS}
 
 
 # --- sampling spread over independent samples -------------------------------------------------
@@ -277,12 +414,14 @@ def flatten(d: dict[str, Any], prefix: str = "") -> dict[str, float]:
     return flat
 
 
-def sample_table(samples: Iterable[pd.DataFrame], resolution: Resolution = Resolution()) -> pd.DataFrame:
+def sample_table(samples: Iterable[pd.DataFrame], resolution: Resolution = Resolution(),
+                 definition: str = "flight") -> pd.DataFrame:
     """One row per sample, one column per statistic (``resolved.height.median`` etc.)."""
     rows = []
     for s in samples:
-        st = bounce_statistics(s, resolution)
+        st = bounce_statistics(s, resolution, definition)
         st.pop("resolution")
+        st.pop("definition")
         rows.append(flatten(st))
     return pd.DataFrame(rows)
 
@@ -304,14 +443,16 @@ def spread(per_sample: pd.DataFrame) -> dict[str, dict[str, float]]:
 
 
 def sampling_spread(tables: pd.DataFrame | Sequence[pd.DataFrame], resolution: Resolution = Resolution(),
-                    n_events: int | None = 200, block: bool = False) -> dict[str, Any]:
+                    n_events: int | None = 200, block: bool = False, definition: str = "flight") -> dict[str, Any]:
     """Each statistic's mean and spread over independent ``n_events``-event samples.
 
-    Returns {"n_samples", "n_events", "resolution", "stats": {column: {n, mean, std, q05, q95}}}.
+    Returns {"n_samples", "n_events", "resolution", "definition", "stats": {column: {n, mean,
+    std, q05, q95}}}.
     """
     samples = split_samples(tables, n_events, block)
     return {"n_samples": len(samples), "n_events": n_events, "resolution": asdict(resolution),
-            "stats": spread(sample_table(samples, resolution))}
+            "definition": check_definition(definition),
+            "stats": spread(sample_table(samples, resolution, definition))}
 
 
 # --- multiple attractors ----------------------------------------------------------------------
@@ -337,7 +478,7 @@ def gap_clusters(values: Any, min_gap: float = 0.5) -> np.ndarray:
 
 def attractors(tables: pd.DataFrame | Sequence[pd.DataFrame], resolution: Resolution = Resolution(),
                n_events: int | None = 200, feature: str = "flight_time", min_gap: float = 0.5,
-               block: bool = False, statistic: str = "mean") -> dict[str, Any]:
+               block: bool = False, statistic: str = "mean", definition: str = "flight") -> dict[str, Any]:
     """Detect distinct long-time states among independent samples and report each separately.
 
     Each sample is characterised by the mean (``statistic``) of ``feature`` (``flight_time`` or
@@ -349,8 +490,11 @@ def attractors(tables: pd.DataFrame | Sequence[pd.DataFrame], resolution: Resolu
     the flights it jumps between the chatter and bounce populations (gaps up to 0.50 decade for C).
     Returns {"feature", "statistic", "min_gap", "n_samples", "clusters": [{"label", "share", "n",
     "feature_min", "feature_max", "spread": sampling spread within the cluster}]}.
-    Label -1 collects samples without any flight (locked onto the plate).
+    Label -1 collects samples without any flight (locked onto the plate). The clustering
+    feature is always over every *flight* (a property of the state, not of what a camera calls
+    a bounce); ``definition`` applies to each cluster's spread.
     """
+    check_definition(definition)
     if feature not in ("flight_time", "rise"):
         raise InputError(f"feature must be 'flight_time' or 'rise' (positive), got {feature!r}")
     if statistic not in ("mean", "median"):
@@ -368,10 +512,10 @@ def attractors(tables: pd.DataFrame | Sequence[pd.DataFrame], resolution: Resolu
             "label": int(lab), "n": len(sel), "share": len(sel) / len(samples),
             "feature_min": float(np.nanmin(f)) if np.isfinite(f).any() else math.nan,
             "feature_max": float(np.nanmax(f)) if np.isfinite(f).any() else math.nan,
-            "spread": spread(sample_table(sel, resolution)),
+            "spread": spread(sample_table(sel, resolution, definition)),
         })
     return {"feature": feature, "statistic": statistic, "min_gap": min_gap, "n_samples": len(samples),
-            "clusters": clusters}
+            "definition": definition, "clusters": clusters}
 
 
 # --- exact recurrences (implemented in bullet_salt.recurrence; issue 11) ----------------------

@@ -201,24 +201,26 @@ def table2_row(scene: Scene, speed: float, air_density: float = AIR_DENSITY) -> 
 
 
 def table2_from_events(scene: Scene, df: pd.DataFrame, resolution: Any = None,
-                       air_density: float = AIR_DENSITY) -> dict[str, dict[str, float]]:
+                       air_density: float = AIR_DENSITY, definition: str = "flight") -> dict[str, dict[str, float]]:
     """Table 2 at the median incident speed |v_py1| of an event table, resolved and all impacts.
 
     ``table2_row`` at the median of |vy_in| over resolved impacts (``"resolved"``) and over every
-    impact (``"all"``).
+    impact (``"all"``). (The impacts are the same under both bounce ``definition`` values.)
     """
     res = stats.Resolution() if resolution is None else resolution
     out = {}
     for key, resolved in (("resolved", True), ("all", False)):
-        v = np.abs(stats.quantity_values(df, res, resolved)["incident_vy"])
+        v = np.abs(stats.quantity_values(df, res, resolved, definition)["incident_vy"])
         out[key] = table2_row(scene, float(np.median(v)) if len(v) else math.nan, air_density)
     return out
 
 
-def table3(df: pd.DataFrame, resolution: Any = None) -> dict[str, dict[str, float]]:
-    """Table 3: N_down/N_total (collisions) and N_back/N_total (bounces), resolved and all."""
+def table3(df: pd.DataFrame, resolution: Any = None, definition: str = "flight") -> dict[str, dict[str, float]]:
+    """Table 3: N_down/N_total (collisions) and N_back/N_total (bounces), resolved and all,
+    under the bounce ``definition`` (:data:`bullet_salt.stats.DEFINITIONS`)."""
     res = stats.Resolution() if resolution is None else resolution
-    return {key: stats.ratios(df, res, resolved) for key, resolved in (("resolved", True), ("all", False))}
+    return {key: stats.ratios(df, res, resolved, definition)
+            for key, resolved in (("resolved", True), ("all", False))}
 
 
 def incident_ratio(speed: float, scene: Scene) -> float:

@@ -31,7 +31,7 @@ import numpy as np
 from scipy.stats import ks_2samp, wasserstein_distance
 
 from bullet_salt.io import default_scene, dumps
-from bullet_salt.params import load_scene
+from bullet_salt.params import Particle, Scene, load_scene
 from bullet_salt.simulate import simulate
 from bullet_salt.stats import Resolution, quantity_values, recurrence
 from bullet_salt.studies.sweep import summary_row
@@ -46,15 +46,28 @@ KICKS = (1e-15, 1e-13, 1e-12, 1e-9, 1e-6)
 QUANTITIES = ("height", "flight_time")
 
 
+#: particles A and B of models/paper.toml as they were when issue 11 was measured (the "flight"
+#: fit; issue 16 refitted them under "landing"): explicit, so the documented numbers hold
+ISSUE_A = Particle(diameter=500e-6, density=516.0168, restitution=0.8761, friction=0.1012)
+ISSUE_B = Particle(diameter=50e-6, density=4161.896, restitution=0.8315, friction=0.0896)
+
+
+def issue_a() -> "Scene":
+    """Paper plate and fluid with particle A of issue 11 (:data:`ISSUE_A`)."""
+    return load_scene(default_scene(), "A").replace(**{f"particle.{k}": v for k, v in vars(ISSUE_A).items()})
+
+
 def scenes() -> dict:
-    """The knife-edge scenes of issue 11 (paper plate, particle A's other values) and paper A, B, C."""
+    """The knife-edge scenes of issue 11 (paper plate, particle A's other values as in issue 11)
+    and paper A, B (issue-11 values, :data:`ISSUE_A`, :data:`ISSUE_B`) and C."""
     paper = default_scene()
-    a = load_scene(paper, "A")
+    a = issue_a()
+    b = load_scene(paper, "B").replace(**{f"particle.{k}": v for k, v in vars(ISSUE_B).items()})
     return {
         "e=0.6, D=232 µm": a.replace(**{"particle.restitution": 0.6, "particle.diameter": 232e-6}),
         "e=0.75, D=300 µm": a.replace(**{"particle.restitution": 0.75, "particle.diameter": 300e-6}),
         "paper A": a,
-        "paper B": load_scene(paper, "B"),
+        "paper B": b,
         "paper C": load_scene(paper, "C"),
     }
 
@@ -204,7 +217,7 @@ def release_segment(sc, max_events: int = 400) -> tuple[int, float] | None:
 def part_search(events: int, cycles: int, e_grid, d_grid) -> list[dict]:
     """Scan e × D (particle A's other values, paper plate) for a post-release segment of
     ``events`` events or ``cycles`` plate cycles."""
-    a = load_scene(default_scene(), "A")
+    a = issue_a()
     hits, n = [], 0
     t0 = time.perf_counter()
     for e in e_grid:

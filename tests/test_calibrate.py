@@ -16,6 +16,8 @@ from conftest import PAPER
 
 # Explicit A-like truth (500 µm glass, paper plate), independent of the fitted values in paper.toml.
 A_LIKE = Scene(Plate(35e-6, 35e-6, 280.0), Particle(500e-6, 2500.0, 0.8, 0.12))
+# Explicit chattering particle (the provisional C: 150 µm, e = 0.2): chatter, contact and releases.
+C_LIKE = Scene(Plate(35e-6, 35e-6, 280.0), Particle(150e-6, 1000.0, 0.2, 0.125))
 
 
 def test_paper_targets_cover_every_reported_number():
@@ -44,6 +46,69 @@ def test_first_resolved_keeps_exactly_n_resolved_bounces():
         cut = C.first_resolved(df, n, res)
         assert int(stats.resolved_mask(cut, res).sum()) == n
         assert stats.resolved_mask(df, res)[len(cut) - 1]  # ends at the start of the n-th bounce
+
+
+def test_first_resolved_and_camera_table_landing_definition():
+    """Landing definition: the cut holds exactly n bounces and ends at the landing closing the n-th;
+    the camera table has one row per landing-to-landing bounce."""
+    df = simulate(C_LIKE, n_bounces=300, seed=3)
+    assert df["contact"].any() and (df["kind"] == "release").any()
+    res = stats.Resolution()
+    for n in (1, 9, 25):
+        cut = C.first_resolved(df, n, res, "landing")
+        assert stats.ratios(cut, res, True, "landing")["n_bounces"] == n
+        assert stats.landing_bounces(df, res)["landing"][len(cut) - 1]   # ends at a visible landing
+        assert (stats.quantity_values(cut, res, True, "landing")["distance"]
+                == stats.quantity_values(df, res, True, "landing")["distance"][:n]).all()
+    cam = C.camera_table(df, res, "landing")
+    v = stats.landing_values(df, res)
+    assert len(cam) == len(v["distance"]) and (cam["distance_m"].to_numpy() == v["distance"]).all()
+    assert (cam["mean_vx_m_s"].to_numpy() == v["mean_vx"]).all()
+    with pytest.raises(ValueError, match="definition"):
+        C.FitSettings(definition="camera")
+    with pytest.raises(ValueError, match="height_reference"):
+        C.FitSettings(height_reference="top")
+
+
+def test_height_reference_rise_reads_rise():
+    sc = C_LIKE
+    df = simulate(sc, n_bounces=300, n_particles=2, seed=4)
+    t = [C.Target("C", "C.height.max", "-", "height", "max", "range", 1e-3)]
+    h = C.sample_values(df, t, sc, stats.Resolution(), "landing", "height")[:, 0]
+    r = C.sample_values(df, t, sc, stats.Resolution(), "landing", "rise")[:, 0]
+    want = [stats.quantity_values(C.first_resolved(g.reset_index(drop=True), 200, stats.Resolution(), "landing"),
+                                  definition="landing")["rise"].max() for _, g in df.groupby("particle")]
+    assert r.tolist() == want and not np.array_equal(h, r)
+
+
+def test_unconstrained_tau_keeps_material_density(tmp_path, monkeypatch):
+    """σ(log10 τ) above TAU_SIGMA_LIMIT: e, μ are refitted at the material density and that row is
+    the one written into the scene, with the bound; provenance holds no machine path or date."""
+    calls = []
+
+    def fake_fit(scene, targets, names, settings, log=lambda s: None):
+        calls.append((list(names), scene.particle.density, settings.definition))
+        sig = {"e": 0.03, "mu": 0.01, "log10_tau": 0.32}
+        return {"names": list(names), "params": {n: 0.5 for n in names},
+                "sigma_curvature": {n: sig[n] for n in names}, "sigma_seeds": {n: math.nan for n in names},
+                "chi2": 6.0, "dof": 13, "n_fitted_targets": 16, "scene": scene.to_dict(),
+                "residuals": [{"target": "x", "off_3sigma": False}]}
+
+    monkeypatch.setattr(C, "fit", fake_fit)
+    scene = tmp_path / "s.toml"
+    scene.write_text(PAPER.read_text())
+    out = tmp_path / "o"
+    assert main(["calibrate", "--quiet", "--particle", "A", "--out", str(out), "--scene", str(scene),
+                 "--definition", "landing", "--write-scene"]) == 0
+    assert calls[0][0] == ["e", "mu", "log10_tau"] and calls[1] == (["e", "mu"], 2500.0, "landing")
+    t1 = pd.read_csv(out / "table1.csv")
+    assert t1["variant"].tolist() == ["free", "material density"] and t1["adopted"].tolist() == [False, True]
+    raw = read_scene_file(scene)["particles"]["A"]
+    assert raw["density"] == 2500.0 and "tau unconstrained" in raw["calibration"]
+    text = scene.read_text().split("[particles.A]")[1].split("[particles.B]")[0]
+    assert str(tmp_path) not in text and "/tmp" not in text and "/work" not in text
+    assert "--scene s.toml" in text and "--out o " in text and "definition 'landing'" in text
+    assert json.loads((out / "table1.json").read_text())["meta"]["date"] not in text
 
 
 def test_ratio_sigma_floor_and_whitening_of_duplicates():
@@ -105,7 +170,8 @@ def test_camera_mode_recovers_e_and_mu(tmp_path):
 
 def test_cli_quick_writes_outputs(tmp_path):
     out = tmp_path / "cal"
-    assert main(["calibrate", "--quick", "--quiet", "--particle", "C", "--out", str(out), "--scene", str(PAPER)]) == 0
+    assert main(["calibrate", "--quick", "--quiet", "--particle", "C", "--out", str(out), "--scene", str(PAPER),
+                 "--definition", "landing", "--definition-check"]) == 0
     t1 = pd.read_csv(out / "table1.csv")
     assert list(t1["particle"]) == ["C"]
     for col in ("restitution", "friction", "tau_s", "density_kg_m3", "diameter_m", "e_sigma", "chi2"):
@@ -115,8 +181,15 @@ def test_cli_quick_writes_outputs(tmp_path):
     r = pd.read_csv(out / "residuals.csv")
     assert len(r) == len(C.targets_for("C"))
     assert np.allclose(r["residual"], (r["simulated"] - r["paper"]) / r["sigma"])
-    meta = json.loads((out / "table1.json").read_text())["meta"]
+    data = json.loads((out / "table1.json").read_text())
+    meta = data["meta"]
     assert meta["quick"] and "--quick" in meta["command"]
+    assert meta["definition"] == "landing" and "--definition landing" in meta["command"]
+    checks = data["definition_check"]["C"]
+    assert [(c["definition"], c["height_reference"]) for c in checks] == [
+        ("flight", "height"), ("flight", "rise"), ("landing", "height"), ("landing", "rise")]
+    # the landing/height check rescores the adopted fit itself: the same χ² as the fit
+    assert checks[2]["chi2"] == pytest.approx(t1["chi2"].iloc[0], rel=1e-12)
     assert (out / "calibration.md").read_text().startswith("# Calibration")
 
 

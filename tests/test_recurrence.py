@@ -14,6 +14,15 @@ from bullet_salt.stats import Recurrence, recurrence
 from bullet_salt.studies.sweep import recurrence_row
 
 
+#: particle A of models/paper.toml when issue 11 was measured (the "flight" fit; issue 16 refitted
+#: A under "landing"): the issue's scenes are defined with it, so it is pinned here
+ISSUE_A = {"particle.density": 516.0168, "particle.restitution": 0.8761, "particle.friction": 0.1012}
+
+
+def issue_a(paper_scenes):
+    return paper_scenes["A"].replace(**ISSUE_A)
+
+
 def release_gaps(df, scene):
     """(events, plate cycles) between consecutive releases: the independent count."""
     rel = df[df["kind"] == "release"]
@@ -44,7 +53,7 @@ def test_paper_c_orbit_is_periodic_and_robust(paper_scenes):
 ])
 def test_fragile_recurrences(paper_scenes, name, changes, n_bounces, releases_per_period):
     """Exact repeats that a relative kick of 1e-12 of the post-release v_y already breaks."""
-    sc = paper_scenes["A"].replace(**changes) if changes else paper_scenes["A"]
+    sc = issue_a(paper_scenes).replace(**changes) if changes else issue_a(paper_scenes)
     df = simulate(sc, n_bounces=n_bounces, seed=0)
     q = recurrence(df).particles[0]
     assert q.periodic, name
@@ -62,7 +71,7 @@ def test_fragile_recurrences(paper_scenes, name, changes, n_bounces, releases_pe
 
 
 def test_chaotic_stretch_of_paper_a_is_not_periodic(paper_scenes):
-    df = simulate(paper_scenes["A"], n_bounces=1500, n_particles=3, seed=0)
+    df = simulate(issue_a(paper_scenes), n_bounces=1500, n_particles=3, seed=0)
     r = recurrence(df)
     assert not r.periodic and r.robust is None and r.period_events is None and r.n_periodic == 0
     for q in r.particles[1:]:                       # particles 1, 2: no release in the table

@@ -17,7 +17,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from bullet_salt import report
+from bullet_salt import report, stats
 from bullet_salt.report import figures, sections
 from bullet_salt.cli import main
 from bullet_salt.physics import flight
@@ -154,6 +154,17 @@ def test_summary_json_keys_and_finite_numbers(quick_run):
     assert rc["reference"]["periods"][0] == [13, 13, n_c] and rc["reference"]["n_robust"] == n_c
     assert rc["long_reference_run"]["n_robust"] == 1 and rc["bullet"]["n_fragile"] == 0
     assert summ["scene_tables"]["particles"]["A"]["provenance"]
+    # the bounce definition is recorded, and the paper's numbers are shown under both definitions
+    assert summ["definition"] == stats.PAPER_DEFINITION
+    assert summ["particles"]["C"]["reference"]["statistics"]["definition"] == stats.PAPER_DEFINITION
+    by = [r for r in summ["reported_by_definition"] if r["particle"] == "C"]
+    assert len(by) == len(report.REPORTED) and all(r["flight"]["n"] >= 2 and r["landing"]["n"] >= 2 for r in by)
+    main_c = {r["key"]: r["reference"]["mean"] for r in summ["reported"] if r["particle"] == "C"}
+    for r in by:   # the report's own definition column is the main table's reference column
+        assert r[stats.PAPER_DEFINITION]["mean"] == main_c[r["key"]]
+    page = (quick_run / "report.html").read_text(encoding="utf-8")
+    assert f"Bounce definition: {stats.PAPER_DEFINITION}" in page
+    assert "under both bounce definitions" in page
 
 
 @pytest.mark.parametrize("cmd", ["validate", "reproduce"])

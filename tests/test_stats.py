@@ -239,3 +239,124 @@ def test_statistic_keys_are_checked_and_match_the_tables():
         stats.spread_of(spread, "resolved.height.meadian")
     with pytest.raises(ValueError):
         Reported("Fig. 2", "height", "resolved.heigth.max", ("height", "hi"), "mm", 1e3)
+
+
+# --- the landing definition (docs/conventions.md §6) ---------------------------------------------
+
+def landing_table():
+    """Particle 0 with chatter, sliding contact and releases between its visible landings; particle 1
+    a plain visible bounce (checks that bounces never cross particles).
+
+    row 0 impact -> 10 ms flight to x = 1 mm, 1 mm high         visible (first row: opens a bounce)
+    row 1 impact (landing L1) -> 0.1 ms chatter flight, 2 µm    invisible
+    row 2 impact -> contact: slides +0.2 mm in 2 ms (plate top 20 µm)
+    row 3 release (y = 20 µm) -> 8 ms flight, -0.5 mm, 0.5 mm high   visible
+    row 4 impact (L2, y = -10 µm) -> 5 ms flight, +0.3 mm, 0.3 mm high  visible
+    row 5 impact (L3, y = 5 µm) -> contact, 1 ms, +0.05 mm (plate top 35 µm)
+    row 6 release -> 0.2 ms flight, 3 µm                       invisible (both limits)
+    row 7 impact -> 4 ms flight, +0.1 mm, 0.1 mm high           visible
+    row 8 impact (L4), last row of particle 0
+    """
+    return table([
+        ev(0, 0.0000, 0.0, y=0.0, height=1e-3, vx_out=0.04, vy_in=-0.20, vsy=-0.01, phase=0.1),
+        ev(0, 0.0100, 1.0e-3, y=0.0, height=2e-6, vx_out=0.021, vy_in=-0.10, vsy=0.02, phase=1.0),
+        ev(0, 0.0101, 1.01e-3, y=1e-6, contact=True, height=20e-6, vx_out=0.01, vy_in=-0.01, vsy=-0.03, phase=1.1),
+        ev(0, 0.0121, 1.21e-3, y=20e-6, kind=1, height=0.5e-3, vx_out=-0.03, vy_in=0.05, vsy=0.05, phase=1.5),
+        ev(0, 0.0201, 0.71e-3, y=-10e-6, height=0.3e-3, vx_out=0.015, vy_in=-0.15, vsy=-0.02, phase=4.0),
+        ev(0, 0.0251, 1.01e-3, y=5e-6, contact=True, height=35e-6, vx_out=0.03, vy_in=-0.12, vsy=0.03, phase=5.0),
+        ev(0, 0.0261, 1.06e-3, y=30e-6, kind=1, height=33e-6, vx_out=0.05, vy_in=0.01, vsy=0.01, phase=5.5),
+        ev(0, 0.0263, 1.07e-3, y=30e-6, height=0.1e-3, vx_out=0.06, vy_in=-0.005, vsy=0.02, phase=5.6),
+        ev(0, 0.0303, 1.17e-3, y=0.0, vy_in=-0.09, vsy=-0.01, phase=6.0),
+        ev(1, 0.0, 0.0, height=1e-3, vx_out=0.01, vy_in=-0.3, vsy=0.01),
+        ev(1, 0.01, 2e-3, height=1e-3, vx_out=-0.02, vy_in=-0.2, vsy=-0.01),
+        ev(1, 0.02, 1e-3, vy_in=-0.25, vsy=0.01),
+    ])
+
+
+def test_landing_definition_hand_computed():
+    df = landing_table()
+    res = stats.Resolution()
+    b = stats.landing_bounces(df, res)
+    assert b["start"].tolist() == [0, 1, 4, 5, 9, 10]
+    assert b["end"].tolist() == [1, 4, 5, 8, 10, 11]
+    # visible landings = the flight definition's resolved impacts
+    assert b["landing"].tolist() == stats.impact_mask(df, res, True).tolist()
+    assert np.flatnonzero(b["landing"]).tolist() == [1, 4, 5, 8, 10, 11]
+    v = stats.quantity_values(df, res, True, "landing")
+    # distances and durations cover chatter + contact + the visible flight
+    assert v["distance"] == pytest.approx([1e-3, -0.29e-3, 0.3e-3, 0.16e-3, 2e-3, -1e-3], abs=1e-15)
+    assert v["flight_time"] == pytest.approx([0.010, 0.0101, 0.005, 0.0052, 0.01, 0.01])
+    assert v["mean_vx"] == pytest.approx(v["distance"] / v["flight_time"])
+    assert v["mean_vx"][1] == pytest.approx(-0.29e-3 / 0.0101)
+    # highest point in between (chatter 2 µm, contact 20 µm, flight 0.5 mm; contact 35 µm, hop 33 µm, 0.1 mm)
+    assert v["height"].tolist() == [1e-3, 0.5e-3, 0.3e-3, 0.1e-3, 1e-3, 1e-3]
+    assert v["rise"] == pytest.approx([1e-3, 0.5e-3, 0.31e-3, 0.095e-3, 1e-3, 1e-3])   # above the landing point
+    # rebound velocity of the visible landing that opens the bounce (not of the later take-off)
+    assert v["rebound_vx"].tolist() == [0.04, 0.021, 0.015, 0.03, 0.01, -0.02]
+    assert v["incident_vy"].tolist() == [0.10, 0.15, 0.12, 0.09, 0.2, 0.25]
+    r = stats.ratios(df, res, True, "landing")
+    assert (r["n_bounces"], r["n_backward"], r["n_impacts"], r["n_down"]) == (6, 2, 6, 3)
+    # the flight definition on the same table: the merged intervals are simply dropped
+    f = stats.quantity_values(df, res, True, "flight")
+    assert f["distance"] == pytest.approx([1e-3, -0.5e-3, 0.3e-3, 0.1e-3, 2e-3, -1e-3])
+    assert f["rebound_vx"].tolist() == [0.04, -0.03, 0.015, 0.06, 0.01, -0.02]
+    assert f["incident_vy"].tolist() == v["incident_vy"].tolist()
+    # "all": every impact is a landing; releases and contact stay inside the bounces
+    a = stats.landing_bounces(df, res, resolved=False)
+    assert a["start"].tolist() == [0, 1, 2, 4, 5, 7, 9, 10]
+    assert a["end"].tolist() == [1, 2, 4, 5, 7, 8, 10, 11]
+    st = stats.bounce_statistics(df, res, "landing")
+    assert st["definition"] == "landing" and st["resolved"]["n_bounces"] == 6 and st["all"]["n_bounces"] == 8
+    json.dumps(st)
+
+
+def test_landing_keep_mask_cuts_to_n_bounces():
+    df = landing_table()
+    for n, last0 in ((1, 1), (2, 4), (3, 5), (4, 8), (9, 8)):
+        keep = stats.landing_keep_mask(df, n)
+        cut = df[keep]
+        assert int(np.flatnonzero(keep[:9])[-1]) == last0
+        got = stats.quantity_values(cut, definition="landing")["distance"]
+        full = stats.quantity_values(df[df.particle == 0], definition="landing")["distance"]
+        n0 = min(n, 4)
+        assert got[:n0] == pytest.approx(full[:n0])
+        assert stats.ratios(cut, definition="landing")["n_bounces"] == n0 + min(n, 2)
+
+
+def test_definitions_agree_exactly_without_chatter():
+    """Every flight visible and no contact: one flight = one landing-to-landing interval, so
+    every statistic of the two definitions is identical (synthetic table and a reference run)."""
+    from bullet_salt.params import Particle, Plate, Scene
+    from bullet_salt.simulate import simulate
+    synth = table(chain(0, [1e-4, 3e-4, 2e-4, 5e-4]) + chain(1, [2e-4, 1e-4, 4e-4])
+                  + [ev(2, 0.0, 0.0, kind=1, height=1e-3), ev(2, 0.01, 1e-3, vy_in=-0.1)])
+    run = simulate(Scene(Plate(35e-6, 35e-6, 280.0), Particle(500e-6, 2500.0, 0.9, 0.1)),
+                   n_bounces=300, n_particles=3, seed=5)
+    assert not run["contact"].any()            # precondition: no contact interval in this run
+    for df, res in ((synth, stats.Resolution()), (run, stats.Resolution(0.0, 0.0))):
+        fl = stats.bounce_statistics(df, res, "flight")
+        la = stats.bounce_statistics(df, res, "landing")
+        assert fl.pop("definition") == "flight" and la.pop("definition") == "landing"
+        assert fl == la
+        for resolved in (True, False):
+            a = stats.quantity_values(df, res, resolved, "flight")
+            b = stats.quantity_values(df, res, resolved, "landing")
+            for q in stats.QUANTITIES:
+                assert np.array_equal(a[q], b[q]), q
+    # default resolution: the run's few sub-resolution hops are merged into the landing bounces,
+    # which then tile each trajectory from its first bounce to its last visible landing
+    b = stats.landing_bounces(run)
+    x = run["x"].to_numpy()
+    pid = run["particle"].to_numpy()[b["start"]]
+    span = sum(x[b["end"][pid == p][-1]] - x[b["start"][pid == p][0]] for p in np.unique(pid))
+    dl = stats.quantity_values(run, definition="landing")["distance"]
+    df_ = stats.quantity_values(run, definition="flight")["distance"]
+    assert dl.sum() == pytest.approx(span, rel=1e-12)
+    assert len(dl) == len(df_) and not np.array_equal(dl, df_)
+
+
+def test_definition_is_checked():
+    with pytest.raises(ValueError, match="definition must be one of flight, landing"):
+        stats.bounce_statistics(hand_table(), definition="camera")
+    with pytest.raises(ValueError, match="definition"):
+        stats.quantity_values(hand_table(), definition="Landing")

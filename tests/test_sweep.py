@@ -351,3 +351,40 @@ def test_dead_worker_fails_its_tasks_keeps_written_ones(tmp_path):
     for r in got:                            # ok <=> its table is on disk and reads
         assert r.ok == is_done(out, r.id)
     assert any(r.ok for r in got)         # tasks finished before the crash are kept
+
+
+def test_definition_key_sets_summary_and_reuses_tables(tmp_path):
+    """The sweep-file key ``definition`` changes the summary statistics, not the task ids: a rerun
+    under the other definition recomputes the summaries from the stored tables."""
+    from bullet_salt.studies.sweep import summary_row
+    body = """backends = ["reference"]
+seeds = [0]
+n_bounces = 300
+n_particles = 1
+skip = 20
+[set]
+"particle.restitution" = 0.2
+"particle.diameter" = 150e-6
+[vary]
+"particle.friction" = [0.1, 0.3]
+"""
+    flight = sweep_file(tmp_path, body, "flight.toml")
+    landing = sweep_file(tmp_path, 'definition = "landing"\n' + body, "landing.toml")
+    assert read_sweep(landing).definition == "landing" and read_sweep(flight).definition == "flight"
+    assert [t.id for t in make_tasks(read_sweep(landing))] == [t.id for t in make_tasks(read_sweep(flight))]
+    out = tmp_path / "out"
+    run_sweep(landing, out, workers=0, progress=False)
+    s_land = pd.read_parquet(out / "summary.parquet").set_index("id")
+    res = run_sweep(flight, out, workers=0, progress=False)
+    assert res["n_ran"] == 0                                    # the tables are reused
+    s_fl = pd.read_parquet(out / "summary.parquet").set_index("id")
+    for tid in s_land.index:
+        df = read_table(task_file(out, tid))
+        for s, d in ((s_land, "landing"), (s_fl, "flight")):
+            want = summary_row(df, definition=d)
+            assert s.loc[tid, "definition"] == d
+            assert s.loc[tid, "resolved.distance.median"] == want["resolved.distance.median"]
+    assert (s_land["resolved.mean_vx.median"] != s_fl["resolved.mean_vx.median"]).any()
+    bad = sweep_file(tmp_path, 'definition = "camera"\n' + body, "bad.toml")
+    with pytest.raises(ValueError, match="definition"):
+        read_sweep(bad)

@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import argparse
+import math
 import os
 import sys
 from dataclasses import replace
@@ -10,7 +11,7 @@ from pathlib import Path
 from ..errors import InputError
 from ..io import default_scene
 from ..params import read_scene_file
-from ..stats import Resolution
+from ..stats import DEFINITIONS, PAPER_DEFINITION, Resolution
 from ..studies import calibrate as C
 from . import nonneg_int, number_type
 
@@ -23,6 +24,17 @@ def parse_fit(text: str) -> list[str]:
     if bad or not names:
         raise InputError(f"--fit takes a comma list of e, mu, tau; got {text!r}")
     return [alias[n] for n in dict.fromkeys(names)]
+
+
+def parse_grid(text: str, opt: str) -> tuple[float, ...]:
+    """A comma list of finite numbers for a --grid-* option (InputError naming the option)."""
+    try:
+        vals = tuple(float(v) for v in str(text).split(",") if v.strip())
+    except ValueError:
+        vals = ()
+    if not vals or not all(math.isfinite(v) for v in vals):
+        raise InputError(f"--{opt.replace('_', '-')} takes a comma list of numbers, got {text!r}")
+    return vals
 
 
 def command_line(args: argparse.Namespace) -> str:
@@ -40,17 +52,21 @@ def command_line(args: argparse.Namespace) -> str:
     parts.append(f"--scene {rel(args.scene)}")
     if getattr(args, "apply", None):
         parts.append(f"--apply {rel(args.apply)}")
-    for opt in ("particle", "measured", "fit", "samples", "seed"):
-        v = getattr(args, opt)
+    for opt in ("particle", "measured", "fit", "samples", "seed", "grid_e", "grid_mu", "grid_density"):
+        v = getattr(args, opt, None)
         if v is not None:
-            parts.append(f"--{opt} {rel(v) if opt == 'measured' else v}")
+            parts.append(f"--{opt.replace('_', '-')} {rel(v) if opt == 'measured' else v}")
+    if getattr(args, "definition", None) is not None:
+        parts.append(f"--definition {args.definition}")
+    if getattr(args, "height_reference", "height") != "height":
+        parts.append(f"--height-reference {args.height_reference}")
     res = Resolution()
     if args.min_flight_time != res.min_flight_time:
         parts.append(f"--min-flight-time {args.min_flight_time:g}")
     if args.min_rise != res.min_rise:
         parts.append(f"--min-rise {args.min_rise:g}")
-    for flag in ("quick", "resolution_check", "write_scene"):
-        if getattr(args, flag):
+    for flag in ("quick", "resolution_check", "definition_check", "write_scene"):
+        if getattr(args, flag, False):
             parts.append("--" + flag.replace("_", "-"))
     return " ".join(parts)
 
@@ -63,7 +79,11 @@ def run(args: argparse.Namespace) -> int:
         print(f"rewrote [particles.{', '.join(names)}] of {scene_path} from {args.apply}/table1.json")
         return 0
     settings = C.SETTINGS.pick(args.quick)
-    settings = replace(settings, resolution=Resolution(args.min_flight_time, args.min_rise))
+    settings = replace(settings, resolution=Resolution(args.min_flight_time, args.min_rise),
+                       definition=args.definition, height_reference=args.height_reference)
+    for opt in ("grid_e", "grid_mu", "grid_density"):
+        if getattr(args, opt) is not None:
+            settings = replace(settings, **{opt: parse_grid(getattr(args, opt), opt)})
     if args.seed is not None:
         settings = replace(settings, seed=args.seed)
     if args.samples is not None:
@@ -75,10 +95,12 @@ def run(args: argparse.Namespace) -> int:
     log = (lambda s: None) if args.quiet else (lambda s: print(s, file=sys.stderr, flush=True))
     table, _ = C.calibrate(scene_path, args.out, settings, particle=args.particle, measured=args.measured,
                            fit_names=parse_fit(args.fit) if args.fit else None,
-                           check_resolution=args.resolution_check, rewrite_scene=args.write_scene,
+                           check_resolution=args.resolution_check,
+                           check_definitions=args.definition_check, rewrite_scene=args.write_scene,
                            quick=args.quick, command=command_line(args), log=log)
     for row in table:
-        print(f"{row['particle']}: e = {row['restitution']:.3f} ± {row.get('e_sigma', 0):.3f}, "
+        variant = "" if row.get("variant", "free") == "free" else f" ({row['variant']})"
+        print(f"{row['particle']}{variant}: e = {row['restitution']:.3f} ± {row.get('e_sigma', 0):.3f}, "
               f"mu = {row['friction']:.3f} ± {row.get('mu_sigma', 0):.3f}, tau = {row['tau_s']:.4g} s "
               f"(rho = {row['density_kg_m3']:.4g} kg/m3 at D = {row['diameter_m'] * 1e6:.0f} um), "
               f"chi2 = {row['chi2']:.1f} / dof {row['dof']}")
@@ -103,6 +125,20 @@ def add_parser(sub) -> None:
                    help="resolution: lowest resolved rise [m] (default 5e-6)")
     p.add_argument("--resolution-check", action="store_true",
                    help="also evaluate the fitted values with every flight counted (Resolution(0, 0))")
+    p.add_argument("--definition", choices=DEFINITIONS, default=PAPER_DEFINITION,
+                   help=f"what counts as a bounce: one visible flight (flight) or visible landing to visible "
+                        f"landing (landing); default {PAPER_DEFINITION}, the one models/paper.toml was fitted "
+                        f"under (the Python functions default to flight); docs/conventions.md")
+    p.add_argument("--height-reference", choices=C.HEIGHT_REFERENCES, default="height",
+                   help="compare height targets with the height above the oscillation centre (height, "
+                        "default) or above the launch/landing point (rise)")
+    p.add_argument("--grid-e", default=None, metavar="LIST",
+                   help="comma list: the grid's restitution values (default: FitSettings.grid_e)")
+    p.add_argument("--grid-mu", default=None, metavar="LIST", help="comma list: the grid's friction values")
+    p.add_argument("--grid-density", default=None, metavar="LIST",
+                   help="comma list: the grid's densities [kg/m3] (tau = rho D^2 / 18 eta)")
+    p.add_argument("--definition-check", action="store_true",
+                   help="also score the fitted values under both definitions and both height references")
     p.add_argument("--write-scene", action="store_true",
                    help="rewrite the [particles.*] tables of --scene with the fitted values and provenance")
     p.add_argument("--apply", default=None, metavar="DIR",

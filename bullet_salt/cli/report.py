@@ -12,6 +12,7 @@ from .. import backends
 from .. import report as R
 from ..errors import InputError
 from ..io import atomic_write, default_scene, prepare_out_dir, write_json
+from ..stats import DEFINITIONS, PAPER_DEFINITION
 from . import nonneg_int, positive_int
 
 
@@ -34,15 +35,18 @@ def run_reproduce(args: argparse.Namespace) -> int:
     t0 = time.perf_counter()
     scene, out, plan = _prepare(args)
     study = R.run_study(scene, quick=args.quick, workers=args.workers, seed=args.seed, fidelity=False,
-                        sections=False, out_dir=out, plan=plan)
+                        sections=False, out_dir=out, plan=plan, definition=args.definition)
     t1 = time.perf_counter()
     paths = R.write_figures(study, out)
     study.walls["figures_s"] = time.perf_counter() - t1
     study.walls["total_s"] = time.perf_counter() - t0
     write_json(out / "numbers.json", {"scene_file": str(scene), "quick": args.quick,
                                       "backends": list(study.backends),
-                                      "resolution": asdict(study.resolution), "reported": study.reported,
+                                      "resolution": asdict(study.resolution), "definition": study.definition,
+                                      "reported": study.reported,
+                                      "reported_by_definition": study.reported_by_definition,
                                       "wall_times_s": study.walls})
+    print(f"bounce definition: {study.definition}")
     for line in R.headline_lines(study):
         print(line)
     print(f"wrote {len(paths)} figures (PNG + SVG) to {out / 'figures'} and {out / 'numbers.json'} "
@@ -54,7 +58,7 @@ def run_validate(args: argparse.Namespace) -> int:
     t0 = time.perf_counter()
     scene, out, plan = _prepare(args)
     study = R.run_study(scene, quick=args.quick, workers=args.workers, seed=args.seed, fidelity=True,
-                        sections=not args.no_sections, out_dir=out, plan=plan)
+                        sections=not args.no_sections, out_dir=out, plan=plan, definition=args.definition)
     t1 = time.perf_counter()
     figs = R.write_figures(study, out)
     study.walls["figures_s"] = time.perf_counter() - t1
@@ -63,6 +67,7 @@ def run_validate(args: argparse.Namespace) -> int:
     write_json(out / "summary.json", summ)
     page = R.build_html(study, summ, figs, out)
     atomic_write(out / "report.html", lambda tmp: tmp.write_text(page, encoding="utf-8"))
+    print(f"bounce definition: {study.definition}")
     for line in R.headline_lines(study):
         print(line)
     for s in study.sections:
@@ -80,6 +85,10 @@ def _common(p: argparse.ArgumentParser) -> None:
     p.add_argument("--seed", type=nonneg_int, default=0, help="base seed (reference; engines seed+1, pilot seed+2)")
     p.add_argument("--backends", default="bullet",
                    help="comma-separated engines compared with the exact reference (default: bullet)")
+    p.add_argument("--definition", choices=DEFINITIONS, default=PAPER_DEFINITION,
+                   help=f"what counts as a bounce (default {PAPER_DEFINITION}, the one models/paper.toml was "
+                        "fitted under; the Python functions default to flight): one visible flight (flight) "
+                        "or visible landing to visible landing (landing); docs/conventions.md")
 
 
 def add_parser(sub) -> None:

@@ -7,7 +7,7 @@ from typing import TYPE_CHECKING, Any, Mapping, Sequence
 
 import numpy as np
 
-from ..stats import key, spread_of
+from ..stats import DEFINITIONS, key, spread_of
 from ..theory import backward_threshold, fig7_analysis
 from .paper import FIG7_THRESHOLD, FIG7_VS, PAPER, QUANTITIES, REPORTED
 
@@ -97,6 +97,35 @@ def reported_numbers(study: Study) -> list[dict[str, Any]]:
                                + (b["std"] ** 2 / b["n"] if b["n"] > 1 else math.nan))
                 row[f"z_{engine}_reference"] = (b["mean"] - r["mean"]) / se if se > 0 else math.nan
             row["paper_in_reference_band"] = inband
+            rows.append(row)
+    return rows
+
+
+def reported_by_definition(study: Study) -> list[dict[str, Any]]:
+    """One row per particle and reported number: the paper's value against the reference under
+    every bounce definition (mean, std, 5-95 % over samples, z = (mean - paper)/std of one sample,
+    and whether the paper's value lies in the 5-95 % band); empty without
+    ``Analysis.spread_by_definition``."""
+    rows = []
+    for name, p in study.particles.items():
+        by = p["reference"].spread_by_definition
+        if not by:
+            continue
+        scene = study.scenes[name]
+        for item in REPORTED:
+            paper = item.paper_value(name)
+            row = {"particle": name, "figure": item.figure, "statistic": item.label, "key": item.key,
+                   "unit": item.unit, "scale": item.scale, "paper": paper}
+            for d in DEFINITIONS:
+                if item.key == FIG7_THRESHOLD:
+                    s = _threshold_spread(spread_of(by[d], _MEDIAN_INCIDENT), scene)
+                else:
+                    s = spread_of(by[d], item.key)
+                z = ((s["mean"] - paper) / s["std"] if paper is not None and s["n"] > 1 and s["std"] > 0
+                     else math.nan)
+                inband = (None if paper is None or not math.isfinite(s["q05"])
+                          else bool(s["q05"] <= paper <= s["q95"]))
+                row[d] = {**s, "z_paper": z, "paper_in_band": inband}
             rows.append(row)
     return rows
 

@@ -65,8 +65,11 @@ def backend_style(name: str) -> dict[str, Any]:
     return dict(_FALLBACK[name])
 
 
-def resolution_text(res: Resolution) -> str:
-    """Caption fragment naming the bounce resolution."""
+def resolution_text(res: Resolution, definition: str = "flight") -> str:
+    """Caption fragment naming the bounce resolution (and, for ``"landing"``, the definition)."""
+    if definition == "landing":
+        return (f"landing-to-landing bounces (visible landings end a flight of ≥ {res.min_flight_time * 1e3:g} ms "
+                f"and ≥ {res.min_rise * 1e6:g} µm rise; chatter and contact in between belong to the bounce)")
     return (f"resolved bounces only (flight time ≥ {res.min_flight_time * 1e3:g} ms and "
             f"rise ≥ {res.min_rise * 1e6:g} µm)")
 
@@ -113,7 +116,8 @@ def _mark_paper(ax, mark: Mapping[str, Any] | None, scale: float, vertical: bool
 
 
 def ecdf_figure(values: Mapping[str, Mapping[str, Any]], quantity: str,
-                marks: Mapping[str, Mapping[str, Any]], res: Resolution, title: str) -> Figure:
+                marks: Mapping[str, Mapping[str, Any]], res: Resolution, title: str,
+                definition: str = "flight") -> Figure:
     """One panel per particle: ECDF of ``quantity`` for each backend, paper range and median.
 
     ``values``: {particle: {backend: array [SI]}}.
@@ -139,7 +143,7 @@ def ecdf_figure(values: Mapping[str, Mapping[str, Any]], quantity: str,
     axes[0].set_ylabel("cumulative distribution $F$")
     axes[0].legend(fontsize=7, loc="lower right")
     fig.suptitle(title, fontsize=10)
-    _caption(fig, f"Statistics over {resolution_text(res)}. Shaded: range reported in the paper's text; "
+    _caption(fig, f"Statistics over {resolution_text(res, definition)}. Shaded: range reported in the paper's text; "
                   "dotted line and dot: the paper's median. Solid black: exact reference; other line "
                   "styles: the engines in the legend.")
     return fig
@@ -379,7 +383,7 @@ def build_figures(study: Study) -> dict[str, Figure]:
     traj = {n: {b: p[b].trajectory for b in study.backends} for n, p in study.particles.items()}
     out = {"fig1_trajectories": fig1_trajectories(traj, study.scenes, PAPER["fig1"], res)}
     for stem, (q, title) in ECDF_FIGURES.items():
-        out[stem] = ecdf_figure(pooled_values(study, q), q, PAPER.get(q, {}), res, title)
+        out[stem] = ecdf_figure(pooled_values(study, q), q, PAPER.get(q, {}), res, title, study.definition)
     out["fig5_phase"] = fig5_phase(pooled_values(study, "phase"), ratios, any_scene.plate.ay, PAPER["phase"], res)
     out["fig7_impulse"] = fig7_impulse({b: fig7_data(study, b) for b in study.backends}, PAPER["fig7_threshold"])
     return {stem: out[stem] for stem, _ in FIGURES}

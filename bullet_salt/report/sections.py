@@ -17,6 +17,7 @@ import numpy as np
 
 from ..io import json_clean
 from ..plausibility import CHECKS as PLAUSIBILITY_CHECKS
+from ..stats import DEFINITIONS
 from .figures import backend_style
 from .paper import PAPER
 
@@ -169,8 +170,18 @@ def section_scene(study: Study, summ: Mapping[str, Any], figs: Mapping[str, Any]
         rows.append([n, fmt(q.diameter, 1e6), fmt(q.density), fmt(q.restitution), fmt(q.friction),
                      fmt(sc.tau, 1e3), str(prov)])
     res = study.resolution
+    definition = study.definition
+    what = (f"<p><b>Bounce definition: {html.escape(definition)}</b> (<code>--definition</code>, "
+            "docs/conventions.md §6a). "
+            + ("A bounce is one visible flight. " if definition == "flight" else
+               "A bounce runs from one visible landing (an impact that ends a visible flight) to the next; "
+               "chatter, sliding contact and sub-resolution hops in between belong to it: its distance, "
+               "duration and mean v_x cover the whole interval, its height is the highest point in between, "
+               "its rebound and incident velocities are those of the landing. ")
+            + "</p>")
     return (head + html_table(["particle", "D [µm]", "ρ [kg/m³]", "e", "μ", "τ [ms]", "provenance"], rows)
-            + f"<p>Resolution (what counts as a bounce, <code>stats.Resolution</code>): flight time ≥ "
+            + what
+            + f"<p>Resolution (what counts as visible, <code>stats.Resolution</code>): flight time ≥ "
               f"{res.min_flight_time * 1e3:g} ms and rise ≥ {res.min_rise * 1e6:g} µm. Every statistic "
               f"below is over resolved bounces (impact statistics over impacts ending one).</p>")
 
@@ -197,7 +208,37 @@ def section_reported(study: Study, summ: Mapping[str, Any], figs: Mapping[str, A
              f"(the paper reports one sample).</p>")
     return intro + html_table(["particle", "figure", "statistic", "unit", "paper", "reference",
                                *[label(e) for e in engines], *[f"z {label(e)}" for e in engines],
-                               "paper in band"], rows, cls)
+                               "paper in band"], rows, cls) + section_definitions(study)
+
+
+def section_definitions(study: Study) -> str:
+    """The paper's numbers against the reference under both bounce definitions (C first: the
+    particle whose chatter and sliding make the definitions differ most)."""
+    rows_in = study.reported_by_definition
+    if not rows_in:
+        return ""
+    order = sorted({r["particle"] for r in rows_in}, key=lambda n: (n != "C", n))
+    rows, cls = [], []
+    for n in order:
+        for r in (r for r in rows_in if r["particle"] == n):
+            sc = r["scale"]
+            cells = [r["particle"], r["figure"], r["statistic"], r["unit"], fmt(r["paper"], sc)]
+            for d in DEFINITIONS:
+                cells += [_spread_cell(r[d], sc), fmt(r[d]["z_paper"], 1, 2), fmt(r[d]["paper_in_band"])]
+            rows.append(cells)
+            zs = [abs(r[d]["z_paper"]) for d in DEFINITIONS if isinstance(r[d]["z_paper"], float)
+                  and math.isfinite(r[d]["z_paper"])]
+            cls.append("bad" if zs and min(zs) > 3 else "")
+    head = ["particle", "figure", "statistic", "unit", "paper"]
+    for d in DEFINITIONS:
+        head += [f"reference, {d}", f"z ({d})", f"in band ({d})"]
+    return ("<h3>The paper's numbers under both bounce definitions (reference backend)</h3>"
+            f"<p>This report uses <b>{html.escape(study.definition)}</b>. Here the same reference "
+            "runs are also summarised under the other definition, each on samples cut to the same number of its "
+            "own bounces. z = (mean − paper)/std of single samples (the paper reports one sample); rows where "
+            "both |z| > 3 are shaded. The impact statistics (|v_py1|, φ, N_down) are the same set of impacts "
+            "under both definitions; they differ only through the sample cut.</p>"
+            + html_table(head, rows, cls))
 
 
 def section_distributions(study: Study, summ: Mapping[str, Any], figs: Mapping[str, Any]) -> str:

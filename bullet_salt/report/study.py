@@ -25,8 +25,8 @@ from pathlib import Path
 from typing import Any
 
 from ..params import Scene, load_scene, scene_particles
-from ..stats import Resolution
-from .compare import ks_table, reported_numbers
+from ..stats import Resolution, check_definition
+from .compare import ks_table, reported_by_definition, reported_numbers
 from .plan import PLANS, RunPlan
 from .sections import Section, section_providers
 from .tasks import (Analysis, FidelityTask, RecurrenceTask, SectionTask, SimulationTask, events_per_sample,
@@ -77,6 +77,10 @@ class Study:
     walls: dict[str, Any]
     ks: list[dict[str, Any]] = field(default_factory=list)
     reported: list[dict[str, Any]] = field(default_factory=list)
+    #: what counts as a bounce in every statistic (:data:`bullet_salt.stats.DEFINITIONS`)
+    definition: str = "flight"
+    #: the paper's numbers against the reference under every definition (compare.reported_by_definition)
+    reported_by_definition: list[dict[str, Any]] = field(default_factory=list)
 
     @property
     def engines(self) -> tuple[str, ...]:
@@ -96,14 +100,19 @@ def load_particles(scene_path: str | Path) -> dict[str, Scene]:
 
 def run_study(scene_path: str | Path, quick: bool = False, workers: int = 2, seed: int = 0,
               fidelity: bool = True, sections: bool = True, out_dir: str | Path | None = None,
-              res: Resolution = Resolution(), plan: RunPlan | None = None) -> Study:
+              res: Resolution = Resolution(), plan: RunPlan | None = None,
+              definition: str = "flight") -> Study:
     """Pilot, engines, reference, fidelity and optional sections for every particle of a scene
     (``plan``: default :data:`PLANS` ``.pick(quick)``).
 
     Seeds: pilot ``seed + 2``, reference ``seed``, engines ``seed + 1``, the long recurrence
-    run ``seed + 3`` (independent drops).
+    run ``seed + 3`` (independent drops). Every statistic uses the bounce ``definition``
+    (:data:`bullet_salt.stats.DEFINITIONS`; the command line's default is
+    ``stats.PAPER_DEFINITION``); the reference is also summarised under the other one
+    (``Study.reported_by_definition``).
     """
     from ..simulate import simulate
+    check_definition(definition)
     t0 = time.perf_counter()
     plan = plan or PLANS.pick(quick)
     scenes = load_particles(scene_path)
@@ -112,7 +121,8 @@ def run_study(scene_path: str | Path, quick: bool = False, workers: int = 2, see
     for name, sc in scenes.items():
         pilot = simulate(sc, n_bounces=plan.pilot_events, n_particles=plan.pilot_particles,
                          seed=seed + 2, skip=plan.skip)
-        n_ev, share, per_event = events_per_sample(pilot, res, plan.target_bounces, plan.event_margin)
+        n_ev, share, per_event = events_per_sample(pilot, res, plan.target_bounces, plan.event_margin,
+                                                   definition)
         t_end = plan.t_end_factor * (plan.skip + n_ev) * per_event + 20 * sc.plate.period
         n_ref = int(math.ceil(n_ev * plan.ref_event_margin / plan.event_margin))
         pilots[name] = Pilot(n_ev, n_ref, share, per_event, t_end, t_end * n_ref / n_ev)
@@ -127,7 +137,7 @@ def run_study(scene_path: str | Path, quick: bool = False, workers: int = 2, see
             p = pilots[name]
             tasks.append((f"{engine} {name}", SimulationTask(
                 scenes[name].to_dict(), engine, nb, p.n_events, plan.skip, p.t_end_s, seed + 1, res,
-                nb, nb, plan.options(engine), plan.target_bounces)))
+                nb, nb, plan.options(engine), plan.target_bounces, definition)))
     prov = section_providers() if sections else []
     for mod in prov:
         tasks.append((f"section {mod}", SectionTask(mod, str(scene_path), quick, str(out_dir))))
@@ -135,7 +145,8 @@ def run_study(scene_path: str | Path, quick: bool = False, workers: int = 2, see
         p = pilots[name]
         tasks.append((f"{REFERENCE} {name}", SimulationTask(
             scenes[name].to_dict(), REFERENCE, nb * ng, p.n_events_reference, plan.skip,
-            p.t_end_reference_s, seed, res, nb, plan.spread_samples, {}, plan.target_bounces)))
+            p.t_end_reference_s, seed, res, nb, plan.spread_samples, {}, plan.target_bounces,
+            definition, True)))
     if fidelity:
         for engine in plan.engines:
             for name in order:
@@ -158,9 +169,10 @@ def run_study(scene_path: str | Path, quick: bool = False, workers: int = 2, see
         for n in scenes}
     study = Study(scene_path=str(scene_path), quick=quick, seed=seed, workers=workers, plan=plan,
                   resolution=res, pilots=pilots, scenes=scenes, particles=particles,
-                  sections=[results[f"section {m}"] for m in prov], walls=walls)
+                  sections=[results[f"section {m}"] for m in prov], walls=walls, definition=definition)
     t2 = time.perf_counter()
     study.ks = ks_table(study)
     study.reported = reported_numbers(study)
+    study.reported_by_definition = reported_by_definition(study)
     walls["compare_s"] = time.perf_counter() - t2
     return study

@@ -65,8 +65,9 @@ def summary(study: Study) -> dict[str, Any]:
         "scene_file": study.scene_path, "scene_tables": scene_info(study.scene_path),
         "quick": study.quick, "backends": list(study.backends), "seeds": seeds,
         "plan": asdict(study.plan), "resolution": asdict(study.resolution),
+        "definition": study.definition,
         "pilots": {n: asdict(p) for n, p in study.pilots.items()},
-        "reported": study.reported, "ks": study.ks, "fig7_thresholds": fig7, "particles": parts,
+        "reported": study.reported, "reported_by_definition": study.reported_by_definition, "ks": study.ks, "fig7_thresholds": fig7, "particles": parts,
         "sections": [s.record() for s in study.sections],
         "versions": versions(), "wall_times_s": study.walls,
     })

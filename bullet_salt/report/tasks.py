@@ -26,13 +26,18 @@ def log(msg: str, t0: float) -> None:
 
 # --- sample sizing -----------------------------------------------------------------------------
 
-def events_per_sample(pilot, res: Resolution, target_bounces: int, margin: float = 1.0) -> tuple[int, float, float]:
+def events_per_sample(pilot, res: Resolution, target_bounces: int, margin: float = 1.0,
+                      definition: str = "flight") -> tuple[int, float, float]:
     """Events per sample so that it holds ``margin`` x ``target_bounces`` resolved bounces on average.
 
     Returns (n_events, resolved share of events, mean simulated time per event [s]) measured
-    on a pilot event table; the share is floored at 2 % (at most 50x the target).
+    on a pilot event table; the share is floored at 2 % (at most 50x the target). Bounces are
+    counted under ``definition``.
     """
-    share = float(stats.resolved_mask(pilot, res).sum()) / max(len(pilot), 1)
+    if stats.check_definition(definition) == "landing":
+        share = float(len(stats.landing_bounces(pilot, res)["start"])) / max(len(pilot), 1)
+    else:
+        share = float(stats.resolved_mask(pilot, res).sum()) / max(len(pilot), 1)
     span = pilot.groupby("particle")["t"].agg(["min", "max"])
     per_event = float((span["max"] - span["min"]).sum()) / max(len(pilot) - len(span), 1)
     return int(math.ceil(margin * target_bounces / max(share, 0.02))), share, per_event
@@ -47,10 +52,14 @@ def group_cumsum(groups: np.ndarray, values: np.ndarray) -> np.ndarray:
     return c - base
 
 
-def truncate_to_bounces(df, res: Resolution, n_bounces: int):
+def truncate_to_bounces(df, res: Resolution, n_bounces: int, definition: str = "flight"):
     """Each particle's rows up to (and including) the row that starts its ``n_bounces``-th
     resolved bounce, so every sample holds exactly ``n_bounces`` resolved bounces whatever the
-    backend's share of unresolved events; particles with fewer keep all their rows."""
+    backend's share of unresolved events; particles with fewer keep all their rows.
+    ``definition="landing"``: up to the visible landing closing the ``n_bounces``-th
+    landing-to-landing bounce (:func:`bullet_salt.stats.landing_keep_mask`)."""
+    if stats.check_definition(definition) == "landing":
+        return df[stats.landing_keep_mask(df, n_bounces, res)].reset_index(drop=True)
     rm = stats.resolved_mask(df, res).astype(np.int64)
     pid = df["particle"].to_numpy()
     count = group_cumsum(pid, rm)
@@ -68,7 +77,9 @@ class Analysis:
     samples (each particle one sample, all its events); ``attractors`` over the same samples;
     pooled ``statistics``, ``table2``, ``table3``; the first rows of particle 0 for Fig. 1
     (``trajectory``); the run record (``attrs``: settings, seeds, counts, times); the
-    :func:`bullet_salt.stats.recurrence` digest of the whole table (``recurrence``)."""
+    :func:`bullet_salt.stats.recurrence` digest of the whole table (``recurrence``); with both
+    definitions asked for (the reference), ``spread_by_definition``: the sampling spread under
+    every bounce definition, each on samples cut to the target number of its own bounces."""
     groups: list[dict[str, np.ndarray]]
     spread: dict[str, Any]
     attractors: dict[str, Any]
@@ -78,6 +89,7 @@ class Analysis:
     trajectory: list[dict[str, Any]]
     attrs: dict[str, Any]
     recurrence: dict[str, Any] = field(default_factory=dict)
+    spread_by_definition: dict[str, Any] | None = None
     wall_simulate_s: float = math.nan
     wall_analyze_s: float = math.nan
     cpu_s: float = math.nan
@@ -99,17 +111,24 @@ def _attrs_summary(df) -> dict[str, Any]:
 
 
 def analyze_table(df, scene, res: Resolution, group_size: int, spread_samples: int,
-                  n_bounces: int | None = None) -> Analysis:
+                  n_bounces: int | None = None, definition: str = "flight",
+                  both_definitions: bool = False) -> Analysis:
     """The :class:`Analysis` of one backend's event table; with ``n_bounces`` each particle is
     first cut to that many resolved bounces (:func:`truncate_to_bounces`), ``group_size``
-    particles per KS group, the first ``spread_samples`` particles for spread and attractors."""
+    particles per KS group, the first ``spread_samples`` particles for spread and attractors.
+    Bounces are those of ``definition``; ``both_definitions`` adds ``spread_by_definition``."""
     attrs = _attrs_summary(df)
     rec = digest(stats.recurrence(df))     # before the attrs go: kicks re-run the scene they record
     df = df.copy()
     df.attrs = {}        # pandas deep-copies attrs on every column access: drop them for speed
+    full = df
     if n_bounces is not None:
-        df = truncate_to_bounces(df, res, n_bounces)
-    per = stats.resolved_mask(df, res).astype(int)
+        df = truncate_to_bounces(df, res, n_bounces, definition)
+    if definition == "landing":
+        per = np.zeros(len(df), dtype=int)
+        per[stats.landing_bounces(df, res)["start"]] = 1
+    else:
+        per = stats.resolved_mask(df, res).astype(int)
     counts = np.bincount(df["particle"].to_numpy(), weights=per)[np.sort(df["particle"].unique())]
     attrs["resolved_bounces_per_sample"] = {"min": int(counts.min()), "median": float(np.median(counts)),
                                             "max": int(counts.max()),
@@ -119,15 +138,26 @@ def analyze_table(df, scene, res: Resolution, group_size: int, spread_samples: i
     groups = []
     for g in range(max(len(ids) // group_size, 1)):
         sel = df[df["particle"].isin(ids[g * group_size:(g + 1) * group_size])]
-        vals = stats.quantity_values(sel, res, True)
+        vals = stats.quantity_values(sel, res, True, definition)
         groups.append({q: vals[q] for q in QUANTITIES})
     sub = df[df["particle"].isin(ids[:spread_samples])]
     first = df[df["particle"] == ids[0]].head(400)
-    return Analysis(groups=groups, spread=stats.sampling_spread(sub, res, n_events=None),
-                    attractors=stats.attractors(sub, res, n_events=None),
-                    statistics=stats.bounce_statistics(df, res),
-                    table2=theory.table2_from_events(scene, df, res), table3=theory.table3(df, res),
-                    trajectory=first.to_dict("records"), attrs=attrs, recurrence=rec)
+    spread = stats.sampling_spread(sub, res, n_events=None, definition=definition)
+    by = None
+    if both_definitions:
+        by = {definition: spread}
+        for d in stats.DEFINITIONS:
+            if d not in by:
+                cut = full if n_bounces is None else truncate_to_bounces(full, res, n_bounces, d)
+                by[d] = stats.sampling_spread(cut[cut["particle"].isin(ids[:spread_samples])], res,
+                                              n_events=None, definition=d)
+    return Analysis(groups=groups, spread=spread,
+                    attractors=stats.attractors(sub, res, n_events=None, definition=definition),
+                    statistics=stats.bounce_statistics(df, res, definition),
+                    table2=theory.table2_from_events(scene, df, res, definition=definition),
+                    table3=theory.table3(df, res, definition),
+                    trajectory=first.to_dict("records"), attrs=attrs, recurrence=rec,
+                    spread_by_definition=by)
 
 
 # --- the tasks ---------------------------------------------------------------------------------
@@ -135,7 +165,8 @@ def analyze_table(df, scene, res: Resolution, group_size: int, spread_samples: i
 @dataclass(frozen=True)
 class SimulationTask:
     """Simulate one particle kind (``scene``, as :meth:`Scene.to_dict`) on one backend, cut
-    each particle to ``target`` resolved bounces and analyse it (:func:`analyze_table`)."""
+    each particle to ``target`` resolved bounces of ``definition`` and analyse it
+    (:func:`analyze_table`; ``both_definitions``: also the spread under every definition)."""
     scene: dict[str, Any]
     backend: str
     n_particles: int
@@ -148,6 +179,8 @@ class SimulationTask:
     spread_samples: int
     options: dict[str, Any] = field(default_factory=dict)
     target: int | None = None
+    definition: str = "flight"
+    both_definitions: bool = False
 
     def run(self) -> Analysis:
         from ..params import Scene
@@ -157,7 +190,8 @@ class SimulationTask:
         df = simulate(scene, backend=self.backend, n_bounces=self.n_events, t_end=self.t_end,
                       n_particles=self.n_particles, seed=self.seed, skip=self.skip, **self.options)
         t1 = time.perf_counter()
-        out = analyze_table(df, scene, self.resolution, self.group_size, self.spread_samples, self.target)
+        out = analyze_table(df, scene, self.resolution, self.group_size, self.spread_samples, self.target,
+                            self.definition, self.both_definitions)
         out.wall_simulate_s = t1 - t0
         out.wall_analyze_s = time.perf_counter() - t1
         out.cpu_s = time.process_time() - c0

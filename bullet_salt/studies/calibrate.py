@@ -68,6 +68,19 @@ CSV_COLUMNS = {"height_m": "height", "distance_m": "distance", "rebound_vx_m_s":
 CSV_QUANTILES = (0.1, 0.25, 0.5, 0.75, 0.9)
 #: Fewest finite values a camera CSV column needs.
 MIN_MEASURED = 20
+#: Material density [kg/m³] kept for a paper particle whose τ the data do not constrain. The
+#: paper names no material; for the 500 and 50 µm size classes we assume soda-lime glass beads
+#: (2500 kg/m³, the provisional reconstruction's value). C is an agglomerate of 0.5 µm primaries
+#: of unknown porosity: no material value, its fitted τ is reported as it is.
+PAPER_MATERIAL_DENSITY = {"A": 2500.0, "B": 2500.0}
+#: τ counts as unconstrained when σ(log10 τ) exceeds this [decades]: a density known only to a
+#: factor 10^0.15 = 1.41 at 1σ (2 at 2σ) cannot tell glass from a polymer, so it is no material
+#: property. Then a bound is reported (τ >= 10^(log10 τ - 2σ)) and e, μ are refitted at the
+#: material density (docs/table1.md).
+TAU_SIGMA_LIMIT = 0.15
+#: What a ``height`` target is compared with: the bounce's highest point above the oscillation
+#: centre (``"height"``, Fig. 1's stated zero) or above its launch / landing point (``"rise"``).
+HEIGHT_REFERENCES = ("height", "rise")
 
 STATISTICS = ("median", "min", "max", "quantile", "backward_fraction", "down_fraction", "fig7_threshold")
 KINDS = ("median", "ratio", "range", "threshold", "quantile")
@@ -206,8 +219,15 @@ def param_bounds(scene: Scene) -> dict[str, tuple[float, float]]:
 
 # --- statistics of samples --------------------------------------------------------------------
 
-def first_resolved(g: pd.DataFrame, n: int, resolution: stats.Resolution) -> pd.DataFrame:
-    """Rows of one particle up to the start of its ``n``-th resolved bounce (all rows if fewer)."""
+def first_resolved(g: pd.DataFrame, n: int, resolution: stats.Resolution,
+                   definition: str = "flight") -> pd.DataFrame:
+    """Rows of one particle up to the start of its ``n``-th resolved bounce (all rows if fewer).
+
+    ``definition="landing"``: up to the visible landing that closes its ``n``-th bounce
+    (:func:`bullet_salt.stats.landing_keep_mask`).
+    """
+    if stats.check_definition(definition) == "landing":
+        return g[stats.landing_keep_mask(g, n, resolution)]
     rm = stats.resolved_mask(g, resolution)
     before = np.cumsum(rm) - rm
     keep = int(np.searchsorted(before, n, side="left"))
@@ -234,12 +254,24 @@ def _statistic(t: Target, vals: dict[str, np.ndarray], rat: dict[str, float], sc
     return theory.backward_threshold(FIG7_PLATE_VELOCITY, FIG7_PLATE_VELOCITY, vy1, p.restitution, p.friction)
 
 
+def check_height_reference(v: Any, where: str = "height_reference") -> str:
+    """``v`` if it is one of :data:`HEIGHT_REFERENCES`, else InputError."""
+    if not isinstance(v, str) or v not in HEIGHT_REFERENCES:
+        raise InputError(f"{where} must be one of {', '.join(HEIGHT_REFERENCES)}, got {v!r}")
+    return v
+
+
 def sample_values(df: pd.DataFrame, targets: Sequence[Target], scene: Scene,
-                  resolution: stats.Resolution = stats.Resolution()) -> np.ndarray:
+                  resolution: stats.Resolution = stats.Resolution(), definition: str = "flight",
+                  height_reference: str = "height") -> np.ndarray:
     """Statistic of every target in every sample: array (n_samples, n_targets).
 
-    A sample is one particle of ``df``, cut to its first ``target.n_bounces`` resolved bounces.
+    A sample is one particle of ``df``, cut to its first ``target.n_bounces`` resolved bounces
+    (bounces of ``definition``). ``height_reference``: the quantity a ``height`` target is
+    compared with, ``"height"`` (above the oscillation centre) or ``"rise"`` (above the launch
+    or landing point); see :data:`HEIGHT_REFERENCES`.
     """
+    check_height_reference(height_reference)
     sizes = sorted({t.n_bounces for t in targets})
     df = df.copy(deep=False)
     df.attrs = {}  # pandas deep-copies attrs on every column access: 30x slower with the run record
@@ -248,23 +280,33 @@ def sample_values(df: pd.DataFrame, targets: Sequence[Target], scene: Scene,
         g = g.reset_index(drop=True)
         per_size = {}
         for n in sizes:
-            s = first_resolved(g, n, resolution)
-            per_size[n] = (stats.quantity_values(s, resolution, True), stats.ratios(s, resolution, True))
+            s = first_resolved(g, n, resolution, definition)
+            vals = stats.quantity_values(s, resolution, True, definition)
+            rat = stats.ratios(s, resolution, True, definition)
+            if height_reference == "rise":
+                vals = {**vals, "height": vals["rise"]}
+            per_size[n] = (vals, rat)
         out.append([_statistic(t, *per_size[t.n_bounces], scene) for t in targets])
     return np.array(out, dtype=float).reshape(-1, len(targets))
 
 
 def simulate_samples(scene: Scene, n_samples: int, seed: int, n_bounces: int,
-                     resolution: stats.Resolution, n_events: int = 400) -> pd.DataFrame:
+                     resolution: stats.Resolution, n_events: int = 400,
+                     definition: str = "flight") -> pd.DataFrame:
     """Reference run of ``n_samples`` seeded particles, long enough for ``n_bounces`` resolved bounces each.
 
     Starts with ``n_events`` events per particle and re-runs longer (up to :data:`MAX_EVENTS`)
-    while a particle that is still flying has fewer resolved bounces; the first events of a run do
-    not depend on its length, so this keeps common random numbers.
+    while a particle that is still flying has fewer resolved bounces (bounces of ``definition``);
+    the first events of a run do not depend on its length, so this keeps common random numbers.
     """
+    landing = stats.check_definition(definition) == "landing"
     while True:
         df = simulate(scene, "reference", n_bounces=n_events, n_particles=n_samples, seed=seed)
-        rm = stats.resolved_mask(df, resolution)
+        if landing:
+            rm = np.zeros(len(df), dtype=bool)
+            rm[stats.landing_bounces(df, resolution, True)["start"]] = True
+        else:
+            rm = stats.resolved_mask(df, resolution)
         counts = pd.Series(rm).groupby(df["particle"].to_numpy()).sum()
         rows = df.groupby("particle").size()
         short = (counts < n_bounces) & (rows >= n_events)
@@ -288,6 +330,14 @@ class FitSettings:
     n_replicates: int = 2
     jacobian_step: tuple[float, float, float] = (0.03, 0.02, 0.1)
     resolution: stats.Resolution = field(default_factory=stats.Resolution)
+    #: what counts as a bounce (:data:`bullet_salt.stats.DEFINITIONS`) and which quantity a
+    #: height target is compared with (:data:`HEIGHT_REFERENCES`)
+    definition: str = "flight"
+    height_reference: str = "height"
+
+    def __post_init__(self) -> None:
+        stats.check_definition(self.definition)
+        check_height_reference(self.height_reference, "FitSettings.height_reference")
 
 
 QUICK = FitSettings(n_samples=8, grid_e=(0.3, 0.7, 0.9), grid_mu=(0.05, 0.15), grid_density=(300.0, 3000.0),
@@ -301,8 +351,9 @@ def evaluate(scene: Scene, targets: Sequence[Target], settings: FitSettings,
     """Every target's statistic per sample at ``scene`` (common random numbers) and its mean and std."""
     seed = settings.seed if seed is None else seed
     n_needed = max(t.n_bounces for t in targets)
-    df = simulate_samples(scene, settings.n_samples, seed, n_needed, settings.resolution)
-    vals = sample_values(df, targets, scene, settings.resolution)
+    df = simulate_samples(scene, settings.n_samples, seed, n_needed, settings.resolution,
+                          definition=settings.definition)
+    vals = sample_values(df, targets, scene, settings.resolution, settings.definition, settings.height_reference)
     ok = np.isfinite(vals)
     n = ok.sum(axis=0)
     mean = np.array([vals[ok[:, j], j].mean() if n[j] else np.nan for j in range(len(targets))])
@@ -542,6 +593,27 @@ def resolution_check(scene: Scene, targets: Sequence[Target], settings: FitSetti
              "sensitive": bool(abs(ev2["mean"][j] - ev1["mean"][j]) > sig[j])} for j, t in enumerate(targets)]
 
 
+def score(scene: Scene, targets: Sequence[Target], settings: FitSettings) -> dict[str, Any]:
+    """χ² (whitened, as in :func:`fit`) and residual rows of ``targets`` at ``scene``, with the
+    noise model evaluated there, under ``settings`` (its definition and height reference)."""
+    ev = evaluate(scene, targets, settings)
+    noise = noise_model(targets, ev, settings.n_samples)
+    r = residual_vector(targets, ev, noise["sigma"])
+    return {"definition": settings.definition, "height_reference": settings.height_reference,
+            "chi2": chi2_of(targets, ev, noise), "n_fitted_targets": int(noise["fit"].sum()),
+            "residuals": residual_rows(targets, ev, noise["sigma"], r)}
+
+
+def definition_check(scene: Scene, targets: Sequence[Target], settings: FitSettings) -> list[dict[str, Any]]:
+    """:func:`score` of the fitted ``scene`` under every bounce definition x height reference.
+
+    Shows which reading of the paper's numbers the fitted parameters support without a refit
+    (a refit under each variant is ``bullet-salt calibrate --definition D --height-reference H``).
+    """
+    return [score(scene, targets, replace(settings, definition=d, height_reference=h))
+            for d in stats.DEFINITIONS for h in HEIGHT_REFERENCES]
+
+
 # --- camera CSV --------------------------------------------------------------------------------
 
 def read_measured(path: str | Path) -> pd.DataFrame:
@@ -592,12 +664,24 @@ def measured_targets(measured: pd.DataFrame, particle: str,
     return out
 
 
-def camera_table(df: pd.DataFrame, resolution: stats.Resolution = stats.Resolution()) -> pd.DataFrame:
+def camera_table(df: pd.DataFrame, resolution: stats.Resolution = stats.Resolution(),
+                 definition: str = "flight") -> pd.DataFrame:
     """What a camera records from an event table: one row per resolved bounce, CSV_COLUMNS names.
 
     incident_vy_m_s is the downward speed at the impact that launched the bounce when that impact
     itself ended a resolved bounce (else blank): a camera sees the landing only of bounces it sees.
+    ``definition="landing"``: one row per landing-to-landing bounce (:func:`stats.landing_values`);
+    incident_vy_m_s is that of the visible landing opening it (blank for a particle's first bounce
+    when it opens with a take-off rather than a landing).
     """
+    if stats.check_definition(definition) == "landing":
+        b = stats.landing_bounces(df, resolution, True)
+        v = stats.landing_values(df, resolution, True)
+        opens_landing = b["landing"][b["start"]]
+        return pd.DataFrame({
+            "height_m": v["height"], "distance_m": v["distance"], "rebound_vx_m_s": v["rebound_vx"],
+            "incident_vy_m_s": np.where(opens_landing, -df["vy_in"].to_numpy(dtype=float)[b["start"]], np.nan),
+            "mean_vx_m_s": v["mean_vx"]})
     rm = stats.resolved_mask(df, resolution)
     im = stats.impact_mask(df, resolution, True)
     sel = df[rm]
@@ -624,6 +708,8 @@ def table1_row(name: str, scene: Scene, result: dict[str, Any]) -> dict[str, Any
     if "log10_tau" in result["params"]:
         s = row["log10_tau_sigma"]
         row["density_lo_kg_m3"], row["density_hi_kg_m3"] = p.density * 10 ** -s, p.density * 10 ** s
+        row["tau_constrained"] = bool(s <= TAU_SIGMA_LIMIT)
+        row["tau_lower_bound_s"] = fitted.tau * 10 ** (-2.0 * s)   # 2σ below the fit
     row["mu_1pe"] = p.friction * (1 + p.restitution)
     row.update({"chi2": result["chi2"], "dof": result["dof"], "n_fitted_targets": result["n_fitted_targets"],
                 "fitted": ",".join(result["names"])})
@@ -642,23 +728,36 @@ def _md_table(rows: list[dict[str, Any]], cols: Sequence[str]) -> list[str]:
     return lines
 
 
-def report_markdown(table: list[dict[str, Any]], residuals: list[dict[str, Any]], meta: dict[str, Any]) -> str:
-    """Short calibration.md: command, settings, fitted table, off-by-3σ targets, χ²."""
+def report_markdown(table: list[dict[str, Any]], residuals: list[dict[str, Any]], meta: dict[str, Any],
+                    checks: dict[str, list[dict[str, Any]]] | None = None) -> str:
+    """Short calibration.md: command, settings, fitted table, off-by-3σ targets, χ², and the
+    definition check (``checks``) when it ran."""
     lines = [f"# Calibration ({meta['mode']})", "", f"- command: `{meta['command']}`",
              f"- date: {meta['date']}", f"- resolution: {meta['resolution']}",
+             f"- bounce definition: {meta.get('definition', 'flight')}; heights compared as "
+             f"'{meta.get('height_reference', 'height')}'",
              f"- samples per evaluation: {meta['n_samples']} x {meta['n_bounces']} resolved bounces, seed {meta['seed']}",
              f"- wall time: {meta['wall_time_s']:.1f} s", "", "## Fitted parameters", ""]
-    lines += _md_table(table, ["particle", "diameter_m", "density_kg_m3", "tau_s", "restitution",
-                               "e_sigma", "friction", "mu_sigma", "log10_tau_sigma",
-                               "mu_1pe", "chi2", "dof"])
-    lines += ["", "σ = curvature (JᵀJ)⁻¹ ⊕ refit scatter over seeds; not scaled by χ²/dof.", "",
+    lines += _md_table(table, ["particle", "variant", "adopted", "diameter_m", "density_kg_m3", "tau_s",
+                               "restitution", "e_sigma", "friction", "mu_sigma", "log10_tau_sigma",
+                               "tau_lower_bound_s", "mu_1pe", "chi2", "dof"])
+    lines += ["", "σ = curvature (JᵀJ)⁻¹ ⊕ refit scatter over seeds; not scaled by χ²/dof.",
+              f"τ is unconstrained when σ(log10 τ) > {TAU_SIGMA_LIMIT}: then the bound τ ≥ 10^(log10 τ − 2σ) is "
+              "reported and, for a paper particle with a material density, e and μ are refitted there "
+              "(variant 'material density', adopted).", "",
               "## Targets off by more than 3σ", ""]
-    off = [r for r in residuals if r["off_3sigma"]]
+    off = [r for r in residuals if r["off_3sigma"] and r.get("variant", "free") == "free"]
     if off:
         lines += _md_table(off, ["target", "source", "kind", "fitted", "paper", "simulated", "sigma", "residual"])
     else:
         lines.append("none")
     lines += ["", "All residuals: residuals.csv (simulated = mean over samples; σ as in the module docstring).", ""]
+    if checks:
+        lines += ["## Definition check (adopted values scored under every definition x height reference)", ""]
+        lines += _md_table([{"particle": p, **{k: v for k, v in c.items() if k != "residuals"}}
+                            for p, cs in checks.items() for c in cs],
+                           ["particle", "definition", "height_reference", "chi2", "n_fitted_targets"])
+        lines.append("")
     return "\n".join(lines)
 
 
@@ -709,8 +808,8 @@ def _write_outputs(out: Path, table: list[dict[str, Any]], residuals: list[dict[
     atomic_write(out / "table1.csv", lambda p: pd.DataFrame(table).to_csv(p, index=False))
     atomic_write(out / "residuals.csv", lambda p: pd.DataFrame(residuals).to_csv(p, index=False))
     write_json(out / "table1.json", {"meta": meta, "table1": table, **extra})
-    atomic_write(out / "calibration.md", lambda p: p.write_text(report_markdown(table, residuals, meta),
-                                                                 encoding="utf-8"))
+    atomic_write(out / "calibration.md", lambda p: p.write_text(
+        report_markdown(table, residuals, meta, extra.get("definition_check")), encoding="utf-8"))
 
 
 def apply_result(scene_path: Path, result_json: Path) -> list[str]:
@@ -723,19 +822,27 @@ def apply_result(scene_path: Path, result_json: Path) -> list[str]:
     if meta.get("quick"):
         raise InputError(f"{result_json}: a --quick result cannot be written into a scene")
     write_scene(scene_path, fitted_particles(scene_path, table, meta))
-    return [r["particle"] for r in table]
+    return list(dict.fromkeys(r["particle"] for r in table))
 
 
 def calibrate(scene_path: str | Path, out: str | Path, settings: FitSettings, *,
               particle: str | None = None, measured: str | Path | None = None,
               fit_names: Sequence[str] | None = None, check_resolution: bool = False,
+              check_definitions: bool = False,
               rewrite_scene: bool = False, quick: bool = False, command: str = "",
               log: Callable[[str], None] = lambda s: None) -> tuple[list[dict[str, Any]], dict[str, Any]]:
     """Fit Table 1 (paper mode) or e, μ from a camera CSV (``measured``, for ``particle``) and
     write table1.csv/.json, residuals.csv and calibration.md into ``out``; with
     ``rewrite_scene`` also the fitted values into the scene file. Every input is checked
     before any output is written. Returns (Table 1 rows, run record ``meta``); ``command`` is
-    recorded in both (the command line that reproduces the run)."""
+    recorded in both (the command line that reproduces the run).
+
+    Bounces and heights are those of ``settings.definition`` / ``settings.height_reference``.
+    A paper particle whose τ the data do not constrain (σ(log10 τ) > :data:`TAU_SIGMA_LIMIT`)
+    with a material density (:data:`PAPER_MATERIAL_DENSITY`) gets a second row, variant
+    "material density": e and μ refitted at that density; it is the adopted one (written into
+    the scene). ``check_resolution`` / ``check_definitions``: the adopted values scored under
+    every-flight resolution / every definition x height reference (:func:`definition_check`)."""
     from ..io import prepare_out_dir
     t0 = time.perf_counter()
     scene_path = Path(scene_path)
@@ -764,7 +871,7 @@ def calibrate(scene_path: str | Path, out: str | Path, settings: FitSettings, *,
             raise InputError(f"{scene_path}: no particle {p!r} (file has: {', '.join(names_in_file)})")
     scenes = {p: load_scene(scene_path, p) for p, _ in jobs}  # every input checked before any output
     out = prepare_out_dir(out)
-    table, residuals, results, checks = [], [], {}, {}
+    table, residuals, results, checks, dchecks = [], [], {}, {}, {}
     for p, targets in jobs:
         scene = scenes[p]
         if not measured and not math.isclose(scene.particle.diameter, PAPER_DIAMETERS[p], rel_tol=1e-9):
@@ -772,17 +879,40 @@ def calibrate(scene_path: str | Path, out: str | Path, settings: FitSettings, *,
         log(f"particle {p}: fitting {', '.join(fit_names)} to {sum(t.fit for t in targets)} targets")
         res = fit(scene, targets, fit_names, settings, log=lambda s, p=p: log(f"  {p} {s}"))
         results[p] = res
-        table.append(table1_row(p, scene, res))
-        residuals += res["residuals"]
+        row = {**table1_row(p, scene, res), "variant": "free", "adopted": True}
+        table.append(row)
+        residuals += [{**r, "variant": "free"} for r in res["residuals"]]
+        log(f"  {p}: e={row['restitution']:.3f} mu={row['friction']:.3f} "
+            f"tau={row['tau_s']:.4g} s chi2={res['chi2']:.1f}/{res['dof']}")
+        material = None if measured else PAPER_MATERIAL_DENSITY.get(p)
+        if row.get("tau_constrained") is False and material is not None:
+            # τ unconstrained: keep the material density, refit e and mu there (docs/table1.md)
+            log(f"  {p}: sigma(log10 tau) = {row['log10_tau_sigma']:.2f} > {TAU_SIGMA_LIMIT}: tau unconstrained, "
+                f"refitting e, mu at the material density {material:g} kg/m3")
+            sc_m = scene.replace(**{"particle.density": material})
+            res_m = fit(sc_m, targets, ["e", "mu"], settings, log=lambda s, p=p: log(f"  {p} (material) {s}"))
+            results[f"{p}@material"] = res_m
+            row["adopted"] = False
+            table.append({**table1_row(p, sc_m, res_m), "variant": "material density", "adopted": True,
+                          "tau_lower_bound_s": row["tau_lower_bound_s"], "tau_constrained": False})
+            residuals += [{**r, "variant": "material density"} for r in res_m["residuals"]]
+            log(f"  {p} (material): e={table[-1]['restitution']:.3f} mu={table[-1]['friction']:.3f} "
+                f"chi2={res_m['chi2']:.1f}/{res_m['dof']}")
+        adopted = Scene.from_dict((results.get(f"{p}@material") or res)["scene"])
         if check_resolution:
-            checks[p] = resolution_check(Scene.from_dict(res["scene"]), targets, settings)
-        log(f"  {p}: e={table[-1]['restitution']:.3f} mu={table[-1]['friction']:.3f} "
-            f"tau={table[-1]['tau_s']:.4g} s chi2={res['chi2']:.1f}/{res['dof']}")
+            checks[p] = resolution_check(adopted, targets, settings)
+        if check_definitions:
+            dchecks[p] = definition_check(adopted, targets, settings)
+            for c in dchecks[p]:
+                log(f"  {p} check: definition {c['definition']}, height reference {c['height_reference']}: "
+                    f"chi2 = {c['chi2']:.1f} for {c['n_fitted_targets']} targets")
     meta = {"mode": mode, "command": command, "date": _dt.date.today().isoformat(),
-            "resolution": asdict(settings.resolution), "n_samples": settings.n_samples,
+            "resolution": asdict(settings.resolution), "definition": settings.definition,
+            "height_reference": settings.height_reference, "n_samples": settings.n_samples,
             "n_bounces": max(t.n_bounces for _, ts in jobs for t in ts), "seed": settings.seed,
             "quick": bool(quick), "scene": str(scene_path), "wall_time_s": time.perf_counter() - t0}
-    _write_outputs(out, table, residuals, meta, {"fits": results, "resolution_check": checks})
+    _write_outputs(out, table, residuals, meta, {"fits": results, "resolution_check": checks,
+                                                 "definition_check": dchecks})
     if rewrite_scene:
         write_scene(scene_path, fitted_particles(scene_path, table, meta))
         log(f"rewrote [particles.*] of {scene_path}")
@@ -790,11 +920,16 @@ def calibrate(scene_path: str | Path, out: str | Path, settings: FitSettings, *,
 
 
 def fitted_particles(scene_path: Path, table: list[dict[str, Any]], meta: dict[str, Any]) -> dict[str, dict]:
-    """The scene file's particle tables with the fitted ones replaced, each with its provenance:
-    the command that fitted it (paths relative to the scene file), σ and χ² (no date: the
-    committed scene files carry none)."""
+    """The scene file's particle tables with the fitted ones replaced (the adopted row of each
+    fitted particle), each with its provenance: the command that fitted it (paths relative to
+    the scene file), the bounce definition, σ and χ² (no date: the committed scene files carry
+    none)."""
     raw = read_scene_file(scene_path)["particles"]
-    fitted = {r["particle"]: r for r in table}
+    fitted = {r["particle"]: r for r in table if r.get("adopted", True)}
+    free = {r["particle"]: r for r in table if r.get("variant", "free") == "free"}
+    definition = meta.get("definition", "flight")
+    hr = meta.get("height_reference", "height")
+    res = meta["resolution"]
     out = {}
     for name, old in raw.items():
         if name not in fitted:
@@ -802,16 +937,28 @@ def fitted_particles(scene_path: Path, table: list[dict[str, Any]], meta: dict[s
             continue
         r = fitted[name]
         sig = {k: r.get(f"{k}_sigma", math.nan) for k in PARAMETERS}
+        how = (f"bounce definition '{definition}', resolution {res['min_flight_time']:g} s / {res['min_rise']:g} m, "
+               f"heights as '{hr}'")
+        if r.get("variant") == "material density":
+            f = free.get(name, {})
+            tau_text = (f"tau NOT constrained by the data (free fit: tau = {f.get('tau_s', math.nan):.3g} s, "
+                        f"log10 sigma {f.get('log10_tau_sigma', math.nan):.2f} > {TAU_SIGMA_LIMIT}; bound "
+                        f"tau >= {r['tau_lower_bound_s']:.3g} s): density kept at the assumed material value "
+                        f"{r['density_kg_m3']:g} kg/m^3 (glass), e and mu refitted there")
+        else:
+            tau_text = (f"tau = {r['tau_s']:.4g} s (log10 sigma {sig['log10_tau']:.2f}); D fixed at the size class, "
+                        f"rho = 18 eta tau / D^2")
         out[name] = {
-            "comment": (f"Fitted by `{meta['command']}` (paths relative to this file; docs/table1.md): "
-                        f"e = {r['restitution']:.3f} ± {sig['e']:.3f}, mu = {r['friction']:.3f} ± {sig['mu']:.3f},\n"
-                        f"tau = {r['tau_s']:.4g} s (log10 sigma {sig['log10_tau']:.2f}); D fixed at the size class, "
-                        f"rho = 18 eta tau / D^2.\nchi2 = {r['chi2']:.1f} for dof {r['dof']} "
-                        f"(resolution {meta['resolution']['min_flight_time']:g} s / {meta['resolution']['min_rise']:g} m)."),
+            "comment": (f"Fitted by `{meta['command']}` (paths relative to this file; docs/table1.md):\n"
+                        f"e = {r['restitution']:.3f} ± {sig['e']:.3f}, mu = {r['friction']:.3f} ± {sig['mu']:.3f};\n"
+                        f"{tau_text}.\nchi2 = {r['chi2']:.1f} for dof {r['dof']} ({how})."),
             "diameter": r["diameter_m"], "density": round(r["density_kg_m3"], 6 - int(math.floor(math.log10(r["density_kg_m3"])))),
             "restitution": round(r["restitution"], 4), "friction": round(r["friction"], 4),
-            "provenance": f"fitted to the paper's reported numbers with the reference backend ({meta['mode']})",
+            "provenance": (f"fitted to the paper's reported numbers with the reference backend ({meta['mode']}; "
+                           f"bounce definition '{definition}')"),
             "calibration": (f"{meta['command']}; chi2={r['chi2']:.1f} dof={r['dof']}; "
-                            f"sigma e={sig['e']:.3f} mu={sig['mu']:.3f} log10_tau={sig['log10_tau']:.2f}"),
+                            f"sigma e={sig['e']:.3f} mu={sig['mu']:.3f}"
+                            + (f" log10_tau={sig['log10_tau']:.2f}" if r.get("variant", "free") == "free" else
+                               f"; tau unconstrained, bound tau >= {r['tau_lower_bound_s']:.3g} s")),
         }
     return out

@@ -30,12 +30,12 @@ from typing import Any, Callable, Iterable, Iterator
 import numpy as np
 import pandas as pd
 
-from ..io import atomic_write, dumps, null_to_nan, prepare_out_dir, table_meta
+from ..io import atomic_write, dumps, null_to_nan, prepare_out_dir, read_table, table_meta
 from .. import errors
 from ..errors import InputError
 from ..backends import get as get_backend, names as backend_names
 from ..params import Scene, load_scene, read_toml
-from ..stats import Resolution, flatten, recurrence, subset_statistics
+from ..stats import Resolution, check_definition, flatten, recurrence, subset_statistics
 from ..stats import key as stat_key
 
 #: Version of the task payload; part of every task id.
@@ -53,7 +53,7 @@ PARAMETERS = SCENE_PARAMETERS + DERIVED_PARAMETERS
 _NOT_SWEEPABLE = {"settings"}
 _TOP_KEYS = {"base", "particle", "backends", "seeds", "n_seeds", "n_bounces", "n_particles", "skip",
              "t_end", "options", "set", "vary", "mode", "grids", "description", "note", "notes",
-             "name", "provenance"}
+             "name", "provenance", "definition"}
 _GRID_KEYS = {"vary", "mode", "set", "description", "note"}
 #: Summary columns plotted for each 2-D map: column -> (label, scale to plot units).
 MAP_QUANTITIES = {"transport_velocity": ("transport velocity [mm/s]", 1e3),
@@ -76,6 +76,9 @@ class Sweep:
     t_end: float | None = None
     options: dict[str, dict[str, Any]] = field(default_factory=dict)
     description: str = ""
+    #: bounce definition of the summary statistics (:data:`bullet_salt.stats.DEFINITIONS`); the
+    #: simulated tables do not depend on it, so it is not part of a task's id
+    definition: str = "flight"
 
 
 # --- reading and expanding a sweep file ---------------------------------------------------------
@@ -239,6 +242,10 @@ def read_sweep(path: str | Path) -> Sweep:
         if t_end <= 0:
             raise _err(path, "t_end", f"must be > 0 s, got {t_end!r}")
     options = _backend_options(path, tuple(backends), data.get("options", {}))
+    try:
+        definition = check_definition(data.get("definition", "flight"))
+    except InputError as exc:
+        raise _err(path, "definition", str(exc)) from None
     top_set = data.get("set", {})
     if "grids" in data and ("vary" in data or "mode" in data):
         raise _err(path, "grids", "and a top-level [vary]/mode are both given; use one")
@@ -274,7 +281,8 @@ def read_sweep(path: str | Path) -> Sweep:
         grids[name] = full
     return Sweep(path=path, base=base, grids=grids, axes=axes, backends=tuple(backends),
                  seeds=tuple(seeds), n_bounces=n_bounces, n_particles=n_particles, skip=skip,
-                 t_end=t_end, options=options, description=str(data.get("description", "")))
+                 t_end=t_end, options=options, description=str(data.get("description", "")),
+                 definition=definition)
 
 
 def _fixed(path: Path, where: str, table: Any) -> dict[str, Any]:
@@ -308,14 +316,16 @@ class Task:
     """One sweep task. ``id``: content hash of ``payload`` (:func:`task_id`); ``payload``: what
     is simulated and hashed, plain JSON data (scene dict, backend, options, seed, n_bounces,
     n_particles, skip, t_end); ``points``: {grid: the point's nominal parameter values} of
-    every grid that shares this task."""
+    every grid that shares this task; ``definition``: the bounce definition of its summary
+    statistics (not part of the payload: the table does not depend on it)."""
     id: str
     payload: dict[str, Any]
     points: dict[str, dict[str, Any]] = field(default_factory=dict)
+    definition: str = "flight"
 
     def to_dict(self) -> dict[str, Any]:
         """Plain data (stored with the task's table)."""
-        return {"id": self.id, "payload": self.payload, "points": self.points}
+        return {"id": self.id, "payload": self.payload, "points": self.points, "definition": self.definition}
 
 
 #: what a task result reports besides its table: (key, meaning)
@@ -365,7 +375,7 @@ def make_tasks(sweep: Sweep) -> list[Task]:
                                "seed": seed, "n_bounces": sweep.n_bounces, "n_particles": sweep.n_particles,
                                "skip": sweep.skip, "t_end": sweep.t_end}
                     tid = task_id(payload)
-                    tasks.setdefault(tid, Task(tid, payload)).points[grid] = point
+                    tasks.setdefault(tid, Task(tid, payload, definition=sweep.definition)).points[grid] = point
     return list(tasks.values())
 
 
@@ -389,14 +399,15 @@ def _bare(df: pd.DataFrame) -> pd.DataFrame:
     return bare
 
 
-def summary_row(df: pd.DataFrame, resolution: Resolution = Resolution()) -> dict[str, Any]:
+def summary_row(df: pd.DataFrame, resolution: Resolution = Resolution(),
+                definition: str = "flight") -> dict[str, Any]:
     """Transport velocity, simulated time and the resolved paper statistics (the ``"resolved"``
-    part of :func:`stats.bounce_statistics`) of one table."""
+    part of :func:`stats.bounce_statistics`, bounces of ``definition``) of one table."""
     df = _bare(df) if df.attrs else df
-    st = subset_statistics(df, resolution, resolved=True)
+    st = subset_statistics(df, resolution, resolved=True, definition=definition)
     span, disp = _particle_spans(df)
     return {"transport_velocity": disp / span if span > 0 else math.nan,
-            "simulated_time": span, "n_events": int(len(df)),
+            "simulated_time": span, "n_events": int(len(df)), "definition": definition,
             **{f"resolved.{k}": v for k, v in flatten(st).items()}}
 
 
@@ -446,7 +457,7 @@ def run_task(task: Task, out: str | None = None) -> TaskResult:
         res.sim_s, res.sim_cpu_s = time.perf_counter() - t1, time.process_time() - c1
         attrs, df.attrs = df.attrs, {}  # a bare table: pandas deep-copies attrs on column access
         res.backend_s = float(attrs.get("wall_time_s", math.nan))
-        row = {**summary_row(df), **recurrence_row(df, attrs)}
+        row = {**summary_row(df, definition=task.definition), **recurrence_row(df, attrs)}
         res.ok, res.summary = True, row
         res.table = table_bytes(df, {**attrs, "sweep_task": task.to_dict(), "sweep_summary": row})
     except Exception as exc:  # a task's failure is data, not a crash of the sweep
@@ -689,6 +700,8 @@ def summary_table(out: Path, tasks: list[dict[str, Any]],
                 continue
             meta = task_meta(path)
             summary, wall = null_to_nan(meta["sweep_summary"]), meta.get("wall_time_s")
+            if summary.get("definition", "flight") != t.definition:   # stored under another definition
+                summary = {**summary, **summary_row(read_table(path), definition=t.definition)}
         p = t.payload
         scene = Scene.from_dict(p["scene"])
         rows.append({"id": t.id, "backend": p["backend"], "seed": p["seed"],
