@@ -29,6 +29,8 @@ ALLOWED = {
     "__init__": {"events", "params", "simulate"},
     "__main__": {"cli"},
 }
+#: the engine modules (one backend each)
+ENGINES = {"backends.reference", "backends.bullet", "backends.mujoco"}
 #: engine modules a study may import directly because it is about that engine
 ENGINE_MODULES = {"studies.bench": {"backends.bullet"}, "studies.cases": {"backends.bullet"}}
 
@@ -83,6 +85,9 @@ def test_every_module_imports_only_from_the_layers_below():
                 if (mine == "studies" and sub.startswith("backends.") and sub != "backends.base"
                         and sub not in ENGINE_MODULES.get(me, set())):
                     bad.append(f"{me}:{line} imports the engine module {t} (use the registry)")
+                if mine == "backends" and sub in ENGINES and sub != me:
+                    bad.append(f"{me}:{line} imports the engine module {t} (engines share code "
+                               f"through backends.base / contact / stepping only)")
                 if mine == "recurrence" and sub.startswith("backends."):
                     bad.append(f"{me}:{line} imports the engine module {t} (use the registry)")
                 if mine == "simulate" and sub.startswith("backends."):

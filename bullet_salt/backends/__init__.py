@@ -19,7 +19,9 @@ importing bullet_salt imports neither numba nor pybullet:
 - ``mujoco``: MuJoCo, optional extra ``bullet-salt[mujoco]``; without it (or without its
   module), asking for it is a one-line :class:`bullet_salt.errors.InputError` naming the extra.
 
-Modules shared by the backends: :mod:`.contact` (the rigorous contact search).
+Modules shared by the backends: :mod:`.contact` (the rigorous contact search), :mod:`.stepping`
+(what the time-stepping engines PyBullet and MuJoCo share: grid entry, gap root inside a step,
+rows -> SI table, the fixed-step rebound error bound).
 """
 from __future__ import annotations
 

@@ -72,13 +72,14 @@ from .. import errors
 from ..errors import InputError
 from ..events import build_table
 from ..errors import RefusedSetting
-from ..params import Scene, max_restitution
+from ..params import Scene
 from ..scatter import restitution_draw, scatter_attrs, stream_key
 from ..physics import (SPIN_CONVENTION, apex_time, flight, flight_velocity, release_phases,
                        rotation_rates)
 from .base import (ROTATION_OPTIONS, Backend, Capabilities, Option, check_choice, check_flag,
                    inertia_of, initial_spins)
 from .contact import next_contact, params_vector
+from .stepping import Units, gap_root, grid_start, impact_error_bound, rows_to_si
 
 #: Default physical time step [s]: the rebound-error targets (median |Δvy| <= 0.005 Aω,
 #: max <= 0.02 Aω) are met at 1e-5 s for the paper's plate (see docs/bullet.md).
@@ -163,22 +164,6 @@ class BulletSettings:
 # ---------------------------------------------------------------------------------------------
 # units
 
-@dataclass(frozen=True)
-class Units:
-    """Internal unit system: length L [m], time T [s], mass M [kg]."""
-    length: float
-    time: float
-    mass: float
-
-    @property
-    def velocity(self) -> float:
-        return self.length / self.time
-
-    @property
-    def acceleration(self) -> float:
-        return self.length / self.time ** 2
-
-
 def choose_units(scene: Scene, dt: float, settings: BulletSettings) -> Units:
     """The backend's internal units for ``scene`` (see :class:`BulletSettings`).
 
@@ -222,37 +207,6 @@ def plate_half_thickness(scene: Scene, dt: float, settings: BulletSettings, unit
 
 #: the drag may add at most this fraction to the drag-free bound where that alone exceeds the bar
 DRAG_EXCESS = 0.1
-
-
-def impact_error_bound(scene: Scene, dt: float) -> float:
-    """Upper bound [m/s] of fixed stepping's single-impact rebound error at step ``dt`` [s]
-    (exact drag coupling; docs/bullet_stiff_drag.md, checked against scripts/dt_tau_map.py).
-
-    The contact is solved one step late with the plate velocity of t_n - dt/2 and, with drag,
-    with both velocities damped over the step (:func:`plate_velocity_offset`); carried back to
-    the impact time t_c = t_n - dt/2 - u dt (u in [-1/2, 1/2]) the normal rebound error is
-    exactly (1 + e)[e^{k u dt}(v_s(t_n - dt/2) - v_t) - (v_s(t_c) - v_t)], v_t = -g/k. Its
-    maximum over the plate phase and u, with x = k dt/2, y = ω dt/2 and
-    e = :func:`bullet_salt.params.max_restitution`, is
-
-        B_n = (1 + e) [ay ω sqrt((e^x - cos y)² + sin² y) + g expm1(x) / k]
-
-    (k -> 0: about (1 + e)(ay ω² + g) dt / 2, the drag-free bound of docs/bullet.md);
-    tangentially B_t = max(μ B_n, ax ω sqrt(...)). Returns max(B_n, B_t). The factor e^x is
-    what fixed stepping cannot remove: the solver acts at one time in the step while a stiff
-    particle's velocity relative to its terminal velocity changes by e^{k dt/2} in half a step.
-    """
-    p, q = scene.plate, scene.particle
-    w, k, g = p.omega, scene.kdrag, scene.gravity
-    e = max_restitution(scene)
-    x, y = 0.5 * k * dt, 0.5 * w * dt
-    if x > 700.0:
-        return math.inf
-    em = math.expm1(x)
-    shift = math.hypot(em + 2.0 * math.sin(0.5 * y) ** 2, math.sin(y))   # |e^x - e^{iy}|
-    grav = g * em / k if k > 0.0 else g * 0.5 * dt
-    bn = (1.0 + e) * (p.ay * w * shift + grav)
-    return max(bn, q.friction * bn, p.ax * w * shift)
 
 
 def accuracy_target(scene: Scene, dt: float) -> float:
@@ -661,44 +615,6 @@ def plate_velocity_offset(world: BulletWorld) -> float:
 
 
 # ---------------------------------------------------------------------------------------------
-# event extraction helpers (per event, internal units)
-
-def _gap_root(t_n: float, dt: float, x_n: float, y_n: float, vx_m: float, vy_m: float,
-              g: float, k: float, ax: float, ay: float, w: float, ph: float
-              ) -> tuple[float, bool]:
-    """Impact time in [t_n - dt, t_n] from the incoming exact flight (state at t_n: position
-    (x_n, y_n), velocity (vx_m, vy_m) at t_n + dt/2). Returns (t_c, bracketed)."""
-    vx_n, vy_n = flight_velocity(-0.5 * dt, vx_m, vy_m, g, k)
-
-    def h(s: float) -> tuple[float, float]:
-        _, yy, _, vv = flight(s, x_n, y_n, vx_n, vy_n, g, k)
-        th = w * (t_n + s) + ph
-        return yy - ay * math.sin(th), vv - ay * w * math.cos(th)
-
-    h0 = h(0.0)[0]
-    hm = h(-dt)[0]
-    if not (hm > 0.0 and h0 <= 0.0):
-        return t_n, False
-    lo, hi = -dt, 0.0
-    s = -dt * h0 / (h0 - hm)          # linear interpolation of the gap
-    for _ in range(20):
-        hv, dv = h(s)
-        if hv > 0.0:
-            lo = s
-        else:
-            hi = s
-        step = hv / dv if dv != 0.0 else 0.0
-        s_new = s - step
-        if not (lo < s_new < hi):
-            s_new = 0.5 * (lo + hi)
-        if abs(s_new - s) <= 1e-14 * dt:
-            s = s_new
-            break
-        s = s_new
-    return t_n + s, True
-
-
-# ---------------------------------------------------------------------------------------------
 
 class RestitutionScatter:
     """Per-impact restitution e_i of each particle (``Particle.restitution_spread`` > 0).
@@ -943,7 +859,7 @@ def _entry_states(world: BulletWorld, scene: Scene, starts: pd.DataFrame, dt_si:
     (step, sphere, :meth:`BulletWorld.set_sphere` arguments), the first step at which each
     sphere must be watched). Places every sphere (at its start or parked)."""
     u, p = world.units, scene.plate
-    L, T, V = u.length, u.time, u.velocity
+    L, T = u.length, u.time
     dt, g, k = world.dt, world.g, world.k
     ay, w, ph = p.ay / L, p.omega * T, p.phase
     st = world.settings
@@ -954,17 +870,8 @@ def _entry_states(world: BulletWorld, scene: Scene, starts: pd.DataFrame, dt_si:
     watch_from = [n0] * world.n
     entries: list[tuple[int, int, tuple]] = []
     for i, row in enumerate(starts.itertuples(index=False)):
-        ti = row.t / T
-        x, y, vx, vy = row.x / L, row.y / L, row.vx / V, row.vy / V
-        s_back = enter[i] * dt - ti    # in (-dt, 0]
-        xb, yb, vxb, vyb = flight(s_back, x, y, vx, vy, g, k)
-        # check the backward flight stays above the plate
-        for j in range(1, 33):
-            s = s_back * j / 32
-            yy = flight(s, x, y, vx, vy, g, k)[1]
-            if yy < ay * math.sin(w * (ti + s) + ph) - 1e-9 * max(ay, 1.0):
-                raise InputError(f"initial_state row {i}: the particle's flight back to the time "
-                                 f"step before its start ({enter[i] * dt_si!r} s) crosses the plate")
+        s_back = enter[i] * dt - row.t / T    # in (-dt, 0]
+        xb, yb, vxb, vyb = grid_start(i, row, enter[i], dt, u, g, k, ay, w, ph, dt_si)
         vxh, vyh = flight_velocity(-0.5 * dt, vxb, vyb, g, k)
         # spin at t_a - dt/2: exact decay e^{-k_r s} over the flight s = s_back - dt/2 (<= 0)
         spin_h = 0.0 if spins is None else spins[i] * T * math.exp(-world.kr * (s_back - 0.5 * dt))
@@ -1002,7 +909,7 @@ class _FixedRun:
     its last event) descends to the top of the plate stroke plus a margin. The per-sphere
     bookkeeping lives here; :meth:`run` is the step loop, and each event is one method
     (:meth:`impact`, :meth:`contact_begins`, :meth:`leave`). Rows are lists in internal units
-    (layout: :func:`_to_si`); rotating spheres carry spin_in, spin_out [1/T] at 13, 14.
+    (layout: :data:`bullet_salt.backends.stepping.ROW_FIELDS`); rotating spheres carry spin_in, spin_out [1/T] at 13, 14.
     """
 
     def __init__(self, world: BulletWorld, scene: Scene, n_bounces: int, skip: int,
@@ -1081,11 +988,11 @@ class _FixedRun:
         vxm, vzm = vx1b - jx, vz1b - jz        # pre-solve velocity = incoming flight at t + dt/2
         pos_b = cp[6]                           # contact point on the sphere at t
         x_n, y_n = pos_b[0], pos_b[2]
-        tc, ok = _gap_root(t, dt, x_n, y_n, vxm, vzm, g, k, ax, ay, w, ph)
+        vx_n, vy_n = flight_velocity(-0.5 * dt, vxm, vzm, g, k)
+        tc, ok = gap_root(t, dt, x_n, y_n, vx_n, vy_n, g, k, ay, w, ph)
         if not ok:
             self.counters["unbracketed"] += 1
         s_in = tc - (t + 0.5 * dt)
-        vx_n, vy_n = flight_velocity(-0.5 * dt, vxm, vzm, g, k)
         xc, yc, vxi, vyi = flight(tc - t, x_n, y_n, vx_n, vy_n, g, k)
         vxo, vyo = flight_velocity(s_in, vx1b, vz1b, g, k)
         thc = w * tc + ph
@@ -1271,57 +1178,7 @@ def _run_world(world: BulletWorld, scene: Scene, starts: pd.DataFrame, n_bounces
     rows, ends, counters = _FixedRun(world, scene, n_bounces, skip, scatter).run(starts, t_end, dt_si,
                                                                                 max_steps, spins)
     u = world.units
-    return _to_si(rows, world, scene, u.time, u.length, u.velocity), ends, counters
-
-
-def _to_si(rows, world, scene, T, L, V):
-    """Rows (internal units) -> build_table data dict (SI), with the height column."""
-    p = scene.plate
-    g, k = world.g, world.k
-    ay = p.ay / L
-    cols = {c: [] for c in ("particle", "kind_code", "t", "phase", "x", "y", "vx_in", "vy_in",
-                            "vx_out", "vy_out", "vsx", "vsy", "contact", "height")}
-    for i, rr in enumerate(rows):
-        for j, row in enumerate(rr):
-            nxt = rr[j + 1] if j + 1 < len(rr) else None
-            y0 = row[4]
-            hmax = y0
-            if nxt is not None:
-                hmax = max(hmax, nxt[4])
-                if row[11] > 0.5:
-                    # contact interval: the particle rides on the plate: max of y_s over it
-                    th_a, th_b = row[2], nxt[2]
-                    if ((0.5 * math.pi - th_a) % (2 * math.pi)) <= th_b - th_a:
-                        hmax = max(hmax, ay)
-                elif row[8] > 0.0:
-                    ua = apex_time(row[8], g, k)
-                    if ua < nxt[1] - row[1]:
-                        hmax = max(hmax, flight(ua, 0.0, y0, 0.0, row[8], g, k)[1])
-            cols["particle"].append(i)
-            cols["kind_code"].append(int(row[0]))
-            cols["t"].append(row[1] * T)
-            cols["phase"].append(row[2] % (2 * math.pi))
-            cols["x"].append(row[3] * L)
-            cols["y"].append(row[4] * L)
-            cols["vx_in"].append(row[5] * V)
-            cols["vy_in"].append(row[6] * V)
-            cols["vx_out"].append(row[7] * V)
-            cols["vy_out"].append(row[8] * V)
-            cols["vsx"].append(row[9] * V)
-            cols["vsy"].append(row[10] * V)
-            cols["contact"].append(row[11] > 0.5)
-            cols["height"].append(hmax * L)
-    if world.rotating:
-        cols["spin_in"] = [row[13] / T for rr in rows for row in rr]
-        cols["spin_out"] = [row[14] / T for rr in rows for row in rr]
-    data = {kname: np.asarray(v) for kname, v in cols.items()}
-    data["particle"] = data["particle"].astype(np.int64)
-    data["kind_code"] = data["kind_code"].astype(np.int64)
-    data["contact"] = data["contact"].astype(bool)
-    for kname in data:
-        if kname not in ("particle", "kind_code", "contact"):
-            data[kname] = data[kname].astype(np.float64)
-    return data
+    return rows_to_si(rows, scene, u, world.g, world.k, world.rotating), ends, counters
 
 
 # ---------------------------------------------------------------------------------------------
@@ -1531,4 +1388,4 @@ def _run_event(world: BulletWorld, scene: Scene, starts: pd.DataFrame, n_bounces
     rows, ends, counters = _EventRun(world, scene, n_bounces, skip, dt_si, max_steps,
                                      scatter).run(starts, t_end)
     u = world.units
-    return _to_si(rows, world, scene, u.time, u.length, u.velocity), ends, counters
+    return rows_to_si(rows, scene, u, world.g, world.k, world.rotating), ends, counters

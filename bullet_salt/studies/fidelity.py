@@ -140,9 +140,11 @@ def summarize(errors: pd.DataFrame) -> dict[str, float]:
     return out
 
 
-def drop_drift(scene: Scene, height: float = 1e-3, dt: float = 1e-5, **options: Any) -> dict[str, float]:
-    """Free-flight drift: drop from rest ``height`` [m] onto a still plate; errors of the fall
-    time [s] and of the impact speed (relative) against the exact flight."""
+def drop_drift(scene: Scene, height: float = 1e-3, dt: float = 1e-5, backend: str = "bullet",
+               **options: Any) -> dict[str, float]:
+    """Free-flight drift of a time-stepping ``backend`` (default PyBullet): drop from rest
+    ``height`` [m] onto a still plate; errors of the fall time [s] and of the impact speed
+    (relative) against the exact flight."""
     still = scene.replace(**{"plate.ax": 0.0, "plate.ay": 0.0})
     g, k = scene.gravity, scene.kdrag
     # exact fall time: y(s) = height + flight = 0, Newton on the monotone fall
@@ -154,7 +156,7 @@ def drop_drift(scene: Scene, height: float = 1e-3, dt: float = 1e-5, **options: 
         if abs(ds) < 1e-15 * s:
             break
     v_exact = flight(s, 0.0, height, 0.0, 0.0, g, k)[3]
-    df = simulate(still, backend="bullet", n_bounces=1, dt=dt,
+    df = simulate(still, backend=backend, n_bounces=1, dt=dt,
                   initial_state={"t": [0.0], "x": [0.0], "y": [height], "vx": [0.0], "vy": [0.0]},
                   **options)
     r = df.iloc[0]
@@ -163,12 +165,12 @@ def drop_drift(scene: Scene, height: float = 1e-3, dt: float = 1e-5, **options: 
 
 
 def first_impacts(scene: Scene, n: int = 3, dt: float = 1e-5, drop: float = 0.5e-3,
-                  t0: float = 1.23e-3, **options: Any) -> pd.DataFrame:
-    """Bullet against the exact reference over the first ``n`` impacts of one trajectory
-    (dropped from rest ``drop`` above the top of the stroke at t0): time errors [s and steps]
-    and rebound errors / Aω."""
+                  t0: float = 1.23e-3, backend: str = "bullet", **options: Any) -> pd.DataFrame:
+    """A time-stepping ``backend`` (default PyBullet) against the exact reference over the first
+    ``n`` impacts of one trajectory (dropped from rest ``drop`` above the top of the stroke at
+    t0): time errors [s and steps] and rebound errors / Aω."""
     st = {"t": [t0], "x": [0.0], "y": [scene.plate.ay + drop], "vx": [0.0], "vy": [0.0]}
-    b = simulate(scene, backend="bullet", n_bounces=n, initial_state=st, dt=dt, **options)
+    b = simulate(scene, backend=backend, n_bounces=n, initial_state=st, dt=dt, **options)
     r = simulate(scene, backend="reference", n_bounces=n, initial_state=st)
     aw = scene.plate.speed_amplitude
     m = min(len(b), len(r))
