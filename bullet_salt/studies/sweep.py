@@ -31,12 +31,12 @@ from typing import Any, Callable, Iterable, Iterator
 import numpy as np
 import pandas as pd
 
-from ..io import atomic_write, dumps, encode_columns, null_to_nan, prepare_out_dir, table_meta
+from ..io import atomic_write, dumps, encode_columns, null_to_nan, prepare_out_dir, read_table, table_meta
 from .. import errors
 from ..errors import InputError
 from ..backends import get as get_backend, names as backend_names
 from ..params import Scene, load_scene, read_toml
-from ..stats import Resolution, flatten, recurrence, subset_statistics
+from ..stats import Resolution, check_definition, flatten, recurrence, subset_statistics
 from ..stats import key as stat_key
 
 #: Version of the task payload; part of every task id.
@@ -57,7 +57,7 @@ _NOT_SWEEPABLE = {"settings", "threads", "progress"}
 STORES = ("events", "statistics", "resolved")
 _TOP_KEYS = {"base", "particle", "backends", "seeds", "n_seeds", "n_bounces", "n_particles", "skip", "store",
              "t_end", "options", "set", "vary", "mode", "grids", "description", "note", "notes",
-             "name", "provenance"}
+             "name", "provenance", "definition"}
 _GRID_KEYS = {"vary", "mode", "set", "description", "note"}
 #: Summary columns plotted for each 2-D map: column -> (label, scale to plot units).
 MAP_QUANTITIES = {"transport_velocity": ("transport velocity [mm/s]", 1e3),
@@ -81,6 +81,10 @@ class Sweep:
     options: dict[str, dict[str, Any]] = field(default_factory=dict)
     description: str = ""
     store: str = "events"
+    #: bounce definition of the summary statistics (:data:`bullet_salt.stats.DEFINITIONS`); the
+    #: simulated tables do not depend on it, so it is not part of the id of an event task (a
+    #: streamed task's stored statistics do: there it is part of the payload)
+    definition: str = "flight"
 
 
 # --- reading and expanding a sweep file ---------------------------------------------------------
@@ -249,6 +253,10 @@ def read_sweep(path: str | Path) -> Sweep:
     if store not in STORES:
         raise _err(path, "store", f"must be one of {', '.join(repr(v) for v in STORES)}, got {store!r}")
     options = _backend_options(path, tuple(backends), data.get("options", {}))
+    try:
+        definition = check_definition(data.get("definition", "flight"))
+    except InputError as exc:
+        raise _err(path, "definition", str(exc)) from None
     top_set = data.get("set", {})
     if "grids" in data and ("vary" in data or "mode" in data):
         raise _err(path, "grids", "and a top-level [vary]/mode are both given; use one")
@@ -284,7 +292,8 @@ def read_sweep(path: str | Path) -> Sweep:
         grids[name] = full
     return Sweep(path=path, base=base, grids=grids, axes=axes, backends=tuple(backends),
                  seeds=tuple(seeds), n_bounces=n_bounces, n_particles=n_particles, skip=skip,
-                 t_end=t_end, options=options, description=str(data.get("description", "")), store=store)
+                 t_end=t_end, options=options, description=str(data.get("description", "")),
+                 store=store, definition=definition)
 
 
 def _fixed(path: Path, where: str, table: Any) -> dict[str, Any]:
@@ -318,14 +327,16 @@ class Task:
     """One sweep task. ``id``: content hash of ``payload`` (:func:`task_id`); ``payload``: what
     is simulated and hashed, plain JSON data (scene dict, backend, options, seed, n_bounces,
     n_particles, skip, t_end); ``points``: {grid: the point's nominal parameter values} of
-    every grid that shares this task."""
+    every grid that shares this task; ``definition``: the bounce definition of its summary
+    statistics (not part of the payload: the table does not depend on it)."""
     id: str
     payload: dict[str, Any]
     points: dict[str, dict[str, Any]] = field(default_factory=dict)
+    definition: str = "flight"
 
     def to_dict(self) -> dict[str, Any]:
         """Plain data (stored with the task's table)."""
-        return {"id": self.id, "payload": self.payload, "points": self.points}
+        return {"id": self.id, "payload": self.payload, "points": self.points, "definition": self.definition}
 
 
 #: what a task result reports besides its table: (key, meaning)
@@ -377,9 +388,10 @@ def make_tasks(sweep: Sweep) -> list[Task]:
                                "seed": seed, "n_bounces": sweep.n_bounces, "n_particles": sweep.n_particles,
                                "skip": sweep.skip, "t_end": sweep.t_end}
                     if sweep.store != "events":     # (task ids of event sweeps unchanged)
-                        payload["store"] = sweep.store
+                        # a streamed task stores statistics of one definition: part of its id
+                        payload["store"], payload["definition"] = sweep.store, sweep.definition
                     tid = task_id(payload)
-                    tasks.setdefault(tid, Task(tid, payload)).points[grid] = point
+                    tasks.setdefault(tid, Task(tid, payload, definition=sweep.definition)).points[grid] = point
     return list(tasks.values())
 
 
@@ -403,14 +415,15 @@ def _bare(df: pd.DataFrame) -> pd.DataFrame:
     return bare
 
 
-def summary_row(df: pd.DataFrame, resolution: Resolution = Resolution()) -> dict[str, Any]:
+def summary_row(df: pd.DataFrame, resolution: Resolution = Resolution(),
+                definition: str = "flight") -> dict[str, Any]:
     """Transport velocity, simulated time and the resolved paper statistics (the ``"resolved"``
-    part of :func:`stats.bounce_statistics`) of one table."""
+    part of :func:`stats.bounce_statistics`, bounces of ``definition``) of one table."""
     df = _bare(df) if df.attrs else df
-    st = subset_statistics(df, resolution, resolved=True)
+    st = subset_statistics(df, resolution, resolved=True, definition=definition)
     span, disp = _particle_spans(df)
     return {"transport_velocity": disp / span if span > 0 else math.nan,
-            "simulated_time": span, "n_events": int(len(df)),
+            "simulated_time": span, "n_events": int(len(df)), "definition": definition,
             **{f"resolved.{k}": v for k, v in flatten(st).items()}}
 
 
@@ -420,7 +433,8 @@ def summary_from_statistics(st: dict[str, Any]) -> dict[str, Any]:
     within the stream's stated error."""
     run = st["run"]
     return {"transport_velocity": run["transport_velocity"], "simulated_time": run["simulated_time"],
-            "n_events": int(run["n_events"]), **{f"resolved.{k}": v for k, v in flatten(st["resolved"]).items()}}
+            "n_events": int(run["n_events"]), "definition": st["definition"],
+            **{f"resolved.{k}": v for k, v in flatten(st["resolved"]).items()}}
 
 
 def statistics_columns(st: dict[str, Any]) -> dict[str, np.ndarray]:
@@ -492,12 +506,13 @@ def run_task(task: Task, out: str | None = None) -> TaskResult:
                           n_particles=p["n_particles"], seed=p["seed"], skip=p["skip"], **options)
             res.sim_s, res.sim_cpu_s = time.perf_counter() - t1, time.process_time() - c1
             attrs, df.attrs = df.attrs, {}  # a bare table: pandas deep-copies attrs on column access
-            row = {**summary_row(df), **recurrence_row(df, attrs)}
+            row = {**summary_row(df, definition=task.definition), **recurrence_row(df, attrs)}
         else:
             from ..stream import partial_statistics
             part = partial_statistics(scene, p["backend"], p["t_end"], p["n_particles"], p["seed"], p["skip"],
                                       n_bounces=p["n_bounces"], keep_resolved=store == "resolved",
-                                      keep_tail=True, **options)
+                                      keep_tail=True, definition=p.get("definition", task.definition),
+                                      **options)
             st = part.result()
             res.sim_s, res.sim_cpu_s = time.perf_counter() - t1, time.process_time() - c1
             attrs = {**st["run"]["attrs"], "plausibility": st["plausibility"],
@@ -773,6 +788,8 @@ def summary_table(out: Path, tasks: list[dict[str, Any]],
                 continue
             meta = task_meta(path)
             summary, wall = null_to_nan(meta["sweep_summary"]), meta.get("wall_time_s")
+            if summary.get("definition", "flight") != t.definition:   # stored under another definition
+                summary = {**summary, **summary_row(read_table(path), definition=t.definition)}
         p = t.payload
         scene = Scene.from_dict(p["scene"])
         rows.append({"id": t.id, "backend": p["backend"], "seed": p["seed"],
