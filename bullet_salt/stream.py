@@ -14,6 +14,10 @@ is tallied (:func:`bullet_salt.backends.tally.tally`) into a :class:`PartialStat
   also reports the rank error bound reached (the largest share of the values in a bucket
   that was read).
 
+Both bounce definitions (``definition="flight"`` or ``"landing"``,
+:data:`bullet_salt.stats.DEFINITIONS`) stream: a landing bounce spans chunks, so each particle
+carries its open bounce (start x, t, y, vx_out and the highest y so far) from chunk to chunk.
+
 Memory: one chunk buffer and one partial (about 7 MB) per thread, whatever the run length.
 Partials of disjoint particle sets merge (:meth:`PartialStatistics.merge`; exact and
 order-independent), so workers of a pool or a Dask cluster can each run some particles
@@ -39,7 +43,7 @@ from .errors import InputError, integer
 from .events import DISTANCE_TIE, ROW_COLUMNS, table_rows
 from .params import Scene
 from .simulate import check_table_memory, prepare_run, progress_bar
-from .stats import QUANTITIES, RATIO_NAMES, SUBSETS, Resolution
+from .stats import QUANTITIES, RATIO_NAMES, SUBSETS, Resolution, check_definition
 
 #: relative error bound of a streamed quantile (one fine-histogram bucket)
 QUANTILE_RELATIVE_ERROR = L.RELATIVE_ERROR
@@ -67,8 +71,11 @@ def _zeros() -> dict[str, np.ndarray]:
 class PartialStatistics:
     """The bounce statistics of some particles' events so far: mergeable, picklable.
 
-    Arrays (class 0: resolved bounces and the impacts that end them, class 1: every other
-    flight and impact, so "all" is their merge; quantities in
+    ``definition``: what counts as a bounce (:data:`bullet_salt.stats.DEFINITIONS`). Arrays
+    (``"flight"``: class 0 resolved bounces and the impacts that end them, class 1 every other
+    flight and impact, so "all" is their merge; ``"landing"``: index 0 the resolved subset, 1
+    the "all" subset, each complete, since a landing bounce of "all" is not one of the
+    resolved ones; quantities in
     :data:`bullet_salt.stats.QUANTITIES` order): ``counts`` [2, 5] (flights, backward, forward,
     impacts, impacts on a descending plate), ``n`` [2, 8] finite values, ``vmin`` / ``vmax``
     [2, 8], ``acc`` [2, 8, 2, 2048] exact sums, ``hist`` [2, 8, N_BUCKETS] fine histograms;
@@ -79,10 +86,11 @@ class PartialStatistics:
     of resolved bounces when kept.
     """
 
-    def __init__(self, resolution: Resolution = Resolution()):
+    def __init__(self, resolution: Resolution = Resolution(), definition: str = "flight"):
         if not isinstance(resolution, Resolution):
             raise InputError(f"resolution must be a stats.Resolution, got {type(resolution).__name__}")
         self.resolution = resolution
+        self.definition = check_definition(definition)
         self.arrays = _zeros()
         self.particles: dict[int, dict[str, Any]] = {}
         self.attrs: dict[str, Any] = {}
@@ -96,6 +104,9 @@ class PartialStatistics:
         does not depend on how the particles were split or in which order partials merge."""
         if other.resolution != self.resolution:
             raise InputError(f"cannot merge statistics of resolution {other.resolution} into {self.resolution}")
+        if other.definition != self.definition:
+            raise InputError(f"cannot merge statistics of bounce definition {other.definition!r} "
+                             f"into {self.definition!r}")
         both = set(self.particles) & set(other.particles)
         if both:
             raise InputError(f"cannot merge partial statistics that share particles {sorted(both)[:5]}")
@@ -118,24 +129,25 @@ class PartialStatistics:
         parts = list(parts)
         if not parts:
             raise InputError("nothing to combine: no partial statistics given")
-        out = cls(parts[0].resolution)
+        out = cls(parts[0].resolution, parts[0].definition)
         for p in parts:
             out.merge(p)
         return out
 
     # --- reading ----------------------------------------------------------------------------
     def result(self) -> dict[str, Any]:
-        """The :func:`bullet_salt.stats.bounce_statistics` mapping (``resolution``,
-        ``resolved``, ``all``) plus ``quantiles`` (method and error bounds), ``plausibility``
+        """The :func:`bullet_salt.stats.bounce_statistics` mapping (``definition``,
+        ``resolution``, ``resolved``, ``all``) plus ``quantiles`` (method and error bounds), ``plausibility``
         (the monitor's counts, as ``attrs["plausibility"]`` of the table) and ``run`` (events,
         simulated time, transport velocity and the run's attrs)."""
         a = self.arrays
-        out: dict[str, Any] = {"resolution": asdict(self.resolution)}
+        out: dict[str, Any] = {"definition": self.definition, "resolution": asdict(self.resolution)}
         rank_err = 0.0
         for name in SUBSETS:
-            if name == "resolved":
-                n, lo, hi, acc, counts = (a[k][0] for k in ("n", "vmin", "vmax", "acc", "counts"))
-                classes = a["hist"][:1]
+            if name == "resolved" or self.definition == "landing":    # one array index per subset
+                i = 0 if name == "resolved" else 1
+                n, lo, hi, acc, counts = (a[k][i] for k in ("n", "vmin", "vmax", "acc", "counts"))
+                classes = a["hist"][i:i + 1]
             else:                               # all = resolved + the rest (exact merge)
                 n, acc, counts = (a[k][0] + a[k][1] for k in ("n", "acc", "counts"))
                 classes = a["hist"]
@@ -268,9 +280,12 @@ class StatisticsSink:
 
     def __init__(self, resolution: Resolution, ids: list[int], keep_resolved: bool = False,
                  progress=None, by_time: bool = True, monitor_scene: Scene | None = None,
-                 keep_tail: bool = False):
+                 keep_tail: bool = False, definition: str = "flight"):
         from .backends import tally as T
-        self._tally, self._scratch = T.tally, T.scratch
+        self.definition = check_definition(definition)
+        self._landing = definition == "landing"
+        self._tally = T.tally_landing if self._landing else T.tally
+        self._scratch, self._landing_state = T.scratch, T.landing_state
         mon = np.full(6, math.nan)
         if monitor_scene is not None:
             sc = monitor_scene
@@ -293,7 +308,7 @@ class StatisticsSink:
     def _mine(self) -> PartialStatistics:
         p = getattr(self._local, "partial", None)
         if p is None:
-            p = self._local.partial = PartialStatistics(self.resolution)
+            p = self._local.partial = PartialStatistics(self.resolution, self.definition)
             self._local.vals = self._scratch()
             self._local.mon = np.zeros(3, dtype=np.int64)
             with self._lock:
@@ -308,7 +323,7 @@ class StatisticsSink:
         if tr is None:
             tr = self.tracks[pid] = {"n_events": 0, "prev_resolved": False, "t_first": math.nan,
                                      "x_first": math.nan, "t_last": math.nan, "x_last": math.nan,
-                                     "resolved": []}
+                                     "resolved": [], "lstate": self._landing_state()}
         m = len(rows)
         before = tr["t_last"]
         if m:
@@ -321,8 +336,9 @@ class StatisticsSink:
             res = np.empty((m if self.keep_resolved else 0, 9))
             vals = self._local.vals
             min_ft, min_rise, tie = self._params
+            state = (tr["lstate"],) if self._landing else ()
             tr["prev_resolved"], n_res = self._tally(
-                rows, final, tr["prev_resolved"], min_ft, min_rise, tie, a["counts"], a["n"],
+                rows, final, tr["prev_resolved"], *state, min_ft, min_rise, tie, a["counts"], a["n"],
                 a["vmin"], a["vmax"], a["acc"], a["hist"], res, vals, self._mon, self._local.mon)
             if n_res:
                 tr["resolved"].append(res[:n_res].copy())
@@ -343,7 +359,7 @@ class StatisticsSink:
         for p, checks in zip(self._partials, self._checks):
             for name, v in zip(plausibility.CHECKS, checks.tolist()):
                 p.plausibility[name] += v
-        out = self._partials[0] if self._partials else PartialStatistics(self.resolution)
+        out = self._partials[0] if self._partials else PartialStatistics(self.resolution, self.definition)
         for p in self._partials[1:]:
             out.merge(p)
         per = {k: attrs.pop(k) for k in _PER_PARTICLE if k in attrs}
@@ -367,7 +383,7 @@ def partial_statistics(scene: Scene, backend: str = "reference", t_end: float | 
                        n_particles: int = 1, seed: int = 0, skip: int | None = None, *,
                        particles: Iterable[int] | None = None, n_bounces: int | None = None,
                        initial_state: Any = None, resolution: Resolution = Resolution(),
-                       chunk_rows: int = CHUNK_ROWS, keep_resolved: bool = False,
+                       definition: str = "flight", chunk_rows: int = CHUNK_ROWS, keep_resolved: bool = False,
                        keep_tail: bool = False, progress: bool = False,
                        **backend_options: Any) -> PartialStatistics:
     """The :class:`PartialStatistics` of a run (arguments: :func:`run_statistics`).
@@ -376,6 +392,8 @@ def partial_statistics(scene: Scene, backend: str = "reference", t_end: float | 
     starts exactly as in the full run (and, in the reference, draws the same restitution
     scatter: it keys it by the id), so partials of disjoint sets merge into the full run's.
     A backend that packs its particles in one world (PyBullet) runs the subset as its own batch.
+    ``definition``: what counts as a bounce (:data:`bullet_salt.stats.DEFINITIONS`, as in
+    :func:`bullet_salt.stats.bounce_statistics`);
     ``chunk_rows``: rows per chunk of a streaming backend (>= 2; the results do not depend
     on it); ``keep_resolved``: keep the resolved bounces' rows (``resolved_table``);
     ``keep_tail``: keep each particle's last :data:`TAIL_ROWS` events (``tail_table``).
@@ -383,6 +401,7 @@ def partial_statistics(scene: Scene, backend: str = "reference", t_end: float | 
     engine, options, starts, n_bounces, t_end, skip = prepare_run(
         scene, backend, n_bounces, t_end, n_particles, seed, skip, initial_state, backend_options)
     chunk_rows = integer("chunk_rows", chunk_rows, 2)
+    definition = check_definition(definition)
     ids = list(range(len(starts)))
     if particles is not None:
         ids = sorted({integer("particles[]", p, 0) for p in particles})
@@ -398,7 +417,7 @@ def partial_statistics(scene: Scene, backend: str = "reference", t_end: float | 
     streams = engine.capabilities.streams
     try:
         sink = StatisticsSink(resolution, ids, keep_resolved, bar.update if progress else None, by_time,
-                              scene if streams else None, keep_tail)
+                              scene if streams else None, keep_tail, definition)
         if streams:
             if "progress" in options:
                 options["progress"] = None         # the sink reports progress itself
@@ -434,7 +453,9 @@ def run_statistics(scene: Scene, backend: str = "reference", t_end: float | None
     keyword ``n_bounces`` caps the events per particle, default None: until ``t_end``), and
     the same mapping as ``stats.bounce_statistics(simulate(..., n_bounces=None, t_end=t_end))``
     plus ``quantiles`` and ``run``. Keywords of :func:`partial_statistics` (``resolution``,
-    ``chunk_rows``, ``particles``, ``progress``, ``initial_state``, ``n_bounces``) are taken
-    from ``backend_options``; the rest are the backend's options.
+    ``definition``, ``chunk_rows``, ``particles``, ``progress``, ``initial_state``,
+    ``n_bounces``) are taken from ``backend_options``; the rest are the backend's options.
+    ``definition`` ("flight" or "landing", default "flight") is the one of
+    ``stats.bounce_statistics(table, definition=...)``.
     """
     return partial_statistics(scene, backend, t_end, n_particles, seed, skip, **backend_options).result()

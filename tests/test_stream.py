@@ -78,13 +78,16 @@ def run_1e5(paper_scenes):
     """Paper particle A, 4 particles until t_end: about 1e5 impacts (the table and its stats)."""
     sc = paper_scenes["A"]
     df = simulate(sc, n_bounces=None, t_end=900.0, n_particles=4, seed=2)
-    return sc, df, stats.bounce_statistics(df)
+    return sc, df
 
 
-def test_streamed_statistics_equal_the_tables(run_1e5):
-    sc, df, full = run_1e5
+@pytest.mark.parametrize("definition", stats.DEFINITIONS)
+def test_streamed_statistics_equal_the_tables(run_1e5, definition):
+    sc, df = run_1e5
+    full = stats.bounce_statistics(df, definition=definition)
     assert (df["kind"] == "impact").sum() >= 1e5
-    st = run_statistics(sc, t_end=900.0, n_particles=4, seed=2)
+    st = run_statistics(sc, t_end=900.0, n_particles=4, seed=2, definition=definition)
+    assert st["definition"] == definition
     assert_same_statistics(full, st)
     assert st["resolution"] == full["resolution"]
     assert st["plausibility"] == df.attrs["plausibility"]
@@ -95,7 +98,7 @@ def test_streamed_statistics_equal_the_tables(run_1e5):
     assert run["simulated_time"] == pytest.approx(float((span["last"] - span["first"]).sum()), rel=1e-15)
     # the stated rank error holds against the exact ranks
     for sub in stats.SUBSETS:
-        vals = stats.quantity_values(df, resolved=sub == "resolved")
+        vals = stats.quantity_values(df, resolved=sub == "resolved", definition=definition)
         for q, v in vals.items():
             v = np.sort(v[np.isfinite(v)])
             for f, p in zip(QUANTILES, (0.05, 0.5, 0.95)):
@@ -108,6 +111,18 @@ def test_chunk_size_does_not_change_anything(paper_scenes, monkeypatch):
     sc = paper_scenes["B"]
     kw = dict(t_end=60.0, n_particles=2, seed=5)
     small, big = (partial_statistics(sc, chunk_rows=c, **kw) for c in (1000, 100000))
+    # a landing bounce spans chunks: its open state is carried (chunks of 3 rows: 2 new each)
+    tiny, one_chunk = (partial_statistics(sc, chunk_rows=c, definition="landing", **kw).result()
+                       for c in (3, 100000))
+    for k in ("resolved", "all", "quantiles", "plausibility"):
+        assert _nan_equal(tiny[k], one_chunk[k]), k
+    # store = "resolved" under the landing definition keeps the table's landing bounces
+    kept = partial_statistics(sc, chunk_rows=3, definition="landing", keep_resolved=True, **kw).resolved_table()
+    table = simulate(sc, n_bounces=None, **kw)
+    want = stats.landing_values(table, resolved=True)
+    assert len(kept) == len(want["height"]) > 100
+    for q in stats.QUANTITIES:
+        np.testing.assert_array_equal(kept[q].to_numpy(), want[q].astype(np.float32), err_msg=q)
     a, b = small.result(), big.result()
     for k in ("resolved", "all", "quantiles", "plausibility", "resolution"):
         assert _nan_equal(a[k], b[k]), k
@@ -154,9 +169,10 @@ def _nan_equal(a, b) -> bool:
     return a == b or (isinstance(a, float) and math.isnan(a) and math.isnan(b))
 
 
-def test_partials_of_particle_sets_merge_into_the_full_run(paper_scenes):
+@pytest.mark.parametrize("definition", stats.DEFINITIONS)
+def test_partials_of_particle_sets_merge_into_the_full_run(paper_scenes, definition):
     sc = paper_scenes["C"]
-    kw = dict(t_end=40.0, n_particles=5, seed=1)
+    kw = dict(t_end=40.0, n_particles=5, seed=1, definition=definition)
     whole = partial_statistics(sc, **kw)
     parts = [partial_statistics(sc, particles=ids, **kw) for ids in ([3, 0], [4], [1, 2])]
     parts = [pickle.loads(pickle.dumps(p)) for p in parts]          # as a pool or Dask sends them
@@ -169,6 +185,9 @@ def test_partials_of_particle_sets_merge_into_the_full_run(paper_scenes):
     assert a["run"]["transport_velocity"] == b["run"]["transport_velocity"]
     with pytest.raises(InputError, match="share particles"):
         merged.merge(parts[1])
+    other = "flight" if definition == "landing" else "landing"
+    with pytest.raises(InputError, match="bounce definition"):
+        merged.merge(partial_statistics(sc, t_end=1.0, n_particles=7, seed=1, particles=[6], definition=other))
 
 
 def test_the_monitors_compiled_row_checks_count_like_the_table_monitor(paper_scenes):
@@ -190,21 +209,27 @@ def test_the_monitors_compiled_row_checks_count_like_the_table_monitor(paper_sce
     assert sink.partial({}).plausibility == counts
 
 
-def test_time_limited_runs_on_both_backends(paper_scenes):
-    sc = paper_scenes["A"]
-    ref = simulate(sc, n_bounces=None, t_end=2.0, n_particles=2, seed=0, skip=5)
-    bul = simulate(sc, backend="bullet", n_bounces=None, t_end=2.0, n_particles=2, seed=0, skip=5)
-    for df in (ref, bul):
-        assert df.attrs["ended_by"] == ["t_end", "t_end"] and df.attrs["n_bounces"] is None
-        assert len(df) > 20 and df["t"].max() <= 2.0
-    # a huge cap with t_end allocates nothing up front and gives the same table
-    pd.testing.assert_frame_equal(simulate(sc, n_bounces=10**12, t_end=2.0, n_particles=2, seed=0, skip=5),
-                                  ref, check_exact=True)
-    st = run_statistics(sc, backend="bullet", t_end=2.0, n_particles=2, seed=0, skip=5)
-    assert_same_statistics(stats.bounce_statistics(bul), st)
-    assert st["plausibility"] == bul.attrs["plausibility"]
+@pytest.mark.parametrize("backend", ["reference", "bullet", "mujoco"])
+def test_time_limited_runs_on_every_backend(paper_scenes, backend):
+    """n_bounces=None runs each particle until t_end; the streamed statistics (both bounce
+    definitions) equal the table's, also for the engines, which hand their table over."""
+    if backend == "mujoco":
+        pytest.importorskip("mujoco")
+    sc, t_end = paper_scenes["A"], 1.5
+    kw = dict(backend=backend, t_end=t_end, n_particles=2, seed=0, skip=5)
+    df = simulate(sc, n_bounces=None, **kw)
+    assert df.attrs["ended_by"] == ["t_end", "t_end"] and df.attrs["n_bounces"] is None
+    assert len(df) > 20 and t_end - 0.05 < df["t"].max() <= t_end
+    for definition in stats.DEFINITIONS:
+        st = run_statistics(sc, definition=definition, **kw)
+        assert_same_statistics(stats.bounce_statistics(df, definition=definition), st)
+        assert st["plausibility"] == df.attrs["plausibility"]
+        assert st["run"]["n_events"] == len(df) and st["run"]["attrs"]["ended_by"] == ["t_end", "t_end"]
+    if backend == "reference":
+        # a huge cap with t_end allocates nothing up front and gives the same table
+        pd.testing.assert_frame_equal(simulate(sc, n_bounces=10**12, **kw), df, check_exact=True)
     with pytest.raises(InputError, match="needs t_end"):
-        simulate(sc, n_bounces=None)
+        simulate(sc, backend=backend, n_bounces=None)
 
 
 def test_a_table_that_cannot_fit_is_refused_before_the_run(paper_scenes):
@@ -217,7 +242,7 @@ def test_parallel_particles_equal_the_serial_run(paper_scenes):
     kw = dict(n_bounces=3000, n_particles=5, seed=7)
     one, two = (simulate(sc, threads=t, **kw) for t in (1, 2))
     pd.testing.assert_frame_equal(one, two, check_exact=True)
-    a, b = (run_statistics(sc, t_end=30.0, n_particles=5, seed=7, threads=t) for t in (1, 3))
+    a, b = (run_statistics(sc, t_end=30.0, n_particles=5, seed=7, threads=t, definition="landing") for t in (1, 3))
     for k in ("resolved", "all", "quantiles", "plausibility"):
         assert _nan_equal(a[k], b[k]), k
 
@@ -238,3 +263,10 @@ def test_cli_runs_until_t_end_with_a_huge_cap_and_refuses_what_cannot_fit(tmp_pa
     import json
     st = json.loads((tmp_path / "st.json").read_text())
     assert st["run"]["attrs"]["ended_by"] == ["t_end"] and st["all"]["n_impacts"] > 0
+    p = run_exe(["simulate", "--backend", "bullet", "--bounces", "0", "--t-end", "0.5", "--statistics",
+                 "--definition", "landing", "--quiet", "--out", "st.json"], tmp_path)
+    assert p.returncode == 0, p.stderr
+    st = json.loads((tmp_path / "st.json").read_text())
+    assert st["definition"] == "landing" and st["run"]["attrs"]["ended_by"] == ["t_end"]
+    p = run_exe(["simulate", "--bounces", "0", "--t-end", "5", "--definition", "landing"], tmp_path)
+    assert p.returncode == 2 and "--statistics" in one_error_line(p.stderr)

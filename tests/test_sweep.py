@@ -452,3 +452,53 @@ skip = 20
     bad = sweep_file(tmp_path, 'definition = "camera"\n' + body, "bad.toml")
     with pytest.raises(ValueError, match="definition"):
         read_sweep(bad)
+
+
+def test_streamed_stores_keep_the_event_stores_statistics(tmp_path):
+    """``store = "statistics"`` keeps one summary row per task and ``"resolved"`` the resolved
+    bounces (float32), both streamed: counts and means equal the event store's summary,
+    quantiles within the stream's bucket (docs/streaming.md), under both definitions; the
+    definition is part of a streamed task's id."""
+    from bullet_salt import lattice
+    body = """backends = ["reference"]
+seeds = [0]
+n_bounces = 0
+t_end = 20.0
+n_particles = 2
+skip = 20
+[vary]
+"particle.friction" = [0.1, 0.3]
+"""
+    summaries, ids = {}, {}
+    for d in ("flight", "landing"):
+        for store in ("events", "statistics", "resolved"):
+            if d == "flight" and store == "resolved":
+                continue
+            path = sweep_file(tmp_path, f'store = "{store}"\ndefinition = "{d}"\n' + body, f"{d}-{store}.toml")
+            out = tmp_path / f"{d}-{store}"
+            run_sweep(path, out, workers=0, progress=False)
+            s = pd.read_parquet(out / "summary.parquet").sort_values("particle.friction").reset_index(drop=True)
+            summaries[d, store], ids[d, store] = s, list(s["id"])
+            first = task_file(out, s["id"][0])
+            if store == "statistics":
+                t = read_table(first)
+                assert len(t) == 1 and t["resolved.n_bounces"][0] == s["resolved.n_bounces"][0]
+            elif store == "resolved":
+                t = read_table(first)
+                assert len(t) == s["resolved.n_bounces"][0] > 50
+                assert t["height"].dtype == np.float32 and t["t"].dtype == np.float64
+    assert ids["flight", "events"] == ids["landing", "events"]
+    assert ids["flight", "statistics"] != ids["landing", "statistics"]
+    for (d, store), s in summaries.items():
+        ev = summaries[d, "events"]
+        assert (s["definition"] == d).all()
+        for c in ev.columns:
+            if c.startswith("resolved.") or c in ("n_events", "simulated_time", "transport_velocity"):
+                a, b = ev[c].to_numpy(dtype=float), s[c].to_numpy(dtype=float)
+                if c.rsplit(".", 1)[-1] in ("q05", "median", "q95"):
+                    tol = lattice.RELATIVE_ERROR * np.abs(a) + 2 * lattice.ABSOLUTE_ERROR_NEAR_ZERO
+                    assert (np.abs(a - b) <= tol).all(), (d, store, c)
+                else:
+                    np.testing.assert_array_equal(a, b, err_msg=f"{d} {store} {c}")
+    assert (summaries["flight", "statistics"]["resolved.mean_vx.mean"]
+            != summaries["landing", "statistics"]["resolved.mean_vx.mean"]).any()

@@ -481,7 +481,7 @@ class MujocoBackend(Backend):
         *ROTATION_OPTIONS,
     )
 
-    def run(self, scene: Scene, starts: pd.DataFrame, n_bounces: int, t_end: float | None,
+    def run(self, scene: Scene, starts: pd.DataFrame, n_bounces: int | None, t_end: float | None,
             skip: int, *, dt: float, settings: MujocoSettings | None, drag_coupling: str,
             friction_correction: bool, max_steps: int | None, rotation: bool,
             inertia_factor: float, initial_spin) -> pd.DataFrame:
@@ -508,10 +508,13 @@ def run(scene: Scene, starts: pd.DataFrame, n_bounces: int, t_end: float | None,
     return BACKEND.run(scene, starts, n_bounces, t_end, skip, **BACKEND.check_options(options))
 
 
-def _run(scene: Scene, starts: pd.DataFrame, n_bounces: int, t_end: float | None, skip: int,
+def _run(scene: Scene, starts: pd.DataFrame, n_bounces: int | None, t_end: float | None, skip: int,
          dt: float, settings: MujocoSettings, drag_coupling: str, friction_correction: bool,
          max_steps: int | None, rotation: bool, c: float, spins: np.ndarray) -> pd.DataFrame:
-    """One model for the batch; the event table with its attrs."""
+    """One model for the batch; the event table with its attrs. Rows are lists that grow as
+    events come; ``n_bounces=None`` (no cap) runs to ``t_end``."""
+    if n_bounces is None:
+        n_bounces = math.inf
     units = choose_units(scene, dt, settings)
     t_wall = _time.perf_counter()
     world = MujocoWorld(scene, len(starts), dt, settings, units, drag_coupling, c)

@@ -104,6 +104,27 @@ def scratch() -> np.ndarray:
 
 
 @njit(cache=True, nogil=True)
+def _check_row(r, spins, mon, mon_counts):
+    """The monitor's row checks of one row (plausibility.row_violations: same formulas)."""
+    bad = False
+    for c in range(_FINITE_FIRST, _FINITE_END):
+        if not math.isfinite(r[c]):
+            bad = True
+    if spins and not (math.isfinite(r[13]) and math.isfinite(r[14])):
+        bad = True
+    if bad:
+        mon_counts[NON_FINITE] += 1
+        return
+    vy_in, vy_out, vsy = r[6], r[8], r[10]
+    tol = mon[MON_ROUNDOFF] * (mon[MON_AW] + abs(vy_in) + abs(vsy)) + mon[MON_TOL]
+    if r[0] == 0.0 and abs(vy_out - vsy) > mon[MON_EMAX] * abs(vy_in - vsy) + tol:
+        mon_counts[GAIN] += 1
+    depth, ay = mon[MON_DEPTH], mon[MON_AY]
+    if r[4] < ay - depth and r[4] < ay * math.sin(r[2]) - depth:
+        mon_counts[BELOW] += 1
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
 def tally(rows, final, prev_resolved, min_ft, min_rise, tie, counts, nq, vmin, vmax, acc, hist,
           res_out, vals, mon, mon_counts):
     """Tally one chunk of one particle (module docstring); returns (prev_resolved, n_res).
@@ -131,28 +152,12 @@ def tally(rows, final, prev_resolved, min_ft, min_rise, tie, counts, nq, vmin, v
     k = np.zeros((2, 8), dtype=np.int64)
     check = not math.isnan(mon[MON_DEPTH])
     spins = rows.shape[1] >= 15
-    roundoff, aw, emax, rtol = mon[MON_ROUNDOFF], mon[MON_AW], mon[MON_EMAX], mon[MON_TOL]
-    depth, ay = mon[MON_DEPTH], mon[MON_AY]
     for i in range(last):
         if i % BLOCK == 0 and i > 0:                      # flush the staged block
             _flush(vals, k, nq, vmin, vmax, acc, hist)
         r = rows[i]
         if check:
-            bad = False
-            for c in range(_FINITE_FIRST, _FINITE_END):
-                if not math.isfinite(r[c]):
-                    bad = True
-            if spins and not (math.isfinite(r[13]) and math.isfinite(r[14])):
-                bad = True
-            if bad:
-                mon_counts[NON_FINITE] += 1
-            else:
-                vy_in, vy_out, vsy = r[6], r[8], r[10]
-                tol = roundoff * (aw + abs(vy_in) + abs(vsy)) + rtol
-                if r[0] == 0.0 and abs(vy_out - vsy) > emax * abs(vy_in - vsy) + tol:
-                    mon_counts[GAIN] += 1
-                if r[4] < ay - depth and r[4] < ay * math.sin(r[2]) - depth:
-                    mon_counts[BELOW] += 1
+            _check_row(r, spins, mon, mon_counts)
         if r[0] == 0.0:                                   # an impact ends the previous interval
             s = 0 if prev_resolved else 1
             counts[s, N_IMPACTS] += 1
@@ -206,3 +211,110 @@ def _flush(vals, k, nq, vmin, vmax, acc, hist):
             _add_values(vals[s, q], kk, s, q, nq, vmin, vmax, acc, hist)
         for q in range(8):
             k[s, q] = 0
+
+
+# --- the "landing" definition (stats.landing_bounces) -------------------------------------------
+
+#: length of a particle's landing state (:func:`tally_landing`): rows tallied, then per subset
+#: (resolved, all) an open bounce's [open, x, t, y, vx_out, highest y so far]
+LANDING_STATE = 13
+
+
+def landing_state() -> np.ndarray:
+    """A particle's initial :func:`tally_landing` state (no row tallied, no bounce open)."""
+    return np.zeros(LANDING_STATE)
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def tally_landing(rows, final, prev_resolved, lstate, min_ft, min_rise, tie, counts, nq, vmin, vmax,
+                  acc, hist, res_out, vals, mon, mon_counts):
+    """:func:`tally` for the ``"landing"`` bounce definition; returns (prev_resolved, n_res).
+
+    A bounce runs from one visible landing (an impact ending a visible flight: for subset 0
+    "resolved" one of ``Resolution``, for subset 1 "all" any impact) to the particle's next one,
+    or from the particle's first row when it starts a visible flight
+    (:func:`bullet_salt.stats.landing_bounces`). Its quantities, with the table's float64
+    operations (:func:`bullet_salt.stats.landing_values`): distance = x_e - x_s, flight_time
+    = t_e - t_s, mean_vx = distance / flight_time, height = the highest row height in [s, e)
+    (NaN if one is NaN, as ``np.maximum``), rise = height - y_s, rebound_vx = vx_out_s; incident
+    vy and phase of every visible landing. Here index 0 / 1 of counts, nq, vmin, vmax, acc and
+    hist is the *subset* (resolved / all; not disjoint classes): "all" is read from index 1.
+    lstate: float64 [LANDING_STATE] (:func:`landing_state`), the particle's open bounces,
+    carried from chunk to chunk. res_out receives the resolved bounces (launch time t_s and the
+    eight quantities, incident vy and phase of the closing landing). Other arguments: :func:`tally`.
+    """
+    m = rows.shape[0]
+    last = m if final else m - 1
+    n_res = 0
+    cap = res_out.shape[0]
+    k = np.zeros((2, 8), dtype=np.int64)
+    check = not math.isnan(mon[MON_DEPTH])
+    spins = rows.shape[1] >= 15
+    for i in range(last):
+        if i % BLOCK == 0 and i > 0:
+            _flush(vals, k, nq, vmin, vmax, acc, hist)
+        r = rows[i]
+        if check:
+            _check_row(r, spins, mon, mon_counts)
+        h = math.nan
+        fm_all = False
+        fm_res = False
+        if i + 1 < m:
+            h = r[12]
+            if r[11] <= 0.5 and math.isfinite(rows[i + 1, 1] - r[1]):
+                fm_all = True
+                fm_res = rows[i + 1, 1] - r[1] >= min_ft and h - r[4] >= min_rise
+        first = lstate[0] == 0.0
+        impact = r[0] == 0.0
+        for s in range(2):
+            o = 1 + 6 * s
+            im = impact and (s == 1 or prev_resolved)
+            fm = fm_res if s == 0 else fm_all
+            if im:
+                counts[s, N_IMPACTS] += 1
+                if r[10] < 0.0:
+                    counts[s, N_DOWN] += 1
+                vals[s, INCIDENT_VY, k[s, INCIDENT_VY]] = -r[6]
+                k[s, INCIDENT_VY] += 1
+                vals[s, PHASE, k[s, PHASE]] = (r[2] + math.pi) % _TWO_PI
+                k[s, PHASE] += 1
+                if lstate[o] != 0.0:                      # this landing closes the open bounce
+                    dist = r[3] - lstate[o + 1]
+                    dur = r[1] - lstate[o + 2]
+                    hmax = lstate[o + 5]
+                    rise = hmax - lstate[o + 3]
+                    mvx = dist / dur
+                    counts[s, N_BOUNCES] += 1
+                    if dist < -tie:
+                        counts[s, N_BACKWARD] += 1
+                    if dist > tie:
+                        counts[s, N_FORWARD] += 1
+                    j = k[s, HEIGHT]
+                    vals[s, HEIGHT, j] = hmax
+                    vals[s, RISE, j] = rise
+                    vals[s, DISTANCE, j] = dist
+                    vals[s, FLIGHT_TIME, j] = dur
+                    vals[s, MEAN_VX, j] = mvx
+                    vals[s, REBOUND_VX, j] = lstate[o + 4]
+                    k[s, HEIGHT] = j + 1
+                    if s == 0 and n_res < cap:
+                        out = res_out[n_res]
+                        out[0] = lstate[o + 2]; out[1] = hmax; out[2] = rise; out[3] = dist
+                        out[4] = dur; out[5] = mvx; out[6] = lstate[o + 4]; out[7] = -r[6]
+                        out[8] = (r[2] + math.pi) % _TWO_PI
+                        n_res += 1
+            if im or (first and fm):                      # a bounce opens here
+                lstate[o] = 1.0
+                lstate[o + 1] = r[3]
+                lstate[o + 2] = r[1]
+                lstate[o + 3] = r[4]
+                lstate[o + 4] = r[7]
+                lstate[o + 5] = h
+            elif lstate[o] != 0.0:
+                hm = lstate[o + 5]
+                if not math.isnan(hm) and (math.isnan(h) or h > hm):
+                    lstate[o + 5] = h
+        prev_resolved = fm_res
+        lstate[0] += 1.0
+    _flush(vals, k, nq, vmin, vmax, acc, hist)
+    return prev_resolved, n_res

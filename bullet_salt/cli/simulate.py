@@ -7,6 +7,7 @@ from pathlib import Path
 from .. import backends
 from ..errors import InputError
 from ..io import default_scene, write_table
+from ..stats import DEFINITIONS
 from . import nonneg_int, positive_float, positive_int
 
 
@@ -63,6 +64,8 @@ def run_simulate(args: argparse.Namespace) -> int:
     n_bounces = args.bounces or None
     if n_bounces is None and args.t_end is None:
         raise InputError("--bounces 0 (no event cap) needs --t-end, the time to stop at [s]")
+    if args.definition is not None and not args.statistics:
+        raise InputError("--definition applies to --statistics (the event table is the same for both)")
     scene = load_scene(args.scene, args.particle)
     engine = backends.get(args.backend)
     options = {}
@@ -96,14 +99,14 @@ def _write_statistics(scene, args: argparse.Namespace, n_bounces, options: dict,
         raise InputError("--strict needs the table (the statistics keep only the monitor's counts)")
     st = run_statistics(scene, backend=args.backend, t_end=args.t_end, n_particles=args.particles,
                         seed=args.seed, skip=args.skip, n_bounces=n_bounces, progress=not args.quiet,
-                        **options)
+                        definition=args.definition or "flight", **options)
     write_json(out, st)
     run, res = st["run"], st["resolved"]
     print(f"backend {args.backend}: {run['n_events']} events for {run['n_particles']} particle(s), "
           f"{run['simulated_time']:.4g} s simulated; transport velocity "
           f"{run['transport_velocity'] * 1e3:.4g} mm/s")
     if res["n_bounces"]:
-        print(f"resolved bounces: {res['n_bounces']}, median height {res['height']['median'] * 1e3:.4g} mm, "
+        print(f"resolved bounces ({st['definition']}): {res['n_bounces']}, median height {res['height']['median'] * 1e3:.4g} mm, "
               f"N_back/N_total {res['backward_fraction']:.3f}")
     warning = summary_line(st["plausibility"])
     if warning:
@@ -132,6 +135,8 @@ def add_parser(sub) -> None:
     p.add_argument("--statistics", action="store_true",
                    help="stream the bounce statistics (bullet_salt.run_statistics) instead of writing the "
                         "event table: memory independent of the run length")
+    p.add_argument("--definition", choices=DEFINITIONS, default=None,
+                   help="with --statistics: what counts as a bounce (default flight; docs/conventions.md §6a)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.add_argument("--strict", action="store_true",
                    help="fail (exit 3, no table written) if the plausibility monitor finds a result "
