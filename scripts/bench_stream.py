@@ -8,7 +8,10 @@ Each size runs in a fresh process (so its peak RSS is its own): a warm-up, the s
 kernel rate (one thread, a sink that keeps nothing; ``attrs["kernel_time_s"]``, the time inside
 the compiled kernel), the streamed run on ``--threads`` threads, then the kernel rate again
 (the machine may drift: the mean of before and after is the reference). Ratio = streamed
-events per second / (threads x kernel events per second). Also measured: the tally alone on
+events per second / (threads x kernel events per second). On a loaded machine the threads do
+not get their cores: ``cpu_share_of_threads`` says how much CPU they got, and
+``ratio_per_cpu_s`` compares events per CPU second of the streamed run with the
+single-thread driver's (what the ratio would be with the cores to itself). Also measured: the tally alone on
 one chunk, and Apache DataSketches' KLL update on the same values (``--kll``), per value.
 The machine may be shared: ``os.getloadavg()`` is recorded.
 """
@@ -32,12 +35,13 @@ def kernel_rate(scene, events: int) -> dict:
     from bullet_salt.simulate import random_starts
     engine = backends.get("reference")
     opts = engine.check_options({"threads": 1})
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     attrs = engine.run_chunks(scene, random_starts(scene, 1, 99), events, None, 0,
                               lambda i, rows, final: None, 1 << 16, **opts)
-    wall = time.perf_counter() - t0
-    return {"events": events, "kernel_s": attrs["kernel_time_s"], "wall_s": wall,
-            "kernel_events_per_s": events / attrs["kernel_time_s"], "driver_events_per_s": events / wall}
+    wall, cpu = time.perf_counter() - t0, time.process_time() - c0
+    return {"events": events, "kernel_s": attrs["kernel_time_s"], "wall_s": wall, "cpu_s": cpu,
+            "kernel_events_per_s": events / attrs["kernel_time_s"], "driver_events_per_s": events / wall,
+            "events_per_cpu_s": events / cpu}
 
 
 def tally_cost(scene, kll: bool) -> dict:
@@ -81,9 +85,9 @@ def child(impacts: int, threads: int, particles: int, kll: bool) -> dict:
     load = [os.getloadavg()]
     before = kernel_rate(scene, k_events)
     per = -(-impacts // particles)
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     st = run_statistics(scene, n_bounces=per, n_particles=particles, seed=0, threads=threads)
-    wall = time.perf_counter() - t0
+    wall, cpu = time.perf_counter() - t0, time.process_time() - c0
     load.append(os.getloadavg())
     after = kernel_rate(scene, k_events)
     load.append(os.getloadavg())
@@ -94,6 +98,10 @@ def child(impacts: int, threads: int, particles: int, kll: bool) -> dict:
         "particles": particles, "threads": threads, "wall_s": wall,
         "streamed_events_per_s": n_ev / wall, "kernel_events_per_s": k,
         "ratio_to_threads_x_kernel": n_ev / wall / (threads * k),
+        # load-independent view: CPU the streamed run got, and its events per CPU second
+        # against the single-thread driver's (kernel + chunk loop, a sink that keeps nothing)
+        "cpu_s": cpu, "cpu_share_of_threads": cpu / (threads * wall),
+        "ratio_per_cpu_s": n_ev / cpu / (0.5 * (before["events_per_cpu_s"] + after["events_per_cpu_s"])),
         "kernel_time_s_in_stream": st["run"]["attrs"]["kernel_time_s"],
         "kernel_before": before, "kernel_after": after,
         "peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0,
@@ -124,7 +132,8 @@ def main(argv: list[str] | None = None) -> int:
         print(f"{run['events']:.3g} events ({run['impacts']:.3g} impacts), {args.threads} threads: "
               f"{run['wall_s']:.1f} s, {run['streamed_events_per_s']:.3g} events/s = "
               f"{run['ratio_to_threads_x_kernel']:.3f} x ({args.threads} x kernel "
-              f"{run['kernel_events_per_s']:.3g}/s); peak RSS {run['peak_rss_mb']:.0f} MB; "
+              f"{run['kernel_events_per_s']:.3g}/s); per CPU second {run['ratio_per_cpu_s']:.3f} x, "
+              f"CPU share {run['cpu_share_of_threads']:.2f}; peak RSS {run['peak_rss_mb']:.0f} MB; "
               f"tally {run['tally_ns_per_event']:.0f} ns/event; load {run['loadavg']}", flush=True)
     from bullet_salt.io import dumps
     text = dumps(report, indent=1)

@@ -1,8 +1,10 @@
 """Measure the sweep executors (docs/sweep.md): identical results serial / pool / Dask, the 1- vs
-2-worker throughput ratio on equal tasks, and the time a sweep of tiny tasks spends outside
-simulation. Prints one JSON document (also written to --json).
+2-worker throughput ratio on equal tasks, the time a sweep of tiny tasks spends outside
+simulation, and the time a streamed reference sweep (``store = "statistics"``) spends outside
+the kernel. Prints one JSON document (also written to --json).
 
     python scripts/bench_sweep.py [--repeats 3] [--json bench_sweep.json] [--skip-dask]
+    python scripts/bench_sweep.py --parts store --store-tasks 128 --store-bounces 100000
 
 The machine may be shared: ``os.getloadavg()`` is recorded before and after each part.
 """
@@ -155,6 +157,52 @@ skip = 0
             "loadavg_before": before, "loadavg_after": after}
 
 
+def store_overhead(work: Path, repeats: int, store: str, n_tasks: int, n_bounces: int,
+                   workers: int = 2) -> dict:
+    """Fraction of a reference sweep's time x workers spent outside the compiled kernel.
+
+    ``n_tasks`` tasks of one paper-A sphere and ``n_bounces`` events each, ``store`` = "events"
+    or "statistics". ``outside_kernel`` = 1 - Σ kernel_s / (workers x the whole ``run_sweep``
+    call), where ``kernel_s`` is the time inside the reference kernel of each task (its
+    ``kernel_time_s``): everything else (pool start, the chunked driver, tallying or building
+    and encoding the table, files, summary, maps, plots) counts as outside.
+    ``outside_kernel_after_start``: the same from each worker's first task on.
+    """
+    path = write_sweep(work, f"store_{store}_{n_tasks}x{n_bounces}", f"""backends = ["reference"]
+store = "{store}"
+n_seeds = {n_tasks}
+n_bounces = {n_bounces}
+n_particles = 1
+skip = 0
+[vary]
+"particle.restitution" = [0.9]
+""")
+    rows = []
+    before = load()
+    for r in range(repeats):
+        res = run_sweep(path, work / f"store_{store}_{n_tasks}x{n_bounces}_r{r}", workers=workers, progress=False)
+        assert res["n_ok"] == n_tasks, res
+        ok = res["results"]
+        kern = sum(x["kernel_s"] for x in ok)
+        first: dict[int, float] = {}
+        for x in ok:
+            first[x["pid"]] = min(first.get(x["pid"], x["start"]), x["start"])
+        startup = sum(v - res["start_epoch"] for v in first.values())
+        total_cap = res["total_s"] * workers
+        rows.append({"total_s": res["total_s"], "wall_s": res["wall_s"], "results_s": res["results_s"],
+                     "outside_kernel": 1 - kern / total_cap,
+                     "outside_kernel_after_start": 1 - kern / (res["wall_s"] * workers - startup),
+                     "median_kernel_s": statistics.median(x["kernel_s"] for x in ok),
+                     "median_task_s": statistics.median(x["task_s"] for x in ok),
+                     "post_s_per_task": statistics.median(x["task_s"] - x["kernel_s"] for x in ok),
+                     "loadavg": load()})
+    after = load()
+    return {"backend": "reference", "store": store, "n_tasks": n_tasks, "n_bounces": n_bounces,
+            "workers": workers, "repeats": rows,
+            **{f"median_{k}": statistics.median(r[k] for r in rows) for k in rows[0] if k != "loadavg"},
+            "loadavg_before": before, "loadavg_after": after}
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeats", type=int, default=3)
@@ -165,7 +213,10 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--tiny-bounces", type=int, default=5, help="events per tiny Bullet task (1 sphere)")
     ap.add_argument("--json", default=None)
     ap.add_argument("--skip-dask", action="store_true")
-    ap.add_argument("--parts", default="identical,scaling,overhead")
+    ap.add_argument("--store-tasks", type=int, default=128, help="tasks of the streamed-store sweep")
+    ap.add_argument("--store-bounces", type=lambda t: [int(float(v)) for v in t.split(",")], default=[100000],
+                    help="events per task of the streamed-store sweeps (comma-separated)")
+    ap.add_argument("--parts", default="identical,scaling,overhead,store")
     args = ap.parse_args(argv)
     parts = args.parts.split(",")
     report: dict = {"cpu_count": os.cpu_count(), "python": sys.version.split()[0]}
@@ -181,6 +232,11 @@ def main(argv: list[str] | None = None) -> int:
                                                                             args.tiny_bounces)
             report["overhead_bullet_256x50"] = overhead(work, args.repeats, "bullet", 256, 50)
             report["overhead_reference_256x2000"] = overhead(work, args.repeats, "reference", 256, 2000)
+        if "store" in parts:
+            for nb in args.store_bounces:
+                for store in ("statistics", "events"):
+                    report[f"store_{store}_{args.store_tasks}x{nb}"] = store_overhead(
+                        work, args.repeats, store, args.store_tasks, nb)
     text = dumps(report, indent=1)
     print(text)
     if args.json:
