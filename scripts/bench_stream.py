@@ -6,7 +6,9 @@ the same run, and the peak resident memory at each size.
 
 Each size runs in a fresh process (so its peak RSS is its own): a warm-up, the single-core
 kernel rate (one thread, a sink that keeps nothing; ``attrs["kernel_time_s"]``, the time inside
-the compiled kernel), the streamed run on ``--threads`` threads, then the kernel rate again
+the compiled kernel), the streaming path on one thread with the same start (its ratio to the
+kernel rate: the cost of the chunked driver and the tally alone), the streamed run on
+``--threads`` threads, then the kernel rate again
 (the machine may drift: the mean of before and after is the reference). Ratio = streamed
 events per second / (threads x kernel events per second). On a loaded machine the threads do
 not get their cores: ``cpu_share_of_threads`` says how much CPU they got, and
@@ -84,6 +86,9 @@ def child(impacts: int, threads: int, particles: int, kll: bool) -> dict:
     k_events = max(min(impacts // 20, 5_000_000), 200_000)
     load = [os.getloadavg()]
     before = kernel_rate(scene, k_events)
+    t1 = time.perf_counter()                    # the streaming path on one thread, same size
+    one = run_statistics(scene, n_bounces=k_events, n_particles=1, seed=99, threads=1)
+    one_wall = time.perf_counter() - t1
     per = -(-impacts // particles)
     t0, c0 = time.perf_counter(), time.process_time()
     st = run_statistics(scene, n_bounces=per, n_particles=particles, seed=0, threads=threads)
@@ -104,6 +109,10 @@ def child(impacts: int, threads: int, particles: int, kll: bool) -> dict:
         "ratio_per_cpu_s": n_ev / cpu / (0.5 * (before["events_per_cpu_s"] + after["events_per_cpu_s"])),
         "kernel_time_s_in_stream": st["run"]["attrs"]["kernel_time_s"],
         "kernel_before": before, "kernel_after": after,
+        # one thread, the same start as the kernel rate: streamed / bare kernel (load shared alike)
+        "one_thread_streamed_events_per_s": k_events / one_wall,
+        "one_thread_ratio_to_kernel": k_events / one_wall / k,
+        "one_thread_kernel_share": one["run"]["attrs"]["kernel_time_s"] / one_wall,
         "peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0,
         "loadavg": [[round(x, 2) for x in v] for v in load],
         **tally_cost(scene, kll),
@@ -133,7 +142,8 @@ def main(argv: list[str] | None = None) -> int:
               f"{run['wall_s']:.1f} s, {run['streamed_events_per_s']:.3g} events/s = "
               f"{run['ratio_to_threads_x_kernel']:.3f} x ({args.threads} x kernel "
               f"{run['kernel_events_per_s']:.3g}/s); per CPU second {run['ratio_per_cpu_s']:.3f} x, "
-              f"CPU share {run['cpu_share_of_threads']:.2f}; peak RSS {run['peak_rss_mb']:.0f} MB; "
+              f"CPU share {run['cpu_share_of_threads']:.2f}; 1 thread streamed / kernel "
+              f"{run['one_thread_ratio_to_kernel']:.3f}; peak RSS {run['peak_rss_mb']:.0f} MB; "
               f"tally {run['tally_ns_per_event']:.0f} ns/event; load {run['loadavg']}", flush=True)
     from bullet_salt.io import dumps
     text = dumps(report, indent=1)
