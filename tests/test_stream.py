@@ -247,7 +247,7 @@ def test_parallel_particles_equal_the_serial_run(paper_scenes):
         assert _nan_equal(a[k], b[k]), k
 
 
-def test_cli_runs_until_t_end_with_a_huge_cap_and_refuses_what_cannot_fit(tmp_path):
+def test_cli_runs_until_t_end_with_a_huge_cap_and_refuses_what_cannot_fit(tmp_path, capsys):
     p = run_exe(["simulate", "--bounces", "1000000000", "--t-end", "0.3", "--skip", "0", "--out", "ev.parquet"],
                 tmp_path)
     assert p.returncode == 0, p.stderr
@@ -263,10 +263,12 @@ def test_cli_runs_until_t_end_with_a_huge_cap_and_refuses_what_cannot_fit(tmp_pa
     import json
     st = json.loads((tmp_path / "st.json").read_text())
     assert st["run"]["attrs"]["ended_by"] == ["t_end"] and st["all"]["n_impacts"] > 0
-    p = run_exe(["simulate", "--backend", "bullet", "--bounces", "0", "--t-end", "0.5", "--statistics",
-                 "--definition", "landing", "--quiet", "--out", "st.json"], tmp_path)
-    assert p.returncode == 0, p.stderr
-    st = json.loads((tmp_path / "st.json").read_text())
+    # in-process (the subprocesses above check the installed command and its exit codes)
+    from bullet_salt import cli
+    out = tmp_path / "st_bullet.json"
+    assert cli.main(["simulate", "--backend", "bullet", "--bounces", "0", "--t-end", "0.5", "--statistics",
+                     "--definition", "landing", "--quiet", "--out", str(out)]) == 0
+    st = json.loads(out.read_text())
     assert st["definition"] == "landing" and st["run"]["attrs"]["ended_by"] == ["t_end"]
-    p = run_exe(["simulate", "--bounces", "0", "--t-end", "5", "--definition", "landing"], tmp_path)
-    assert p.returncode == 2 and "--statistics" in one_error_line(p.stderr)
+    assert cli.main(["simulate", "--bounces", "0", "--t-end", "5", "--definition", "landing"]) == 2
+    assert "--definition applies to --statistics" in capsys.readouterr().err
