@@ -14,17 +14,27 @@ from typing import Any
 from .errors import InputError, flag, number
 
 
+#: Largest |inclination| accepted [rad] (89°: the normal gravity g cos α stays positive).
+MAX_INCLINATION = math.radians(89.0)
+
+
 @dataclass(frozen=True)
 class Plate:
-    """Obliquely oscillating plate: x_s = ax sin(ωt + phase), y_s = ay sin(ωt + phase).
+    """Obliquely oscillating plate: x_s = ax sin(ωt + phase + phase_x), y_s = ay sin(ωt + phase).
 
     ax, ay: tangential and normal amplitudes [m]; frequency f [Hz] (ω = 2πf);
-    phase [rad] at t = 0.
+    phase [rad] at t = 0. ``inclination`` α [rad]: the plate (a trough) tilted so that the
+    conveying direction +x points uphill for α > 0; in plate coordinates gravity is
+    (-g sin α, -g cos α). ``phase_x`` [rad]: the x oscillation's phase lead over y; 0 is the
+    paper's straight oblique stroke, ±π/2 an elliptical drive (bowl feeders, screens). Both
+    default to 0, the paper's plate (docs/assumptions.md).
     """
     ax: float
     ay: float
     frequency: float
     phase: float = 0.0
+    inclination: float = 0.0
+    phase_x: float = 0.0
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "ax", number("Plate.ax", self.ax, 0.0, 1.0))
@@ -32,6 +42,9 @@ class Plate:
         object.__setattr__(self, "frequency",
                            number("Plate.frequency", self.frequency, 0.0, 1e6, lo_open=True))
         object.__setattr__(self, "phase", number("Plate.phase", self.phase, -1e3, 1e3))
+        object.__setattr__(self, "inclination", number("Plate.inclination [rad]", self.inclination,
+                                                       -MAX_INCLINATION, MAX_INCLINATION))
+        object.__setattr__(self, "phase_x", number("Plate.phase_x [rad]", self.phase_x, -1e3, 1e3))
 
     @property
     def omega(self) -> float:
@@ -48,8 +61,14 @@ class Plate:
         return max(self.ax, self.ay) * self.omega
 
     def gamma(self, gravity: float = 9.81) -> float:
-        """Dimensionless normal acceleration Γ = ay ω² / g."""
+        """Dimensionless normal acceleration Γ = ay ω² / g (g itself, not its normal component
+        g cos α: the plate's drive, as the paper defines it)."""
         return self.ay * self.omega ** 2 / gravity
+
+    @property
+    def ideal(self) -> bool:
+        """True for the paper's plate: no inclination and an in-phase stroke (phase_x = 0)."""
+        return self.inclination == 0.0 and self.phase_x == 0.0
 
 
 @dataclass(frozen=True)
@@ -79,19 +98,48 @@ class Particle:
         return self.density * math.pi * self.diameter ** 3 / 6.0
 
 
+#: Drag laws of :class:`Fluid` (``drag_law``).
+DRAG_LAWS = ("stokes", "schiller-naumann")
+#: Particle Reynolds number up to which the Schiller-Naumann correlation is valid.
+SCHILLER_NAUMANN_MAX_RE = 800.0
+
+
 @dataclass(frozen=True)
 class Fluid:
-    """Still fluid around the particle; Stokes drag F = -3πηD v. viscosity η [Pa s]."""
+    """Still fluid around the particle: viscosity η [Pa s], density ρ_f [kg/m³] (air: 1.2).
+
+    ``drag_law``: ``"stokes"`` (default, the paper's Eq. 5), F = -3πηD v; or
+    ``"schiller-naumann"``, F = -3πηD v (1 + 0.15 Re^0.687) with the particle Reynolds number
+    Re = ρ_f |v| D / η, valid to Re ≈ 800 (:data:`SCHILLER_NAUMANN_MAX_RE`). ρ_f enters the
+    drag only through Re; every event table records the largest Re it met, whatever the law.
+    """
     viscosity: float = 1.8e-5
+    density: float = 1.2
+    drag_law: str = "stokes"
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "viscosity",
                            number("Fluid.viscosity", self.viscosity, 0.0, 1e3, lo_open=True))
+        object.__setattr__(self, "density",
+                           number("Fluid.density [kg/m³]", self.density, 0.0, 1e5))
+        if self.drag_law not in DRAG_LAWS:
+            raise InputError(f"Fluid.drag_law must be one of {', '.join(repr(d) for d in DRAG_LAWS)}, "
+                             f"got {self.drag_law!r}")
+
+    @property
+    def nonlinear(self) -> bool:
+        """True for a drag law that is not linear in the velocity (Schiller-Naumann)."""
+        return self.drag_law != "stokes"
+
+    def reynolds_per_speed(self, diameter: float) -> float:
+        """c = ρ_f D / η [s/m]: the particle Reynolds number is Re = c |v|."""
+        return self.density * diameter / self.viscosity
 
 
 @dataclass(frozen=True)
 class Scene:
-    """Plate + particle + fluid + gravity g [m/s²]; ``drag=False`` switches Stokes drag off."""
+    """Plate + particle + fluid + gravity g [m/s²]; ``drag=False`` switches the drag off
+    (whatever the fluid's ``drag_law``)."""
     plate: Plate
     particle: Particle
     fluid: Fluid = field(default_factory=Fluid)
@@ -108,7 +156,8 @@ class Scene:
 
     @property
     def tau(self) -> float:
-        """Stokes relaxation time τ = m / (3πηD) = ρD²/(18η) [s]; inf when drag is off."""
+        """Stokes relaxation time τ = m / (3πηD) = ρD²/(18η) [s]; inf when drag is off (with
+        Schiller-Naumann drag the rate is k f(Re), k = 1/τ)."""
         if not self.drag:
             return math.inf
         p = self.particle
@@ -142,9 +191,42 @@ class Scene:
             parts[part] = type(obj)(**{**asdict(obj), **attrs})
         return Scene(**parts)
 
+    @property
+    def ideal(self) -> bool:
+        """True when the scene makes none of the optional departures from the paper's model
+        (inclination, phase_x, a nonlinear drag law): :meth:`departures` is empty."""
+        return not self.departures()
+
+    def departures(self) -> tuple[str, ...]:
+        """The optional departures from the paper's model this scene makes, as the dotted
+        parameter names ``plate.inclination``, ``plate.phase_x``, ``fluid.drag_law`` (a
+        nonlinear law with drag on)."""
+        out = []
+        if self.plate.inclination != 0.0:
+            out.append("plate.inclination")
+        if self.plate.phase_x != 0.0:
+            out.append("plate.phase_x")
+        if self.drag and self.fluid.nonlinear:
+            out.append("fluid.drag_law")
+        return tuple(out)
+
+    def reynolds(self, speed: float) -> float:
+        """Particle Reynolds number Re = ρ_f |v| D / η at speed |v| [m/s]."""
+        return self.fluid.reynolds_per_speed(self.particle.diameter) * abs(float(speed))
+
     def to_dict(self) -> dict[str, Any]:
-        """JSON-serialisable nested dict (recorded in every event table's attrs)."""
-        return asdict(self)
+        """JSON-serialisable nested dict (recorded in every event table's attrs).
+
+        Optional parameters at their defaults (``plate.inclination``, ``plate.phase_x``,
+        ``fluid.density``, ``fluid.drag_law``: :data:`OPTIONAL_DEFAULTS`) are left out, so the
+        paper's scenes keep the dict, attrs and sweep task ids they had before the options
+        existed (``dataclasses.asdict`` gives the full dict).
+        """
+        d = asdict(self)
+        for part, key in OPTIONAL_DEFAULTS:
+            if d[part][key] == OPTIONAL_DEFAULTS[part, key]:
+                del d[part][key]
+        return d
 
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> "Scene":
@@ -153,11 +235,20 @@ class Scene:
                    drag=d.get("drag", True))
 
 
+#: (part, field) -> default of the optional parameters that :meth:`Scene.to_dict` leaves out
+#: at their defaults.
+OPTIONAL_DEFAULTS = {("plate", "inclination"): 0.0, ("plate", "phase_x"): 0.0,
+                     ("fluid", "density"): 1.2, ("fluid", "drag_law"): "stokes"}
+
+
 # --- TOML scene files -------------------------------------------------------------------------
 
-_PLATE_KEYS = {"ax": True, "ay": True, "frequency": True, "phase": False}
+_PLATE_KEYS = {"ax": True, "ay": True, "frequency": True, "phase": False, "inclination": False,
+               "phase_x": False}
 _PARTICLE_KEYS = {"diameter": True, "density": True, "restitution": True, "friction": True}
-_FLUID_KEYS = {"viscosity": False}
+_FLUID_KEYS = {"viscosity": False, "density": False, "drag_law": False}
+#: keys whose value is a string (all others are numbers, scene.drag a bool)
+_STRING_KEYS = {("fluid", "drag_law")}
 _SCENE_KEYS = {"gravity": False, "drag": False}
 # Free-text keys allowed anywhere for provenance; they never change the physics.
 _NOTE_KEYS = {"source", "note", "notes", "provenance", "description", "name", "calibration"}
@@ -172,7 +263,10 @@ def _section(path: Path, where: str, table: Any, spec: dict[str, bool]) -> dict[
             continue
         if key not in spec:
             raise InputError(f"{path}: unknown key '{where}.{key}' (allowed: {', '.join(sorted(spec))})")
-        if where != "scene" or key != "drag":
+        if (where, key) in _STRING_KEYS:
+            if not isinstance(value, str):
+                raise InputError(f"{path}: key '{where}.{key}' must be a string, got {value!r}")
+        elif where != "scene" or key != "drag":
             if isinstance(value, bool) or not isinstance(value, (int, float)):
                 raise InputError(f"{path}: key '{where}.{key}' must be a number, got {value!r}")
         out[key] = value

@@ -7,6 +7,7 @@ backend's options, builds the initial states, runs the backend and records the r
 """
 from __future__ import annotations
 
+import warnings
 from typing import Any, Mapping
 
 import numpy as np
@@ -103,6 +104,10 @@ def simulate(scene: Scene, backend: str = "reference", n_bounces: int = 200,
         skip = 0 if skip is None else skip
     skip = integer("skip", skip, 0)
     df = engine.run(scene, starts, int(n_bounces), t_end, int(skip), **options)
+    re = backends.reynolds_record(scene, df)
+    if re["beyond_validity"]:
+        warnings.warn(f"Schiller-Naumann drag used beyond its range: the run met Re = {re['max']:.3g} "
+                      f"(valid to about 800); attrs['reynolds'] flags it", RuntimeWarning, stacklevel=2)
     df.attrs.update({
         "scene": scene.to_dict(),
         "backend": backend,
@@ -112,5 +117,6 @@ def simulate(scene: Scene, backend: str = "reference", n_bounces: int = 200,
         "t_end": t_end,
         "skip": int(skip),
         "initial_state": "given" if initial_state is not None else "random",
+        "reynolds": re,
     })
     return df

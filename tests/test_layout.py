@@ -10,14 +10,14 @@ from pathlib import Path
 
 PACKAGE = Path(__file__).resolve().parent.parent / "bullet_salt"
 
-GROUND = {"errors", "events", "physics", "params", "stats", "theory"}
+GROUND = {"errors", "events", "physics", "nonlinear_flight", "params", "stats", "theory"}
 #: top-level part of a module -> the top-level parts it may import (docs/architecture.md)
 ALLOWED = {
-    "errors": set(), "events": set(), "physics": set(),
+    "errors": set(), "events": set(), "physics": set(), "nonlinear_flight": {"physics"},
     "params": {"errors"},
     "stats": {"errors", "events"},
     "theory": {"errors", "events", "params", "stats"},
-    "backends": {"errors", "events", "params", "physics", "backends"},
+    "backends": {"errors", "events", "params", "physics", "nonlinear_flight", "backends"},
     "simulate": {"errors", "params", "backends"},
     "io": {"errors"},
     "studies": GROUND | {"backends", "simulate", "io", "studies", "__init__"},

@@ -26,9 +26,10 @@ from __future__ import annotations
 from types import ModuleType
 
 from ..errors import InputError
-from .base import Backend, Capabilities, LazyBackend, ModuleBackend, Option
+from .base import Backend, Capabilities, LazyBackend, ModuleBackend, Option, reynolds_record
 
-__all__ = ["Backend", "Capabilities", "LazyBackend", "Option", "get", "names", "register"]
+__all__ = ["Backend", "Capabilities", "LazyBackend", "Option", "get", "names", "register",
+           "reynolds_record"]
 
 _REGISTRY: dict[str, Backend | LazyBackend] = {}
 

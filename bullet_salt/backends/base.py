@@ -170,6 +170,61 @@ class LazyBackend:
         return backend
 
 
+# --- scene checks shared by the built-in backends ------------------------------------------
+
+#: what each optional departure from the paper's model is, for the refusal messages
+DEPARTURES = {"plate.inclination": "an inclined plate (plate.inclination != 0)",
+              "plate.phase_x": "an elliptical drive (plate.phase_x != 0)",
+              "fluid.drag_law": "Schiller-Naumann drag (fluid.drag_law = 'schiller-naumann')"}
+
+
+def refuse_departures(scene, backend: str, supported: tuple[str, ...], why: str = "",
+                      way_out: str = "") -> None:
+    """InputError before the run if ``scene`` makes a departure from the paper's model
+    (:meth:`bullet_salt.Scene.departures`) that ``backend`` does not support (``supported``:
+    the dotted names it handles); the message names it, ``why`` and the ``way_out``."""
+    bad = [d for d in scene.departures() if d not in supported]
+    if bad:
+        what = " and ".join(DEPARTURES[d] for d in bad)
+        raise InputError(f"backend {backend!r} cannot run {what}{': ' + why if why else ''}; "
+                         f"{way_out or 'use the parameter at its default (the paper model)'}")
+
+
+def check_reynolds_range(scene) -> None:
+    """Schiller-Naumann drag is valid to Re ≈ 800: refuse a scene whose plate alone drives the
+    particle beyond it (Re at twice the plate's peak speed ω sqrt(ax² + ay²)). Speeds met in the
+    run are recorded and flagged after it (``attrs["reynolds"]``, :func:`reynolds_record`)."""
+    from ..params import SCHILLER_NAUMANN_MAX_RE
+    if not (scene.drag and scene.fluid.nonlinear):
+        return
+    p = scene.plate
+    re = scene.reynolds(2.0 * p.omega * math.hypot(p.ax, p.ay))
+    if re > SCHILLER_NAUMANN_MAX_RE:
+        raise InputError(f"Schiller-Naumann drag is valid to Re ≈ {SCHILLER_NAUMANN_MAX_RE:g}, and twice "
+                         f"the plate's peak speed already gives Re = {re:.3g}; reduce the particle size "
+                         f"or the plate speed (no drag law beyond Re ≈ 800 is implemented)")
+
+
+def reynolds_record(scene, df) -> dict[str, Any]:
+    """``attrs["reynolds"]``: the largest particle Reynolds number Re = ρ_f |v| D/η over the
+    speeds just before and just after every event of the table ``df`` (a flight is fastest at
+    one of its ends), with the drag law and the flags a user needs: ``stokes_questionable``
+    (Stokes drag and max Re > 1), ``beyond_validity`` (Schiller-Naumann and max Re > 800)."""
+    from ..params import SCHILLER_NAUMANN_MAX_RE
+    if len(df):
+        sp = np.maximum(np.hypot(df["vx_in"].to_numpy(), df["vy_in"].to_numpy()),
+                        np.hypot(df["vx_out"].to_numpy(), df["vy_out"].to_numpy()))
+        vmax = float(np.nanmax(sp))
+    else:
+        vmax = math.nan
+    law = scene.fluid.drag_law if scene.drag else "none"
+    re = scene.reynolds(vmax) if math.isfinite(vmax) else math.nan
+    return {"max": re, "speed_at_max": vmax, "drag_law": law, "fluid_density": scene.fluid.density,
+            "definition": "Re = rho_f |v| D / eta over the speeds just before and after every event",
+            "stokes_questionable": bool(law == "stokes" and re > 1.0),
+            "beyond_validity": bool(law == "schiller-naumann" and re > SCHILLER_NAUMANN_MAX_RE)}
+
+
 # --- option checks shared by the built-in backends -----------------------------------------
 
 def check_flag(name: str) -> Callable[[Any], bool]:

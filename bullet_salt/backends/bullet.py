@@ -62,11 +62,13 @@ import pybullet as pb
 from .. import errors
 from ..errors import InputError
 from ..events import build_table
+from .. import nonlinear_flight as nlf
 from ..params import Scene
-from ..physics import (SPIN_CONVENTION, apex_time, flight, flight_velocity, release_phases,
+from ..physics import (SN_A, SN_B, SPIN_CONVENTION, apex_time, flight, flight_tilted,
+                       flight_velocity, flight_velocity_tilted, gravity_components, release_phases,
                        rotation_rates)
-from .base import (ROTATION_OPTIONS, Backend, Capabilities, Option, check_choice, inertia_of,
-                   initial_spins)
+from .base import (ROTATION_OPTIONS, Backend, Capabilities, Option, check_choice,
+                   check_reynolds_range, inertia_of, initial_spins)
 from .contact import next_contact, params_vector
 
 #: Default physical time step [s]: the rebound-error targets (median |Δvy| <= 0.005 Aω,
@@ -187,6 +189,64 @@ def choose_units(scene: Scene, dt: float, settings: BulletSettings) -> Units:
 
 
 # ---------------------------------------------------------------------------------------------
+# the flight between contacts
+
+class FlightLaw:
+    """The free flight the backend reads Bullet's states with (any consistent units; the
+    backend's internal ones): gravity (gx, -gn), Stokes rate k and, for Schiller-Naumann drag,
+    Re per unit speed c > 0. Stokes flights are closed form (:func:`bullet_salt.physics.flight`,
+    the tilted version only when gx != 0, so the paper's scenes run the code they always ran);
+    nonlinear ones are integrated (:mod:`bullet_salt.nonlinear_flight`). ay, w: the plate's
+    normal amplitude and angular frequency; v_ref, g: the speed scale and full gravity of the
+    tolerances."""
+
+    def __init__(self, gx: float, gn: float, k: float, c: float = 0.0, ay: float = 0.0,
+                 w: float = 0.0, v_ref: float = 1.0, g: float | None = None):
+        self.gx, self.gn, self.k, self.c = gx, gn, k, c
+        self.nonlinear = c > 0.0 and k > 0.0
+        self.tilted = gx != 0.0
+        self.F = nlf.flight_params(gx, gn, k, c, ay, w, v_ref, g) if self.nonlinear else None
+        self.wk = nlf.work_array()
+
+    def state(self, s: float, x: float, y: float, vx: float, vy: float) -> tuple[float, float, float, float]:
+        """(x, y, vx, vy) after time s (either sign)."""
+        if self.nonlinear:
+            return nlf.flight(self.F, s, x, y, vx, vy, self.wk)
+        if self.tilted:
+            return flight_tilted(s, x, y, vx, vy, self.gx, self.gn, self.k)
+        return flight(s, x, y, vx, vy, self.gn, self.k)
+
+    def velocity(self, s: float, vx: float, vy: float) -> tuple[float, float]:
+        """(vx, vy) after time s (either sign)."""
+        if self.nonlinear:
+            return nlf.flight(self.F, s, 0.0, 0.0, vx, vy, self.wk)[2:]
+        if self.tilted:
+            return flight_velocity_tilted(s, vx, vy, self.gx, self.gn, self.k)
+        return flight_velocity(s, vx, vy, self.gn, self.k)
+
+    def apex(self, y: float, vx: float, vy: float) -> tuple[float, float]:
+        """(time to the apex, its height) of a rising flight (vy > 0) from height y."""
+        if self.nonlinear:
+            st = np.zeros(6)
+            nlf.apex(self.F, vx, vy, 0.0, self.wk, st)
+            return float(st[0]), y + float(st[2])
+        ua = apex_time(vy, self.gn, self.k)
+        return ua, flight(ua, 0.0, y, 0.0, vy, self.gn, self.k)[1]
+
+    def time_to_level(self, y: float, vx: float, vy: float, level: float) -> float:
+        """A lower bound on the time until the flight from (y, vx, vy) descends to ``level``
+        (0 if y <= level): it schedules contact checks, so it must err early."""
+        if not self.nonlinear:
+            return _time_to_level(y, vy, level, self.gn, self.k)
+        if y <= level:
+            return 0.0
+        # a_y >= lo for the rest of the flight (nonlinear_flight's bound): y >= y + vy u + lo u²/2
+        lo = nlf.drag_bounds(self.F, vx, vy)[0]
+        d = y - level
+        return (vy + math.sqrt(vy * vy - 2.0 * lo * d)) / (-lo)
+
+
+# ---------------------------------------------------------------------------------------------
 # the engine wrapper: the only place that holds pybullet handles
 
 #: identity orientation and zero vector (pose and velocity resets)
@@ -242,8 +302,18 @@ class BulletWorld:
         self.dt = dt / u.time                                   # step [T]
         self.radius = 0.5 * q.diameter / u.length               # [L]
         self.mass = q.mass / u.mass                             # [M]
-        self.g = scene.gravity / u.acceleration                 # physical gravity [L/T²]
-        self.k = scene.kdrag * u.time                           # drag rate [1/T]
+        gx, gn = gravity_components(scene.gravity, scene.plate.inclination)
+        self.g = gn / u.acceleration                            # normal gravity g cos α [L/T²]
+        self.gx = gx / u.acceleration                           # tangential gravity -g sin α [L/T²]
+        self.k = scene.kdrag * u.time                           # Stokes drag rate [1/T]
+        # Schiller-Naumann: Re per internal speed unit (0: Stokes)
+        nonlinear = scene.drag and scene.fluid.nonlinear
+        self.c_re = scene.fluid.reynolds_per_speed(q.diameter) * u.velocity if nonlinear else 0.0
+        self.flight = FlightLaw(self.gx, self.g, self.k, self.c_re, scene.plate.ay / u.length,
+                                scene.plate.omega * u.time,
+                                nlf.speed_scale(scene.plate.speed_amplitude, scene.gravity,
+                                                q.diameter) / u.velocity,
+                                scene.gravity / u.acceleration)
         self.drag_coupling = drag_coupling
         # rotating sphere (finite c): I = c m r², rotational drag rate k_r = (4/3) k / c
         self.rotating = math.isfinite(inertia_factor)
@@ -256,10 +326,15 @@ class BulletWorld:
         if drag_coupling == "exact" and kdt > 0:
             # v <- v (1-d)^dt then v += g_b dt: exact flight map for one step
             self.damping = -math.expm1(-self.k)                 # 1 - d = e^{-k T}
+            self.force_scale = (-math.expm1(-kdt)) / kdt        # (1 - e^{-k dt}) / (k dt)
             self.g_bullet = self.g * (-math.expm1(-kdt)) / kdt  # g (1 - e^{-k dt}) / (k dt)
         else:
             self.damping = 0.0
+            self.force_scale = 1.0
             self.g_bullet = self.g
+        # tangential gravity, scaled like the normal one (0.0 on the paper's plate)
+        self.gx_bullet = self.gx * (-math.expm1(-kdt)) / kdt if self.gx != 0.0 and kdt > 0 and \
+            drag_coupling == "exact" else self.gx
         self.cid = _acquire_client()
         c = self.cid
         pb.setPhysicsEngineParameter(
@@ -275,7 +350,7 @@ class BulletWorld:
             contactBreakingThreshold=s.contact_breaking_threshold,
             allowedCcdPenetration=s.allowed_ccd_penetration,
             physicsClientId=c)
-        pb.setGravity(0.0, 0.0, -self.g_bullet, physicsClientId=c)
+        pb.setGravity(self.gx_bullet, 0.0, -self.g_bullet, physicsClientId=c)
         # plate: heavy dynamic box, top face at z = 0 in its own frame offset
         self.plate_half_thickness = 1.0
         # square plate, wider only if the lanes need it: the GJK sphere-box contact depends on
@@ -405,6 +480,28 @@ class BulletWorld:
             else:
                 apply_force(b, -1, (-mk * vel[0], 0.0, -mk * vel[2]), ZERO3, pb.LINK_FRAME, cid)
 
+    def apply_nonlinear_drag(self) -> None:
+        """Schiller-Naumann drag: the Stokes part -k m v is Bullet's damping (exact, as for
+        Stokes drag); the rest, -k m 0.15 (c|v|)^0.687 v, is applied here as a force for the
+        next step, evaluated at the step's midpoint velocity (Bullet's stored velocity is
+        v(t_n - dt/2); half a step of the exact Stokes flight plus the rest at v(t_n - dt/2)
+        predicts v(t_n)), and scaled by (1 - e^{-k dt})/(k dt) like gravity, so that a constant
+        force would be integrated exactly: a midpoint rule, second order in dt."""
+        cid, k, c, dt = self.cid, self.k, self.c_re, self.dt
+        gx, gn, fs = self.gx, self.g, self.force_scale * self.mass
+        eh = math.exp(-0.5 * k * dt)
+        e1h = -math.expm1(-0.5 * k * dt) / k
+        ka, kb = k * SN_A, SN_B
+        get_vel, apply_force = pb.getBaseVelocity, pb.applyExternalForce
+        for b in self.spheres:
+            vel = get_vel(b, cid)[0]
+            vx, vz = vel[0], vel[2]
+            r = -ka * (c * math.sqrt(vx * vx + vz * vz)) ** kb
+            vmx = vx * eh + (gx + r * vx) * e1h
+            vmz = vz * eh + (-gn + r * vz) * e1h
+            r = -ka * (c * math.sqrt(vmx * vmx + vmz * vmz)) ** kb * fs
+            apply_force(b, -1, (r * vmx, 0.0, r * vmz), ZERO3, pb.LINK_FRAME, cid)
+
     # --- contacts ---------------------------------------------------------------------------
     def velocity_change(self, cp: tuple) -> tuple[float, float]:
         """(Δvx, Δvz) [L/T] the contact point ``cp`` (one ``getContactPoints`` row) gave its
@@ -492,14 +589,14 @@ class BulletWorld:
 # event extraction helpers (per event, internal units)
 
 def _gap_root(t_n: float, dt: float, x_n: float, y_n: float, vx_m: float, vy_m: float,
-              g: float, k: float, ax: float, ay: float, w: float, ph: float
+              law: FlightLaw, ax: float, ay: float, w: float, ph: float
               ) -> tuple[float, bool]:
     """Impact time in [t_n - dt, t_n] from the incoming exact flight (state at t_n: position
     (x_n, y_n), velocity (vx_m, vy_m) at t_n + dt/2). Returns (t_c, bracketed)."""
-    vx_n, vy_n = flight_velocity(-0.5 * dt, vx_m, vy_m, g, k)
+    vx_n, vy_n = law.velocity(-0.5 * dt, vx_m, vy_m)
 
     def h(s: float) -> tuple[float, float]:
-        _, yy, _, vv = flight(s, x_n, y_n, vx_n, vy_n, g, k)
+        _, yy, _, vv = law.state(s, x_n, y_n, vx_n, vy_n)
         th = w * (t_n + s) + ph
         return yy - ay * math.sin(th), vv - ay * w * math.cos(th)
 
@@ -553,6 +650,14 @@ class BulletBackend(Backend):
     per step), no rolling/spinning friction; adds ``spin_in``, ``spin_out`` [rad/s] (clockwise
     positive as the reference; :data:`SPIN_AXIS`); fixed stepping only. ``initial_spin``
     [rad/s]: scalar or per particle (a ``spin`` column of the starts wins).
+
+    Scene options (docs/assumptions.md): an inclined plate tilts Bullet's gravity, not the
+    plate, to (-g sin α, -g cos α) (scaled as the normal gravity for the exact drag coupling);
+    ``phase_x`` drives the plate's x with its phase lead; both work with every stepping and
+    with rotation. Schiller-Naumann drag: the Stokes part stays Bullet's exact damping and the
+    rest is a force per step at the step's midpoint velocity
+    (:meth:`BulletWorld.apply_nonlinear_drag`); it needs fixed stepping, the exact coupling
+    and the mass point (refused otherwise, before the run).
     """
     name = "bullet"
     capabilities = Capabilities(rotation=True, time_step=True)
@@ -582,6 +687,18 @@ class BulletBackend(Backend):
         spins = initial_spins(starts, len(starts), initial_spin, rotation)
         if rotation and stepping != "fixed":
             raise InputError("rotation=True needs stepping='fixed' (event stepping is mass-point only)")
+        if scene.drag and scene.fluid.nonlinear:
+            check_reynolds_range(scene)
+            if stepping != "fixed":
+                raise InputError("Schiller-Naumann drag needs stepping='fixed' (event stepping flies "
+                                 "closed-form Stokes flights); use stepping='fixed'")
+            if drag_coupling != "exact":
+                raise InputError("Schiller-Naumann drag needs drag_coupling='exact' (its Stokes part "
+                                 "is Bullet's damping); use drag_coupling='exact'")
+            if rotation:
+                raise InputError("Schiller-Naumann drag with rotation=True is not modelled (the "
+                                 "rotational drag beyond Stokes is unknown here); use "
+                                 "drag_law='stokes' or the mass point")
         settings = BulletSettings() if settings is None else settings
         return _run(scene, starts, n_bounces, t_end, skip, dt, settings, drag_coupling, max_steps,
                     stepping, rotation, c, spins)
@@ -618,6 +735,10 @@ def _run(scene: Scene, starts: pd.DataFrame, n_bounces: int, t_end: float | None
     attrs = {
         "solver": {"name": "bullet", "pybullet_api": int(pb.getAPIVersion()), "dt": dt,
                    "drag_coupling": drag_coupling, "stepping": stepping,
+                   **({} if scene.ideal else {
+                       "gravity_vector": [world.gx_bullet, world.g_bullet],
+                       "nonlinear_drag": ("Stokes part as damping, the rest a midpoint force per "
+                                          "step" if world.flight.nonlinear else None)}),
                    "settings": settings.to_dict(),
                    "units": asdict(units),
                    "angular_damping": world.angular_damping},
@@ -654,21 +775,23 @@ def free_flight(scene: Scene, x: float, y: float, vx: float, vy: float, n_steps:
     L, V = u.length, u.velocity
     out = {c: np.empty(n_steps + 1) for c in ("t", "x", "y", "vx", "vy")}
     with BulletWorld(scene, 1, dt, settings, u, drag_coupling) as wd:
-        g, k, h = wd.g, wd.k, 0.5 * wd.dt
+        k, h, law = wd.k, 0.5 * wd.dt, wd.flight
         drive_plate, step, _ = wd.hot_calls()
         # the plate is parked far below at rest and falls freely; the sphere never reaches it
         drive_plate(0.0, y / L - 1e4 * (1 + wd.radius), 0.0, 0.0)
-        vxh, vyh = flight_velocity(-h, vx / V, vy / V, g, k)
+        vxh, vyh = law.velocity(-h, vx / V, vy / V)
         wd.set_sphere(0, x / L, y / L, vxh, vyh)
         force_drag = drag_coupling == "force" and k > 0
         for nstep in range(n_steps + 1):
             xs, ys, vxs, vys = wd.sphere_state(0)
-            vxs, vys = flight_velocity(h, vxs, vys, g, k)
+            vxs, vys = law.velocity(h, vxs, vys)
             out["t"][nstep] = nstep * dt
             out["x"][nstep], out["y"][nstep] = xs * L, ys * L
             out["vx"][nstep], out["vy"][nstep] = vxs * V, vys * V
             if force_drag:
                 wd.apply_force_drag()
+            if law.nonlinear:
+                wd.apply_nonlinear_drag()
             step()
     return out
 
@@ -704,7 +827,7 @@ def _entry_states(world: BulletWorld, scene: Scene, starts: pd.DataFrame, dt_si:
     sphere must be watched). Places every sphere (at its start or parked)."""
     u, p = world.units, scene.plate
     L, T, V = u.length, u.time, u.velocity
-    dt, g, k = world.dt, world.g, world.k
+    dt, law = world.dt, world.flight
     ay, w, ph = p.ay / L, p.omega * T, p.phase
     st = world.settings
     watch_level = ay + st.watch_margin
@@ -717,23 +840,23 @@ def _entry_states(world: BulletWorld, scene: Scene, starts: pd.DataFrame, dt_si:
         ti = row.t / T
         x, y, vx, vy = row.x / L, row.y / L, row.vx / V, row.vy / V
         s_back = enter[i] * dt - ti    # in (-dt, 0]
-        xb, yb, vxb, vyb = flight(s_back, x, y, vx, vy, g, k)
+        xb, yb, vxb, vyb = law.state(s_back, x, y, vx, vy)
         # check the backward flight stays above the plate
         for j in range(1, 33):
             s = s_back * j / 32
-            yy = flight(s, x, y, vx, vy, g, k)[1]
+            yy = law.state(s, x, y, vx, vy)[1]
             if yy < ay * math.sin(w * (ti + s) + ph) - 1e-9 * max(ay, 1.0):
                 raise InputError(f"initial_state row {i}: the particle's flight back to the time "
                                  f"step before its start ({enter[i] * dt_si!r} s) crosses the plate")
-        vxh, vyh = flight_velocity(-0.5 * dt, vxb, vyb, g, k)
+        vxh, vyh = law.velocity(-0.5 * dt, vxb, vyb)
         # spin at t_a - dt/2: exact decay e^{-k_r s} over the flight s = s_back - dt/2 (<= 0)
         spin_h = 0.0 if spins is None else spins[i] * T * math.exp(-world.kr * (s_back - 0.5 * dt))
         entries.append((enter[i], i, (xb, yb, vxh, vyh, spin_h)))
-        s_w = _time_to_level(yb, vyb, watch_level, g, k)
+        s_w = law.time_to_level(yb, vxb, vyb, watch_level)
         watch_from[i] = enter[i] + max(0, int(s_w / dt) - st.watch_lead_steps)
     # parked spheres fall freely until they enter: start them high enough never to reach the plate
     wait = (max(enter) - n0) * dt
-    park = watch_level + 1.0 + 0.5 * g * wait * wait
+    park = watch_level + 1.0 + 0.5 * law.gn * wait * wait
     entries.sort()
     for a, i, state in entries:
         if a == n0:
@@ -763,9 +886,9 @@ class _FixedRun:
         u, p, n = world.units, scene.plate, world.n
         self.world, self.scene, self.n = world, scene, n
         self.n_bounces, self.skip = n_bounces, skip
-        self.dt, self.g, self.k = world.dt, world.g, world.k
+        self.dt, self.g, self.k, self.law = world.dt, world.g, world.k, world.flight
         self.ax, self.ay = p.ax / u.length, p.ay / u.length
-        self.w, self.ph = p.omega * u.time, p.phase
+        self.w, self.ph, self.phx = p.omega * u.time, p.phase, p.phase_x
         self.watch_level = self.ay + world.settings.watch_margin
         self.mode = [FLIGHT] * n
         self.rows: list[list[list[float]]] = [[] for _ in range(n)]
@@ -797,20 +920,20 @@ class _FixedRun:
         Above the watch level: unwatch until a lower bound of its descent time minus the lead.
         Below it but rising past it: stay watched, re-decide once it should be above.
         Otherwise stay watched until its next event."""
-        g, k, dt, watch_level = self.g, self.k, self.dt, self.watch_level
+        g, dt, watch_level, law = self.g, self.dt, self.watch_level, self.law
         x, yb, vx, vz = self.world.sphere_state(i)
-        vz1 = flight_velocity(0.5 * dt, vx, vz, g, k)[1]      # velocity at the next grid time
+        vx1, vz1 = law.velocity(0.5 * dt, vx, vz)            # velocity at the next grid time
         self.gen[i] += 1
         if yb > watch_level:
-            s_w = _time_to_level(yb, vz1, watch_level, g, k)
+            s_w = law.time_to_level(yb, vx1, vz1, watch_level)
             nxt = step_now + 1 + int(s_w / dt) - self.world.settings.watch_lead_steps
             if nxt > step_now + 1:
                 self.watched.discard(i)
                 heapq.heappush(self.heap, (nxt, self.gen[i], 0, i))
             return
         if vz1 > 0.0:
-            ua = apex_time(vz1, g, k)
-            if flight(ua, 0.0, yb, 0.0, vz1, g, k)[1] > watch_level:
+            ua, y_apex = law.apex(yb, vx1, vz1)
+            if y_apex > watch_level:
                 d = watch_level - yb
                 disc = vz1 * vz1 - 2.0 * g * d
                 s_up = 2.0 * d / (vz1 + math.sqrt(disc)) if disc > 0.0 else ua
@@ -820,24 +943,25 @@ class _FixedRun:
     def impact(self, i: int, cp: tuple, t: float) -> None:
         """A new contact of sphere i at the step starting at t: its impact row, then the sphere
         is recentred in x if it has gone far (the plate is uniform in x)."""
-        world, dt, g, k = self.world, self.dt, self.g, self.k
+        world, dt, law = self.world, self.dt, self.law
         ax, ay, w, ph = self.ax, self.ay, self.w, self.ph
         x_now, zb, vx1b, vz1b = world.sphere_state(i)
         jx, jz = world.velocity_change(cp)
         vxm, vzm = vx1b - jx, vz1b - jz        # pre-solve velocity = incoming flight at t + dt/2
         pos_b = cp[6]                           # contact point on the sphere at t
         x_n, y_n = pos_b[0], pos_b[2]
-        tc, ok = _gap_root(t, dt, x_n, y_n, vxm, vzm, g, k, ax, ay, w, ph)
+        tc, ok = _gap_root(t, dt, x_n, y_n, vxm, vzm, law, ax, ay, w, ph)
         if not ok:
             self.counters["unbracketed"] += 1
         s_in = tc - (t + 0.5 * dt)
-        vx_n, vy_n = flight_velocity(-0.5 * dt, vxm, vzm, g, k)
-        xc, yc, vxi, vyi = flight(tc - t, x_n, y_n, vx_n, vy_n, g, k)
-        vxo, vyo = flight_velocity(s_in, vx1b, vz1b, g, k)
+        vx_n, vy_n = law.velocity(-0.5 * dt, vxm, vzm)
+        xc, yc, vxi, vyi = law.state(tc - t, x_n, y_n, vx_n, vy_n)
+        vxo, vyo = law.velocity(s_in, vx1b, vz1b)
         thc = w * tc + ph
         sc, cc = math.sin(thc), math.cos(thc)
+        ccx = cc if not self.phx else math.cos(thc + self.phx)
         row = [0.0, tc, thc, xc + self.x_offset[i], ay * sc if ok else yc, vxi, vyi, vxo, vyo,
-               ax * w * cc, ay * w * cc, 0.0, math.nan]
+               ax * w * ccx, ay * w * cc, 0.0, math.nan]
         if world.rotating:
             # pre-solve spin = post-solve spin minus the impulse's torque (r_c × J)_y / I, with the
             # lever r_c = r n (n = normalOnB points from the sphere to the plate); both carried
@@ -869,13 +993,14 @@ class _FixedRun:
         contact interval this is its release, placed at t with the velocity carried from
         t + dt/2 to t and y = y_s(t); then it is in flight."""
         if self.mode[i] == CONTACT:
-            world, dt, g, k = self.world, self.dt, self.g, self.k
+            world, dt = self.world, self.dt
             ax, ay, w = self.ax, self.ay, self.w
             x, yb, vx, vz = world.sphere_state(i)
-            vx0, vz0 = flight_velocity(-0.5 * dt, vx, vz, g, k)
+            vx0, vz0 = self.law.velocity(-0.5 * dt, vx, vz)
             x0 = x - dt * vx
+            csx = cs if not self.phx else math.cos(th + self.phx)
             row = [1.0, t, th, x0 + self.x_offset[i], ay * sn, vx0, ay * w * cs, vx0,
-                   ay * w * cs, ax * w * cs, ay * w * cs, 0.0, math.nan]
+                   ay * w * cs, ax * w * csx, ay * w * cs, 0.0, math.nan]
             if world.rotating:
                 sp0 = world.sphere_spin(i) * math.exp(world.kr * (0.5 * dt))
                 row += [sp0, sp0]
@@ -916,12 +1041,16 @@ class _FixedRun:
         cl, sl = math.cos(w * lag * dt), math.sin(w * lag * dt)
         axw, ayw = ax * w, ay * w
         dz = world.g_bullet * dt - world.g * dt   # solver sees v - g_b dt; target v_s(t - lag dt) - g dt
+        dzx = (world.gx - world.gx_bullet) * dt   # the same for the tangential gravity (0 untilted)
+        phx, wl = self.phx, w * lag * dt
+        general = bool(phx) or dzx != 0.0         # elliptical drive or tilted gravity
         force_drag = world.drag_coupling == "force" and world.k > 0
+        nonlinear = world.flight.nonlinear
         rotating = world.rotating
         sin, cos = math.sin, math.cos
         drive_plate, step, solved_contacts = world.hot_calls()
         driven_step = world.driven_step()
-        between = rotating or force_drag          # engine calls between plate driving and step
+        between = rotating or force_drag or nonlinear  # engine calls between plate driving and step
         heap, gen, mode, watched = self.heap, self.gen, self.mode, self.watched
         heap.extend(sorted((watch_from[i], 0, 0, i) for i in range(n)))
         heapq.heapify(heap)
@@ -940,15 +1069,21 @@ class _FixedRun:
             th = w * t + ph
             sn, cs = sin(th), cos(th)
             cs_l = cs * cl + sn * sl       # cos(th - w lag dt)
+            if general:
+                xs, vxs = ax * sin(th + phx), axw * cos(th + phx - wl) + dzx
+            else:
+                xs, vxs = ax * sn, axw * cs_l
             if between:
-                drive_plate(ax * sn, ay * sn, axw * cs_l, ayw * cs_l + dz)
+                drive_plate(xs, ay * sn, vxs, ayw * cs_l + dz)
                 if rotating:
                     world.upright(watched)
                 if force_drag:
                     world.apply_force_drag()
+                if nonlinear:
+                    world.apply_nonlinear_drag()
                 step()
             else:
-                driven_step(ax * sn, ay * sn, axw * cs_l, ayw * cs_l + dz)
+                driven_step(xs, ay * sn, vxs, ayw * cs_l + dz)
             while heap and heap[0][0] <= step_n:
                 _, gi, kind, i = heapq.heappop(heap)
                 if gi != gen[i]:
@@ -986,7 +1121,7 @@ def _run_world(world: BulletWorld, scene: Scene, starts: pd.DataFrame, n_bounces
 def _to_si(rows, world, scene, T, L, V):
     """Rows (internal units) -> build_table data dict (SI), with the height column."""
     p = scene.plate
-    g, k = world.g, world.k
+    law = world.flight
     ay = p.ay / L
     cols = {c: [] for c in ("particle", "kind_code", "t", "phase", "x", "y", "vx_in", "vy_in",
                             "vx_out", "vy_out", "vsx", "vsy", "contact", "height")}
@@ -1003,9 +1138,9 @@ def _to_si(rows, world, scene, T, L, V):
                     if ((0.5 * math.pi - th_a) % (2 * math.pi)) <= th_b - th_a:
                         hmax = max(hmax, ay)
                 elif row[8] > 0.0:
-                    ua = apex_time(row[8], g, k)
+                    ua, y_apex = law.apex(y0, row[7], row[8])
                     if ua < nxt[1] - row[1]:
-                        hmax = max(hmax, flight(ua, 0.0, y0, 0.0, row[8], g, k)[1])
+                        hmax = max(hmax, y_apex)
             cols["particle"].append(i)
             cols["kind_code"].append(int(row[0]))
             cols["t"].append(row[1] * T)
@@ -1086,8 +1221,11 @@ class _EventRun:
         self.cap = max_steps if max_steps is not None else int(math.ceil(100.0 / dt_si))
         self.L, self.T, self.V = u.length, u.time, u.velocity
         self.ax, self.ay = p.ax / u.length, p.ay / u.length
-        self.w = p.omega * u.time
+        self.w, self.phx = p.omega * u.time, p.phase_x
         self.drive_plate, self.step, _ = world.hot_calls()
+        gx, gn = gravity_components(scene.gravity, p.inclination)
+        self.law_si = FlightLaw(gx, gn, scene.kdrag)          # exact flights between contacts [SI]
+        self.gn_si = gn
         self.counters = {"unbracketed": 0, "steps": 0, "contact_queries": 0, "loop_s": 0.0,
                          "missed_contacts": 0, "presolve_error": 0.0}
 
@@ -1098,14 +1236,15 @@ class _EventRun:
         world, counters = self.world, self.counters
         p = self.scene.plate
         ax, ay, w, V, dt = self.ax, self.ay, self.w, self.V, world.dt
-        g, k = world.g, world.k
         thc = p.omega * tc + p.phase
         sn, cs = math.sin(thc), math.cos(thc)
+        snx, csx = (sn, cs) if not self.phx else (math.sin(thc + self.phx), math.cos(thc + self.phx))
         yc = ay * sn
-        vsx, vsy = ax * w * cs, ay * w * cs
-        self.drive_plate(ax * sn, yc, vsx, vsy + world.g_bullet * dt)     # solver sees v_s(t_c)
+        vsx, vsy = ax * w * csx, ay * w * cs
+        # solver sees v_s(t_c): the plate's own gravity increment is added back
+        self.drive_plate(ax * snx, yc, vsx - world.gx_bullet * dt, vsy + world.g_bullet * dt)
         vx1i, vy1i = vx1 / V, vy1 / V
-        vxs, vzs = flight_velocity(-dt, vx1i, vy1i, g, k)          # Bullet's step turns it into v_in
+        vxs, vzs = world.flight.velocity(-dt, vx1i, vy1i)          # Bullet's step turns it into v_in
         world.set_sphere(0, 0.0, yc - EVENT_PENETRATION, vxs, vzs)
         self.step()
         counters["steps"] += 1
@@ -1129,10 +1268,11 @@ class _EventRun:
         step cap."""
         world, counters, p = self.world, self.counters, self.scene.plate
         ax, ay, w, L, T, V = self.ax, self.ay, self.w, self.L, self.T, self.V
-        dt, g, k = world.dt, world.g, world.k
-        omega, ph = p.omega, p.phase
+        dt, g, k, law = world.dt, world.g, world.k, world.flight
+        omega, ph, phx = p.omega, p.phase, self.phx
         lag = world.settings.plate_velocity_lag
         dz = world.g_bullet * dt - g * dt
+        dzx = (world.gx - world.gx_bullet) * dt
         drive_plate, step = self.drive_plate, self.step
         tn = tc
         while True:
@@ -1142,7 +1282,11 @@ class _EventRun:
             th = omega * tn + ph
             sn, cs = math.sin(th), math.cos(th)
             cs_l = math.cos(th - w * lag * dt)
-            drive_plate(ax * sn, ay * sn, ax * w * cs_l, ay * w * cs_l + dz)
+            if phx or dzx:
+                drive_plate(ax * math.sin(th + phx), ay * sn, ax * w * math.cos(th + phx - w * lag * dt) + dzx,
+                            ay * w * cs_l + dz)
+            else:
+                drive_plate(ax * sn, ay * sn, ax * w * cs_l, ay * w * cs_l + dz)
             step()
             counters["steps"] += 1
             counters["contact_queries"] += 1
@@ -1151,29 +1295,30 @@ class _EventRun:
             if -g - k * ay * w * cs + ay * w * w * sn <= 0.0 or world.solved_contact() is not None:
                 continue
             x_now, _, vx_now, vz_now = world.sphere_state(0)
-            vx0 = flight_velocity(-0.5 * dt, vx_now, vz_now, g, k)[0]
+            vx0 = law.velocity(-0.5 * dt, vx_now, vz_now)[0]
             x0 = x_now - dt * vx_now
             # The release (triggered by Bullet: a step without impulse while the exact N < 0)
             # is placed at the exact instant N fell through 0, at or before this step start
             # and not before the contact began (like impacts at the exact gap root); x, vx
             # are carried back to it with the drag law. The next contact is searched from
             # where N rises through 0 again (docs/bullet_vs_reference_C.md).
-            th_fall, th_rise = release_phases(self.scene.gravity, self.scene.kdrag, p.ay, omega)
+            th_fall, th_rise = release_phases(self.gn_si, self.scene.kdrag, p.ay, omega)
             back = (((omega * tn + ph) - th_fall) % (2.0 * math.pi)) / omega
             t_r = max(tn - back, tc)
-            xb, _, vxb, _ = flight((t_r - tn) / T, x0, 0.0, vx0, 0.0, 0.0, k)
+            xb, _, vxb, _ = law.state((t_r - tn) / T, x0, 0.0, vx0, 0.0)
             th_r = omega * t_r + ph
             sn_r, cs_r = math.sin(th_r), math.cos(th_r)
             state = (t_r, (x_base + xb) * L, p.ay * sn_r, vxb * V, p.ay * omega * cs_r)
             s_from = ((th_rise - th_r) % (2.0 * math.pi)) / omega
+            csx_r = cs_r if not phx else math.cos(th_r + phx)
             row = [1.0, t_r / T, th_r, x_base + xb, ay * sn_r, vxb, ay * w * cs_r, vxb,
-                   ay * w * cs_r, ax * w * cs_r, ay * w * cs_r, 0.0, math.nan]
+                   ay * w * cs_r, ax * w * csx_r, ay * w * cs_r, 0.0, math.nan]
             return row, state, s_from
 
     def sphere(self, start, t_end: float | None) -> tuple[list[list[float]], str]:
         """Rows and end reason of one sphere from its start row (t, x, y, vx, vy) [SI]."""
         world, counters, p = self.world, self.counters, self.scene.plate
-        g_si, k_si, L, V = self.scene.gravity, self.scene.kdrag, self.L, self.V
+        L, V = self.L, self.V
         rows: list[list[float]] = []
         nev = 0
         t0 = float(start.t)
@@ -1186,7 +1331,7 @@ class _EventRun:
             if not math.isfinite(s) or counters["steps"] >= self.cap:
                 return rows, END_NAMES[1]
             tc = t + s
-            xc, _, vx1, vy1 = flight(s, x, y, vx, vy, g_si, k_si)
+            xc, _, vx1, vy1 = self.law_si.state(s, x, y, vx, vy)
             row, vx2, vy2 = self.impact_step(tc, vx1, vy1)
             row[3] = xc / L
             full = _keep_row(rows, row, nev, self.skip, self.n_bounces)

@@ -30,37 +30,53 @@ import math
 import numpy as np
 from numba import njit
 
+from ..nonlinear_flight import MAX_ITER, XTOL, speed_scale, tolerances
 from ..params import Scene
-from ..physics import apex_time, drag_integrals, flight_axis, rotation_rates
+from ..physics import (apex_time, drag_integrals, flight_axis, gravity_components, rotation_rates,
+                       terminal_speed)
 
 TWO_PI = 2.0 * math.pi
-#: Newton polishing tolerance on event times [s].
-XTOL = 1e-13
-#: Iteration cap of one root search; hitting it is counted in attrs["forced_roots"] (never seen).
-MAX_ITER = 100000
+#: Newton polishing tolerance on event times [s] (XTOL = 1e-13) and the iteration cap of one root
+#: search (MAX_ITER = 100000; hitting it is counted in attrs["forced_roots"], never seen): one
+#: definition for this search and the nonlinear flight's (:mod:`bullet_salt.nonlinear_flight`).
 #: Default lock speed as a fraction of the plate speed amplitude Aω (floor 1e-9 m/s).
 LOCK_FRACTION = 1e-6
 
 # root-search kinds
 GAP, SLIP, SLIPR, ROLL = 0, 1, 2, 3
 
-# parameter vector layout; Q = m r²/I (0: mass point), R radius, KR rotational drag rate,
-# LAM relaxation rate of v_x while rolling
-G, K, AX, AY, W, E, MU, ULOCK, Q, R, KR, LAM = range(12)
+# parameter vector layout; G the normal gravity g_n = g cos α (g on the paper's plate), Q = m r²/I
+# (0: mass point), R radius, KR rotational drag rate, LAM relaxation rate of v_x while rolling;
+# then the optional physics: GX tangential gravity -g sin α, PHX the drive's phase_x, LAW the
+# drag law (0 Stokes, 1 Schiller-Naumann), CRE = ρ_f D/η (Re = CRE |v|), VT terminal speed
+# under the full g, ATOLX / ATOLV the nonlinear flight's absolute tolerances
+# (:mod:`bullet_salt.nonlinear_flight`)
+G, K, AX, AY, W, E, MU, ULOCK, Q, R, KR, LAM, GX, PHX, LAW, CRE, VT, ATOLX, ATOLV = range(19)
+#: drag-law codes of P[LAW]
+STOKES, SCHILLER_NAUMANN = 0, 1
 
 
 def params_vector(scene: Scene, lock_velocity: float | None = None,
                   inertia_factor: float = math.inf) -> np.ndarray:
-    """The kernel's parameter vector [g, k, ax, ay, ω, e, μ, lock speed, Q, r, k_r, λ].
+    """The kernel's parameter vector [g_n, k, ax, ay, ω, e, μ, lock speed, Q, r, k_r, λ, g_x,
+    φ_x, drag law, ρ_f D/η, v_t, atol_x, atol_v] (layout above; SI).
 
-    ``inertia_factor`` c (I = c m r²); the default inf is the paper's mass point (Q = 0).
+    ``inertia_factor`` c (I = c m r²); the default inf is the paper's mass point (Q = 0). On
+    the paper's plate g_n = g and g_x = φ_x = 0 exactly.
     """
     p, q = scene.plate, scene.particle
     if lock_velocity is None:
         lock_velocity = max(LOCK_FRACTION * p.speed_amplitude, 1e-9)
     qq, kr, lam = rotation_rates(scene, inertia_factor)
-    return np.array([scene.gravity, scene.kdrag, p.ax, p.ay, p.omega, q.restitution, q.friction,
-                     float(lock_velocity), qq, 0.5 * q.diameter, kr, lam], dtype=np.float64)
+    gx, gn = gravity_components(scene.gravity, p.inclination)
+    law = SCHILLER_NAUMANN if scene.drag and scene.fluid.nonlinear else STOKES
+    cre = scene.fluid.reynolds_per_speed(q.diameter)
+    k = scene.kdrag
+    vt = terminal_speed(scene.gravity, k, cre if law == SCHILLER_NAUMANN else 0.0)
+    atx, atv = tolerances(scene.gravity, speed_scale(p.speed_amplitude, scene.gravity, q.diameter))
+    return np.array([gn, k, p.ax, p.ay, p.omega, q.restitution, q.friction,
+                     float(lock_velocity), qq, 0.5 * q.diameter, kr, lam, gx, p.phase_x, law, cre,
+                     vt, atx, atv], dtype=np.float64)
 
 
 @njit(cache=True)

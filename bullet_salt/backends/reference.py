@@ -39,10 +39,14 @@ from ..events import build_table
 from ..physics import SPIN_CONVENTION, apex_time, flight_axis, impact_law, impact_law_spin
 from ..physics import rotation_rates  # noqa: F401  (public here since rotation was added)
 from ..params import Scene
-from .base import ROTATION_OPTIONS, Backend, Capabilities, Option, inertia_of, initial_spins
+from .base import (ROTATION_OPTIONS, Backend, Capabilities, Option, check_reynolds_range,
+                   inertia_of, initial_spins, refuse_departures)
 from .contact import (AX, AY, E, G, GAP, K, KR, LAM, MAX_ITER, MU, Q, ROLL, SLIP, SLIPR,
                       TWO_PI, ULOCK, W, XTOL, first_root, forced_solution, next_down,
                       params_vector)
+
+#: optional departures from the paper's model the kernel runs (Scene.departures names)
+SUPPORTED_DEPARTURES: tuple[str, ...] = ()
 
 # end reasons
 END_EVENTS, END_TIME, END_REST = 0, 1, 2
@@ -449,6 +453,10 @@ class ReferenceBackend(Backend):
     def run(self, scene: Scene, starts, n_bounces: int, t_end: float | None, skip: int, *,
             lock_velocity: float | None, rotation: bool, inertia_factor: float, initial_spin):
         """Run the exact reference for every start row (the contract: :class:`Backend`)."""
+        refuse_departures(scene, "reference", SUPPORTED_DEPARTURES,
+                          "the exact kernel does not implement it yet",
+                          "use the PyBullet backend, or the parameter at its default")
+        check_reynolds_range(scene)
         c = inertia_of(rotation, inertia_factor)
         P = params_vector(scene, lock_velocity, c)
         radius = 0.5 * scene.particle.diameter
