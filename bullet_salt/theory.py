@@ -21,6 +21,18 @@ time, r = v / (A_y ω):
   reads "... - (A_y ω/v) sin φ - sin φ0"; integrating Eq. (14) gives "+ (A_y ω/v) sin φ0"
   (the bracket around sin φ - sin φ0 is missing in the print). F is continuous (F(φ1) = 1
   follows from Eq. 16); the density jumps at φ0 and falls continuously to 0 at φ1.
+
+Scope with the optional scene parameters (:func:`applicability`; docs/assumptions.md).
+Eqs. (13)-(18) involve only the plate's normal motion y_s = A_y sin θ and a particle arriving
+at constant normal speed v, so they hold unchanged for an elliptical drive (θ is the normal
+phase, the one the event table stores), on an inclined plate (only the normal gravity g cos α
+shapes the arrival speed, which r = v/(A_y ω) takes as measured) and with Schiller-Naumann drag
+(again only through v). What no longer holds: Fig. 7's plate state v_sx = v_sy = -30 mm/s
+exists only for the in-phase stroke with A_x = A_y (with φ_x != 0 the two components peak at
+different phases); and on an inclined plate a bounce can go backward with a forward rebound
+(gravity pulls it downhill in flight), so the backward threshold of Eqs. (11)-(12) no longer
+decides the direction of a bounce. Table 2's F_d is the Stokes drag of Eq. (5) as in the paper;
+it now also gives the Schiller-Naumann factor at the same Re_p.
 """
 from __future__ import annotations
 
@@ -33,7 +45,7 @@ import pandas as pd
 from . import stats
 from .errors import InputError
 from .events import paper_phase, plate_phase  # noqa: F401  (the phase convention, defined once)
-from .params import Scene
+from .params import SCHILLER_NAUMANN_MAX_RE, Scene
 
 TWO_PI = 2.0 * math.pi
 #: Air density used for the particle Reynolds number of Table 2 [kg/m³] (air at about 20 °C).
@@ -184,24 +196,74 @@ def fig7_analysis(particles: Mapping[str, tuple[float, float, float]], vsx: floa
     return out
 
 
+# --- scope ------------------------------------------------------------------------------------
+
+def applicability(scene: Scene) -> dict[str, dict[str, Any]]:
+    """Which results of this module hold for ``scene`` (module docstring, "Scope"): one entry
+    per result with ``holds`` (bool) and ``why``. Keys: ``collision_phase_law`` (Eqs. 13-18),
+    ``impulse_law`` (Eqs. 6, 10-12 at any plate state), ``fig7_plate_state`` (v_sx = v_sy is a
+    state of this plate), ``backward_from_rebound`` (a bounce is backward iff v_px2 < 0),
+    ``stokes_drag`` (Eq. 5, the Table 2 F_d, is the scene's drag law)."""
+    p = scene.plate
+    tilt, phx = p.inclination != 0.0, p.phase_x != 0.0
+    sn = scene.drag and scene.fluid.nonlinear
+    return {
+        "collision_phase_law": {
+            "holds": True,
+            "why": "Eqs. 13-18 involve only the normal motion y_s = A_y sin θ and the arrival speed"
+                   + ("; φ_x moves only the tangential motion" if phx else "")
+                   + ("; only g cos α enters the arrival speed" if tilt else "")
+                   + ("; the drag law enters only through the arrival speed" if sn else "")},
+        "impulse_law": {"holds": True,
+                        "why": "Eqs. 6, 10-12 are the model's impact law at the plate state "
+                               "(v_sx = A_x ω cos(θ + φ_x), v_sy = A_y ω cos θ)"},
+        "fig7_plate_state": {
+            "holds": (not phx) and p.ax == p.ay,
+            "why": ("v_sx = v_sy at every phase (in-phase stroke, A_x = A_y)" if (not phx) and p.ax == p.ay
+                    else "v_sx = v_sy = -30 mm/s is not a state of this plate (φ_x != 0 or A_x != A_y): "
+                         "Fig. 7's thresholds describe a different plate")},
+        "backward_from_rebound": {
+            "holds": not tilt,
+            "why": ("drag never reverses v_x in flight" if not tilt else
+                    "on an inclined plate gravity pulls the particle downhill in flight: a bounce "
+                    "can go backward with v_px2 > 0")},
+        "stokes_drag": {
+            "holds": not sn,
+            "why": ("the scene's drag is Stokes' (Eq. 5)" if not sn else
+                    "the scene's drag is Schiller-Naumann, f(Re) = 1 + 0.15 Re^0.687 times Eq. 5")},
+    }
+
+
+def drag_factor(reynolds: float) -> float:
+    """Schiller-Naumann factor 1 + 0.15 Re^0.687 (nan beyond its range, Re > 800)."""
+    re = abs(float(reynolds))
+    return 1.0 + 0.15 * re ** 0.687 if re <= SCHILLER_NAUMANN_MAX_RE else math.nan
+
+
 # --- Tables 2 and 3 ---------------------------------------------------------------------------
 
-def table2_row(scene: Scene, speed: float, air_density: float = AIR_DENSITY) -> dict[str, float]:
+def table2_row(scene: Scene, speed: float, air_density: float | None = None) -> dict[str, float]:
     """Table 2 at particle speed v [m/s]: Re_p = ρ_air D v/η, F_d = 3πηDv [N], F_g = m g [N], F_d/F_g.
 
     F_d is the Stokes drag of Eq. (5) whatever Re_p is (as in the paper); ``scene.drag`` is
-    ignored here because the table quantifies what drag would be.
+    ignored here because the table quantifies what drag would be. ``air_density`` ρ_air
+    [kg/m³] (default: the scene's ``fluid.density``, 1.2 for air). ``sn_factor``: the
+    Schiller-Naumann factor at that Re_p (:func:`drag_factor`), how much larger the drag is
+    beyond Stokes.
     """
     p, eta = scene.particle, scene.fluid.viscosity
+    rho = scene.fluid.density if air_density is None else air_density
     v = abs(float(speed))
     fd = 3.0 * math.pi * eta * p.diameter * v
     fg = p.mass * scene.gravity
-    return {"speed": v, "reynolds": air_density * p.diameter * v / eta, "drag_force": fd,
-            "gravity_force": fg, "ratio": fd / fg, "air_density": float(air_density)}
+    re = rho * p.diameter * v / eta
+    return {"speed": v, "reynolds": re, "drag_force": fd,
+            "gravity_force": fg, "ratio": fd / fg, "air_density": float(rho),
+            "sn_factor": drag_factor(re) if math.isfinite(re) else math.nan}
 
 
 def table2_from_events(scene: Scene, df: pd.DataFrame, resolution: Any = None,
-                       air_density: float = AIR_DENSITY) -> dict[str, dict[str, float]]:
+                       air_density: float | None = None) -> dict[str, dict[str, float]]:
     """Table 2 at the median incident speed |v_py1| of an event table, resolved and all impacts.
 
     ``table2_row`` at the median of |vy_in| over resolved impacts (``"resolved"``) and over every

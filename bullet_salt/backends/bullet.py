@@ -64,8 +64,7 @@ from ..errors import InputError
 from ..events import build_table
 from .. import nonlinear_flight as nlf
 from ..params import Scene
-from ..physics import (SN_A, SN_B, SPIN_CONVENTION, apex_time, flight, flight_tilted,
-                       flight_velocity, flight_velocity_tilted, gravity_components, release_phases,
+from ..physics import (SN_A, SN_B, SPIN_CONVENTION, gravity_components, release_phases,
                        rotation_rates)
 from .base import (ROTATION_OPTIONS, Backend, Capabilities, Option, check_choice,
                    check_reynolds_range, inertia_of, initial_spins)
@@ -189,64 +188,6 @@ def choose_units(scene: Scene, dt: float, settings: BulletSettings) -> Units:
 
 
 # ---------------------------------------------------------------------------------------------
-# the flight between contacts
-
-class FlightLaw:
-    """The free flight the backend reads Bullet's states with (any consistent units; the
-    backend's internal ones): gravity (gx, -gn), Stokes rate k and, for Schiller-Naumann drag,
-    Re per unit speed c > 0. Stokes flights are closed form (:func:`bullet_salt.physics.flight`,
-    the tilted version only when gx != 0, so the paper's scenes run the code they always ran);
-    nonlinear ones are integrated (:mod:`bullet_salt.nonlinear_flight`). ay, w: the plate's
-    normal amplitude and angular frequency; v_ref, g: the speed scale and full gravity of the
-    tolerances."""
-
-    def __init__(self, gx: float, gn: float, k: float, c: float = 0.0, ay: float = 0.0,
-                 w: float = 0.0, v_ref: float = 1.0, g: float | None = None):
-        self.gx, self.gn, self.k, self.c = gx, gn, k, c
-        self.nonlinear = c > 0.0 and k > 0.0
-        self.tilted = gx != 0.0
-        self.F = nlf.flight_params(gx, gn, k, c, ay, w, v_ref, g) if self.nonlinear else None
-        self.wk = nlf.work_array()
-
-    def state(self, s: float, x: float, y: float, vx: float, vy: float) -> tuple[float, float, float, float]:
-        """(x, y, vx, vy) after time s (either sign)."""
-        if self.nonlinear:
-            return nlf.flight(self.F, s, x, y, vx, vy, self.wk)
-        if self.tilted:
-            return flight_tilted(s, x, y, vx, vy, self.gx, self.gn, self.k)
-        return flight(s, x, y, vx, vy, self.gn, self.k)
-
-    def velocity(self, s: float, vx: float, vy: float) -> tuple[float, float]:
-        """(vx, vy) after time s (either sign)."""
-        if self.nonlinear:
-            return nlf.flight(self.F, s, 0.0, 0.0, vx, vy, self.wk)[2:]
-        if self.tilted:
-            return flight_velocity_tilted(s, vx, vy, self.gx, self.gn, self.k)
-        return flight_velocity(s, vx, vy, self.gn, self.k)
-
-    def apex(self, y: float, vx: float, vy: float) -> tuple[float, float]:
-        """(time to the apex, its height) of a rising flight (vy > 0) from height y."""
-        if self.nonlinear:
-            st = np.zeros(6)
-            nlf.apex(self.F, vx, vy, 0.0, self.wk, st)
-            return float(st[0]), y + float(st[2])
-        ua = apex_time(vy, self.gn, self.k)
-        return ua, flight(ua, 0.0, y, 0.0, vy, self.gn, self.k)[1]
-
-    def time_to_level(self, y: float, vx: float, vy: float, level: float) -> float:
-        """A lower bound on the time until the flight from (y, vx, vy) descends to ``level``
-        (0 if y <= level): it schedules contact checks, so it must err early."""
-        if not self.nonlinear:
-            return _time_to_level(y, vy, level, self.gn, self.k)
-        if y <= level:
-            return 0.0
-        # a_y >= lo for the rest of the flight (nonlinear_flight's bound): y >= y + vy u + lo u²/2
-        lo = nlf.drag_bounds(self.F, vx, vy)[0]
-        d = y - level
-        return (vy + math.sqrt(vy * vy - 2.0 * lo * d)) / (-lo)
-
-
-# ---------------------------------------------------------------------------------------------
 # the engine wrapper: the only place that holds pybullet handles
 
 #: identity orientation and zero vector (pose and velocity resets)
@@ -309,7 +250,7 @@ class BulletWorld:
         # Schiller-Naumann: Re per internal speed unit (0: Stokes)
         nonlinear = scene.drag and scene.fluid.nonlinear
         self.c_re = scene.fluid.reynolds_per_speed(q.diameter) * u.velocity if nonlinear else 0.0
-        self.flight = FlightLaw(self.gx, self.g, self.k, self.c_re, scene.plate.ay / u.length,
+        self.flight = nlf.FlightLaw(self.gx, self.g, self.k, self.c_re, scene.plate.ay / u.length,
                                 scene.plate.omega * u.time,
                                 nlf.speed_scale(scene.plate.speed_amplitude, scene.gravity,
                                                 q.diameter) / u.velocity,
@@ -589,7 +530,7 @@ class BulletWorld:
 # event extraction helpers (per event, internal units)
 
 def _gap_root(t_n: float, dt: float, x_n: float, y_n: float, vx_m: float, vy_m: float,
-              law: FlightLaw, ax: float, ay: float, w: float, ph: float
+              law: nlf.FlightLaw, ax: float, ay: float, w: float, ph: float
               ) -> tuple[float, bool]:
     """Impact time in [t_n - dt, t_n] from the incoming exact flight (state at t_n: position
     (x_n, y_n), velocity (vx_m, vy_m) at t_n + dt/2). Returns (t_c, bracketed)."""
@@ -794,25 +735,6 @@ def free_flight(scene: Scene, x: float, y: float, vx: float, vy: float, n_steps:
                 wd.apply_nonlinear_drag()
             step()
     return out
-
-
-def _time_to_level(y: float, vy: float, level: float, g: float, k: float) -> float:
-    """A lower bound on the time until an exact flight from (y, vy) descends to ``level``.
-
-    Used only to schedule contact checks, so it must err early: from the exact apex (or from
-    now when falling), the drag-free fall time is shorter than the true one (drag only slows a
-    fall). Returns 0 if y <= level."""
-    if y <= level:
-        return 0.0
-    s, v0 = 0.0, -vy
-    if vy > 0.0:
-        s = apex_time(vy, g, k)
-        y = flight(s, 0.0, y, 0.0, vy, g, k)[1]
-        v0 = 0.0
-    f = y - level
-    if f <= 0.0:
-        return s
-    return s + 2.0 * f / (v0 + math.sqrt(v0 * v0 + 2.0 * g * f))
 
 
 def _entry_states(world: BulletWorld, scene: Scene, starts: pd.DataFrame, dt_si: float,
@@ -1224,7 +1146,7 @@ class _EventRun:
         self.w, self.phx = p.omega * u.time, p.phase_x
         self.drive_plate, self.step, _ = world.hot_calls()
         gx, gn = gravity_components(scene.gravity, p.inclination)
-        self.law_si = FlightLaw(gx, gn, scene.kdrag)          # exact flights between contacts [SI]
+        self.law_si = nlf.FlightLaw(gx, gn, scene.kdrag)          # exact flights between contacts [SI]
         self.gn_si = gn
         self.counters = {"unbracketed": 0, "steps": 0, "contact_queries": 0, "loop_s": 0.0,
                          "missed_contacts": 0, "presolve_error": 0.0}

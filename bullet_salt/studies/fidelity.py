@@ -7,6 +7,10 @@ does not mix into the impact error), passed to :func:`bullet_salt.simulate` as
 ``initial_state``, and the first event is compared with Eqs. (6), (11), (12) evaluated at the
 true impact instant. Errors of velocities are reported in units of the plate speed amplitude Aω.
 
+Scenes with an inclined plate, an elliptical drive or Schiller-Naumann drag work too: the
+incoming flight is the scene's (:class:`bullet_salt.nonlinear_flight.FlightLaw`) and v_sx =
+ax ω cos(θ + φ_x).
+
 Slip classes (u = v_x1 - v_sx, Δ = μ (1 + e) w is the largest slip friction can remove):
 "forward" u = +3Δ (slides forward throughout), "backward" u = -3Δ, "cap" u = +Δ/2 (the slip is
 stopped: v_x2 = v_sx, the no-reversal cap of Eq. 12).
@@ -27,8 +31,9 @@ import numpy as np
 import pandas as pd
 
 from ..backends import get as get_backend
+from ..nonlinear_flight import FlightLaw
 from ..params import Scene
-from ..physics import flight, impact_law, impact_law_spin, rotation_rates
+from ..physics import impact_law, impact_law_spin, rotation_rates
 from ..simulate import simulate
 
 SLIPS = {"forward": 3.0, "backward": -3.0, "cap": 0.5}
@@ -48,7 +53,7 @@ def impact_case(scene: Scene, phase: float, normal_speed: float, slip: str,
     th = phase % (2 * math.pi)
     tc = (th - p.phase) / p.omega
     tc += cycles * p.period if tc >= 0 else (cycles + 1) * p.period
-    vsx, vsy = p.ax * p.omega * math.cos(th), p.ay * p.omega * math.cos(th)
+    vsx, vsy = p.ax * p.omega * math.cos(th + p.phase_x), p.ay * p.omega * math.cos(th)
     vy1 = vsy - normal_speed * aw
     dv = q.friction * (1.0 + q.restitution) * (vsy - vy1)
     out = {"t_c": tc, "x": 0.0, "y": p.ay * math.sin(th), "vy1": vy1, "vsx": vsx, "vsy": vsy}
@@ -67,8 +72,7 @@ def impact_case(scene: Scene, phase: float, normal_speed: float, slip: str,
 
 def start_before(scene: Scene, case: dict[str, float], lead: float) -> dict[str, list[float]]:
     """``initial_state`` a time ``lead`` [s] before the impact, on the exact incoming flight."""
-    x, y, vx, vy = flight(-lead, case["x"], case["y"], case["vx1"], case["vy1"], scene.gravity,
-                           scene.kdrag)
+    x, y, vx, vy = FlightLaw.of_scene(scene).state(-lead, case["x"], case["y"], case["vx1"], case["vy1"])
     out = {"t": [case["t_c"] - lead], "x": [x], "y": [y], "vx": [vx], "vy": [vy]}
     if "spin1" in case:
         out["spin"] = [case["spin1"] * math.exp(case["kr"] * lead)]   # exact spin decay
@@ -144,16 +148,16 @@ def drop_drift(scene: Scene, height: float = 1e-3, dt: float = 1e-5, **options: 
     """Free-flight drift: drop from rest ``height`` [m] onto a still plate; errors of the fall
     time [s] and of the impact speed (relative) against the exact flight."""
     still = scene.replace(**{"plate.ax": 0.0, "plate.ay": 0.0})
-    g, k = scene.gravity, scene.kdrag
+    law = FlightLaw.of_scene(still)
     # exact fall time: y(s) = height + flight = 0, Newton on the monotone fall
-    s = math.sqrt(2 * height / g)
+    s = math.sqrt(2 * height / scene.gravity)
     for _ in range(100):
-        _, y, _, v = flight(s, 0.0, height, 0.0, 0.0, g, k)
+        _, y, _, v = law.state(s, 0.0, height, 0.0, 0.0)
         ds = -y / v
         s += ds
         if abs(ds) < 1e-15 * s:
             break
-    v_exact = flight(s, 0.0, height, 0.0, 0.0, g, k)[3]
+    v_exact = law.state(s, 0.0, height, 0.0, 0.0)[3]
     df = simulate(still, backend="bullet", n_bounces=1, dt=dt,
                   initial_state={"t": [0.0], "x": [0.0], "y": [height], "vx": [0.0], "vy": [0.0]},
                   **options)
@@ -185,13 +189,16 @@ def first_impacts(scene: Scene, n: int = 3, dt: float = 1e-5, drop: float = 0.5e
 
 # --- starts on the attractor -------------------------------------------------------------------
 
-def clears_plate_backwards(scene: Scene, t: float, y: float, vy: float, span: float = 1.2e-4) -> bool:
-    """True if the exact flight from (t, y, vy) [s, m, m/s] run back by ``span`` [s] stays
-    above the plate (so fixed stepping can move the start back to its grid point)."""
+def clears_plate_backwards(scene: Scene, t: float, y: float, vy: float, span: float = 1.2e-4,
+                           vx: float = 0.0) -> bool:
+    """True if the exact flight from (t, y, vy) [s, m, m/s] (and vx, which a nonlinear drag
+    couples in) run back by ``span`` [s] stays above the plate (so fixed stepping can move the
+    start back to its grid point)."""
     p = scene.plate
+    law = FlightLaw.of_scene(scene)
     for j in range(1, 25):
         s = -span * j / 24
-        yy = flight(s, 0.0, y, 0.0, vy, scene.gravity, scene.kdrag)[1]
+        yy = law.state(s, 0.0, y, vx, vy)[1]
         if yy <= p.ay * math.sin(p.omega * (t + s) + p.phase) + 1e-9:
             return False
     return True
@@ -206,7 +213,7 @@ def settled_starts(scene: Scene, n: int, settle: float, seed: int, **options: An
     df = simulate(scene, backend="reference", n_particles=m, seed=seed, t_end=settle,
                   n_bounces=int(3000 * settle) + 100, skip=0, **options)
     rows = [f for f in df.attrs["final_state"]
-            if not f["in_contact"] and clears_plate_backwards(scene, f["t"], f["y"], f["vy"])]
+            if not f["in_contact"] and clears_plate_backwards(scene, f["t"], f["y"], f["vy"], vx=f["vx"])]
     if len(rows) < n:
         raise RuntimeError(f"only {len(rows)} of {m} settled particles are usable starts")
     cols = ["t", "x", "y", "vx", "vy"] + (["spin"] if options.get("rotation") else [])

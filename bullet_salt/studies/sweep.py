@@ -23,7 +23,7 @@ import math
 import os
 import time
 import traceback
-from dataclasses import dataclass, field
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any, Callable, Iterable, Iterator
 
@@ -34,16 +34,17 @@ from ..io import atomic_write, dumps, null_to_nan, prepare_out_dir, table_meta
 from .. import errors
 from ..errors import InputError
 from ..backends import get as get_backend, names as backend_names
-from ..params import Scene, load_scene, read_toml
+from ..params import DRAG_LAWS, Scene, load_scene, read_toml
 from ..stats import Resolution, flatten, subset_statistics
 from ..stats import key as stat_key
 
 #: Version of the task payload; part of every task id.
 TASK_FORMAT = 1
 #: Scene parameters a grid may vary (dotted as in :meth:`Scene.replace`).
-SCENE_PARAMETERS = ("plate.ax", "plate.ay", "plate.frequency", "plate.phase", "particle.diameter",
-                    "particle.density", "particle.restitution", "particle.friction",
-                    "fluid.viscosity", "gravity", "drag")
+SCENE_PARAMETERS = ("plate.ax", "plate.ay", "plate.frequency", "plate.phase", "plate.inclination",
+                    "plate.phase_x", "particle.diameter", "particle.density", "particle.restitution",
+                    "particle.friction", "fluid.viscosity", "fluid.density", "fluid.drag_law",
+                    "gravity", "drag")
 #: Derived parameters: applied after the scene parameters of a point, in this order.
 #: plate.gamma sets ay = Γ g / ω²; plate.ax_over_ay sets ax = r ay.
 DERIVED_PARAMETERS = ("plate.gamma", "plate.ax_over_ay")
@@ -97,6 +98,12 @@ def parse_values(path: Path, key: str, spec: Any) -> list[Any]:
         vals = spec if isinstance(spec, list) else [spec]
         if not vals or not all(isinstance(v, bool) for v in vals):
             raise _err(path, key, f"must be true/false or a non-empty list of them, got {spec!r}")
+        return list(vals)
+    if key == "fluid.drag_law":
+        vals = spec if isinstance(spec, list) else [spec]
+        if not vals or not all(v in DRAG_LAWS for v in vals):
+            raise _err(path, key, f"must be one of {', '.join(map(repr, DRAG_LAWS))} or a non-empty "
+                                  f"list of them, got {spec!r}")
         return list(vals)
     if isinstance(spec, list):
         if not spec:
@@ -678,7 +685,7 @@ def summary_table(out: Path, tasks: list[dict[str, Any]],
         scene = Scene.from_dict(p["scene"])
         rows.append({"id": t.id, "backend": p["backend"], "seed": p["seed"],
                      "grids": ";".join(sorted(t.points)), "n_particles": p["n_particles"],
-                     "n_bounces": p["n_bounces"], **flatten(p["scene"]), **derived_values(scene),
+                     "n_bounces": p["n_bounces"], **flatten(asdict(scene)), **derived_values(scene),
                      **summary, "backend_wall_time_s": wall})
     return pd.DataFrame(rows)
 
@@ -699,6 +706,11 @@ def map_table(summary: pd.DataFrame, tasks: list[dict[str, Any]], grid: str, axe
     return agg
 
 
+def _tick(v: Any) -> str:
+    """An axis value as a tick label (numbers to 3 digits; strings such as drag laws as they are)."""
+    return v if isinstance(v, str) else f"{v:.3g}"
+
+
 def plot_map(maps: pd.DataFrame, grid: str, axes: list[str], path: Path) -> None:
     """Heat maps (2 axes) or curves (1 axis) of the seed-mean map quantities, one row per backend."""
     from ..io import pyplot
@@ -717,8 +729,8 @@ def plot_map(maps: pd.DataFrame, grid: str, axes: list[str], path: Path) -> None
             else:
                 piv = m.pivot_table(index=axes[1], columns=axes[0], values=f"{q}.mean") * scale
                 im = ax.imshow(piv.to_numpy(), origin="lower", aspect="auto", cmap="viridis")
-                ax.set_xticks(range(piv.shape[1]), [f"{v:.3g}" for v in piv.columns], rotation=45)
-                ax.set_yticks(range(piv.shape[0]), [f"{v:.3g}" for v in piv.index])
+                ax.set_xticks(range(piv.shape[1]), [_tick(v) for v in piv.columns], rotation=45)
+                ax.set_yticks(range(piv.shape[0]), [_tick(v) for v in piv.index])
                 ax.set_xlabel(axes[0])
                 ax.set_ylabel(axes[1])
                 fig.colorbar(im, ax=ax, label=label)
