@@ -693,12 +693,23 @@ def plate_velocity_offset(world: BulletWorld) -> float:
 
 
 def plate_velocity_offset_x(world: BulletWorld) -> float:
-    """Tangential counterpart of :func:`plate_velocity_offset` for tilted gravity [L/T]: 0 with
-    the damped plate (the gravity impulses cancel in x too), else (g_x - g_x,bullet) dt (0 on
-    the paper's plate)."""
-    if world.plate_damping > 0.0:
+    """Tangential offset [L/T] added to the plate velocity set before a step on an inclined
+    plate (tilted gravity; 0 on the paper's plate): -g_x,bullet dt (over the plate's damping
+    factor e^{-k dt} when it is damped), so that the plate's velocity at the solve, after
+    Bullet has added its own gravity increment, is the prescribed one.
+
+    Unlike the normal direction, nothing restores a tangential position: with the increment
+    left in (offset 0), a particle sticking to a still inclined plate moved with the plate's
+    post-gravity velocity g_x dt and crept downhill at g sin α dt (measured 1.3e-5 m/s at
+    α = 5°, dt = 1e-5 s; tests/test_scene_options.py). The price is a tangential bias of
+    g sin α dt in the relative velocity an impact's friction sees (1e-4 Aω at 5°), far inside
+    the single-impact errors of docs/bullet.md."""
+    if world.gx_bullet == 0.0:
         return 0.0
-    return (world.gx - world.gx_bullet) * world.dt
+    off = -world.gx_bullet * world.dt
+    if world.plate_damping > 0.0:
+        off /= (1.0 - world.plate_damping) ** world.dt
+    return off
 
 
 def accuracy_scene(scene: Scene) -> Scene:

@@ -29,7 +29,7 @@ from ..backends import names as backend_names
 from ..events import check_table
 from ..io import MODELS
 from ..params import Fluid, Particle, Plate, Scene, read_toml
-from ..physics import flight, flight_axis, flight_velocity, impact_law, release_phases
+from ..physics import flight, flight_axis, impact_law, release_phases
 from ..simulate import simulate
 
 CASES_FILE = MODELS / "hard_cases.toml"
@@ -373,23 +373,24 @@ def _still_world_steps(scene: Scene, y0: float, vx0: float, n_steps: int, dt: fl
 
     Yields per step (t_n [s], x [m], y_bottom [m], vx [m/s], vy [m/s], in_contact) with
     velocities carried to t_n by the exact flight law (the backend's staggered reading)."""
-    from ..backends.bullet import BulletSettings, BulletWorld, choose_units, plate_velocity_offset
+    from ..backends.bullet import (BulletSettings, BulletWorld, choose_units, plate_velocity_offset,
+                                   plate_velocity_offset_x)
     if scene.plate.ax != 0.0 or scene.plate.ay != 0.0:
         raise InputError("the Bullet probes need a still plate (ax = ay = 0)")
     st = BulletSettings()
     u = choose_units(scene, dt, st)
     L, V = u.length, u.velocity
     with BulletWorld(scene, 1, dt, st, u, damp_plate=True) as w:
-        g, k, h = w.g, w.k, 0.5 * w.dt
-        dz = plate_velocity_offset(w)
+        h, law = 0.5 * w.dt, w.flight          # the scene's flight (tilted gravity included)
+        dz, dzx = plate_velocity_offset(w), plate_velocity_offset_x(w)
         drive_plate, step, _ = w.hot_calls()
-        vxh, vyh = flight_velocity(-h, vx0 / V, 0.0, g, k)
+        vxh, vyh = law.velocity(-h, vx0 / V, 0.0)
         w.set_sphere(0, 0.0, y0 / L, vxh, vyh)
         for n in range(1, n_steps + 1):
-            drive_plate(0.0, 0.0, 0.0, dz)
+            drive_plate(0.0, 0.0, dzx, dz)
             step()
             x, yb, vx, vy = w.sphere_state(0)
-            vx, vy = flight_velocity(h, vx, vy, g, k)
+            vx, vy = law.velocity(h, vx, vy)
             yield n * dt, x * L, yb * L, vx * V, vy * V, w.touching(0)
 
 
