@@ -93,13 +93,16 @@ def _int(path: Path, key: str, v: Any, lo: int) -> int:
 
 
 def parse_values(path: Path, key: str, spec: Any) -> list[Any]:
-    """A list of values, or a range table ``{start, stop, num, log=false}`` (stop included)."""
-    if key == "drag":
+    """A list of values, or a range table ``{start, stop, num, log=false}`` (stop included);
+    ``drag`` takes booleans and ``fluid.drag_law`` names of drag laws. ``key`` is the key's
+    full name in the file (``vary.drag``, ``grids.g.set.fluid.drag_law``, ...)."""
+    param = key.rsplit("vary.", 1)[-1].rsplit("set.", 1)[-1]
+    if param == "drag":
         vals = spec if isinstance(spec, list) else [spec]
         if not vals or not all(isinstance(v, bool) for v in vals):
             raise _err(path, key, f"must be true/false or a non-empty list of them, got {spec!r}")
         return list(vals)
-    if key == "fluid.drag_law":
+    if param == "fluid.drag_law":
         vals = spec if isinstance(spec, list) else [spec]
         if not vals or not all(v in DRAG_LAWS for v in vals):
             raise _err(path, key, f"must be one of {', '.join(map(repr, DRAG_LAWS))} or a non-empty "
