@@ -55,7 +55,7 @@ XTOL = 1e-13
 #: iteration cap of one search (the contact search's)
 MAX_ITER = 100000
 #: layout of the parameter vector F
-FGX, FGN, FK, FC, FVT, FATX, FATV, FAY, FW = range(9)
+FGX, FGN, FK, FC, FVT, FATX, FATV, FAY, FW, FAX, FPHX, FMU = range(12)
 #: step-size control (scipy's values): safety factor, smallest and largest step ratio
 SAFETY, MIN_FACTOR, MAX_FACTOR = 0.9, 0.2, 10.0
 #: steps of one :func:`advance` before it gives up (never reached in the tests)
@@ -114,23 +114,27 @@ def tolerances(gravity: float, v_ref: float) -> tuple[float, float]:
 
 
 def flight_params(gx: float, gn: float, k: float, c: float, ay: float, w: float,
-                  v_ref: float, g: float | None = None) -> np.ndarray:
+                  v_ref: float, g: float | None = None, ax: float = 0.0, phx: float = 0.0,
+                  mu: float = 0.0) -> np.ndarray:
     """F for gravity (gx, -gn), Stokes rate k, Re per speed c, a plate of normal amplitude ay
     and angular frequency w (the contact search), speeds of order v_ref (the tolerances);
-    ``g`` the full gravity (default hypot(gx, gn)) for the terminal speed."""
+    ``g`` the full gravity (default hypot(gx, gn)) for the terminal speed; the plate's
+    tangential amplitude ax, its phase lead phx and the friction μ (riding the plate)."""
     g = math.hypot(gx, gn) if g is None else g
     atx, atv = tolerances(g, v_ref)
-    return np.array([gx, gn, k, c, terminal_speed(g, k, c), atx, atv, ay, w], dtype=np.float64)
+    return np.array([gx, gn, k, c, terminal_speed(g, k, c), atx, atv, ay, w, ax, phx, mu],
+                    dtype=np.float64)
 
 
 def scene_flight_params(scene) -> np.ndarray:
-    """F of a :class:`bullet_salt.Scene` in SI, Schiller-Naumann whatever its ``drag_law`` (c =
-    0 for a Stokes scene, where this integrates the Stokes flight)."""
+    """F of a :class:`bullet_salt.Scene` in SI (c = 0 for a Stokes scene: the functions here
+    then integrate the Stokes flight, which the tests compare with the closed form)."""
     p, q, fl = scene.plate, scene.particle, scene.fluid
     gx, gn = gravity_components(scene.gravity, p.inclination)
     c = fl.reynolds_per_speed(q.diameter) if fl.nonlinear else 0.0
     return flight_params(gx, gn, scene.kdrag, c, p.ay, p.omega,
-                         speed_scale(p.speed_amplitude, scene.gravity, q.diameter), scene.gravity)
+                         speed_scale(p.speed_amplitude, scene.gravity, q.diameter), scene.gravity,
+                         p.ax, p.phase_x, q.friction)
 
 @njit(cache=True, inline="always")
 def accel(vx, vy, gx, gn, k, c):
@@ -395,6 +399,237 @@ def apex(F, vx0, vy0, h0, wk, st):
         x = xn
     st[0], st[1], st[2], st[3], st[4], st[5] = x, X, Y, vx, vy, h
     return 0
+
+
+# --- riding the plate (contact mode) under nonlinear drag -------------------------------------
+#
+# A particle in contact moves with the plate normally (y = y_s, v_y = v_sy) and tangentially at
+# v_x; its speed is sp = sqrt(v_x² + v_sy²), its drag rate k f(sp). Per mass:
+#     normal force            N  = g_n + a_sy + k f(sp) v_sy
+#     force to stick (v_x = v_sx)  Fs = a_sx - g_x + k f(sp) v_sx
+#     sliding, slip sign σ    dv_x/dt = g_x - k f(sp) v_x - σ μ N
+# None of the events (N = 0: release; μN ∓ Fs = 0: slip; v_x = v_sx: the slide stops) has a
+# closed form, and where the plate's velocity passes through 0 the drag's second derivative
+# is unbounded (|v|^0.687 v). Its first derivative is bounded (|f'(s)| s <= 0.103 (c s)^0.687):
+# each search steps by q/L, L a Lipschitz bound of the searched function q = min(...) over the
+# rest of the segment, so no event is skipped (conservative advancement), and finishes with a
+# Newton step once q/|q'| is below 1e-6 of the plate period.
+
+SN_D = SN_A * SN_B                      # f'(s) s = SN_D (c s)^SN_B
+#: Newton finish of the riding searches: the last step, in plate periods
+NEWTON_FINISH = 1e-6
+
+
+@njit(cache=True, inline="always")
+def _plate_kin(F, th):
+    """(v_sx, v_sy, a_sx, a_sy, j_sx, j_sy) of the plate at phase th (j: jerk)."""
+    w, ax, ay = F[FW], F[FAX], F[FAY]
+    tx = th + F[FPHX]
+    sx, cx, sn, cs = math.sin(tx), math.cos(tx), math.sin(th), math.cos(th)
+    w2 = w * w
+    return ax * w * cx, ay * w * cs, -ax * w2 * sx, -ay * w2 * sn, -ax * w2 * w * cx, -ay * w2 * w * cs
+
+
+@njit(cache=True, inline="always")
+def _kf(F, sp):
+    """k f(sp) and its derivative with respect to sp (0 at sp = 0)."""
+    k, c = F[FK], F[FC]
+    p = (c * sp) ** SN_B
+    return k * (1.0 + SN_A * p), (k * SN_D * p / sp if sp > 0.0 else 0.0)
+
+
+@njit(cache=True)
+def stick_terms(F, th):
+    """A particle sticking to the plate at phase th: (N, Fs, dN/dt, dFs/dt) per mass."""
+    vsx, vsy, asx, asy, jsx, jsy = _plate_kin(F, th)
+    sp = math.sqrt(vsx * vsx + vsy * vsy)
+    kf, dkf = _kf(F, sp)
+    dsp = (vsx * asx + vsy * asy) / sp if sp > 0.0 else 0.0
+    n = F[FGN] + asy + kf * vsy
+    fs = asx - F[FGX] + kf * vsx
+    return n, fs, jsy + dkf * dsp * vsy + kf * asy, jsx + dkf * dsp * vsx + kf * asx
+
+
+@njit(cache=True)
+def stick_lipschitz(F):
+    """Bound L on |d/dt| of N, μN - Fs and μN + Fs for a sticking particle (any phase)."""
+    w, ax, ay, k, c, mu = F[FW], F[FAX], F[FAY], F[FK], F[FC], F[FMU]
+    amp = math.hypot(ax, ay)
+    smax, amax = w * amp, w * w * amp
+    fmax = 1.0 + SN_A * (c * smax) ** SN_B
+    g1 = k * SN_D * (c * smax) ** SN_B * amax          # |f'(S) S' v| <= SN_D (c S)^B |a_s|
+    ln = ay * w ** 3 + g1 + k * fmax * ay * w * w
+    lf = ax * w ** 3 + g1 + k * fmax * ax * w * w
+    return max(ln, mu * ln + lf)
+
+
+@njit(cache=True)
+def stick_search(F, th0, s_max):
+    """End of a sticking segment from phase th0: the first root in (0, s_max] of
+    q = min(N, μN - Fs, μN + Fs). Returns (s, code, status): code 0 release (N), 1 slip with
+    σ = -1 (μN - Fs: the plate drags it back), 2 slip with σ = +1; status 0 found, 1 none
+    before s_max, 3 iteration cap (s where it stopped)."""
+    mu, w = F[FMU], F[FW]
+    lip = stick_lipschitz(F)
+    finish = NEWTON_FINISH * TWO_PI / w
+    s = 0.0
+    for _ in range(MAX_ITER):
+        n, fs, dn, dfs = stick_terms(F, th0 + w * s)
+        q, dq, code = n, dn, 0
+        if mu * n - fs < q:
+            q, dq, code = mu * n - fs, mu * dn - dfs, 1
+        if mu * n + fs < q:
+            q, dq, code = mu * n + fs, mu * dn + dfs, 2
+        if q <= 0.0 and not (s == 0.0 and dq > 0.0 and q == 0.0):
+            return s, code, 0
+        if dq < 0.0 and q < -dq * finish:
+            s += q / -dq
+            if s > s_max:
+                return s_max, code, 1
+            return s, code, 0
+        s += max(q / lip, XTOL)              # safe; an XTOL step may overshoot by < XTOL
+        if s > s_max:
+            return s_max, code, 1
+    return s, 0, 3
+
+
+@njit(cache=True, inline="always")
+def slide_accel(F, th, vx, sigma):
+    """dv_x/dt of a particle sliding at v_x with slip sign σ, and N, at phase th."""
+    vsx, vsy, asx, asy, jsx, jsy = _plate_kin(F, th)
+    sp = math.sqrt(vx * vx + vsy * vsy)
+    kf = F[FK] * (1.0 + SN_A * (F[FC] * sp) ** SN_B)
+    n = F[FGN] + asy + kf * vsy
+    return F[FGX] - kf * vx - sigma * F[FMU] * n, n
+
+
+@njit(cache=True)
+def slide_terms(F, th, vx, sigma):
+    """Sliding at phase th: (q1, q2, dq1, dq2) with q1 = σ (v_x - v_sx) ω (the slip, scaled to
+    an acceleration) and q2 = N."""
+    w = F[FW]
+    vsx, vsy, asx, asy, jsx, jsy = _plate_kin(F, th)
+    sp = math.sqrt(vx * vx + vsy * vsy)
+    kf, dkf = _kf(F, sp)
+    n = F[FGN] + asy + kf * vsy
+    a = F[FGX] - kf * vx - sigma * F[FMU] * n
+    dsp = (vx * a + vsy * asy) / sp if sp > 0.0 else 0.0
+    return sigma * (vx - vsx) * w, n, sigma * (a - asx) * w, jsy + dkf * dsp * vsy + kf * asy
+
+
+@njit(cache=True)
+def slide_lipschitz(F, vx0):
+    """Bound L on |dq1/dt|, |dq2/dt| over a slide from v_x = vx0 (inf if no bound exists).
+
+    |v_x| never exceeds max(|vx0|, (|g_x| + μ N_max)/k) (d|v_x|/dt <= |g_x| + μN - k|v_x|),
+    with f(V) <= 1.15 + 0.15 c V bounding N_max linearly in that speed."""
+    w, ax, ay, k, c, mu, gx, gn = F[FW], F[FAX], F[FAY], F[FK], F[FC], F[FMU], F[FGX], F[FGN]
+    beta = 0.15 * mu * c * ay * w
+    if beta >= 1.0 or k <= 0.0:
+        return math.inf
+    alpha = (abs(gx) + mu * (gn + ay * w * w + k * ay * w * (1.15 + 0.15 * c * ay * w))) / k
+    vxm = max(abs(vx0), alpha / (1.0 - beta))
+    v = vxm + ay * w
+    fv = 1.0 + SN_A * (c * v) ** SN_B
+    nmax = gn + ay * w * w + k * fv * ay * w
+    amax = abs(gx) + k * fv * v + mu * nmax
+    l1 = w * (amax + ax * w * w)
+    l2 = ay * w ** 3 + k * (SN_D * (c * v) ** SN_B * (amax + ay * w * w) + fv * ay * w * w)
+    return max(l1, l2)
+
+
+@njit(cache=True)
+def slide_step(F, th0, s, X, vx, h, sigma, wk):
+    """One DOP853 step of size h of the slide (displacement X, velocity v_x) from time s after
+    phase th0. Returns (X1, vx1, err) with err the scaled error norm."""
+    w, atx, atv = F[FW], F[FATX], F[FATV]
+    for i in range(N_STAGES):
+        u = vx
+        for j in range(i):
+            a = A[i, j]
+            if a != 0.0:
+                u += h * a * wk[j, 1]
+        wk[i, 0] = u
+        wk[i, 1] = slide_accel(F, th0 + w * (s + _C[i] * h), u, sigma)[0]
+    dX = dv = 0.0
+    e5x = e5v = e3x = e3v = 0.0
+    for i in range(N_STAGES):
+        dX += B[i] * wk[i, 0]
+        dv += B[i] * wk[i, 1]
+        e5x += E5[i] * wk[i, 0]
+        e5v += E5[i] * wk[i, 1]
+        e3x += E3[i] * wk[i, 0]
+        e3v += E3[i] * wk[i, 1]
+    X1, vx1 = X + h * dX, vx + h * dv
+    sc0 = atx + RTOL * max(abs(X), abs(X1))
+    sc1 = atv + RTOL * max(abs(vx), abs(vx1))
+    n5 = (e5x / sc0) ** 2 + (e5v / sc1) ** 2
+    n3 = (e3x / sc0) ** 2 + (e3v / sc1) ** 2
+    if n5 == 0.0 and n3 == 0.0:
+        return X1, vx1, 0.0
+    return X1, vx1, abs(h) * n5 / math.sqrt((n5 + 0.01 * n3) * 2.0)
+
+
+@njit(cache=True)
+def slide_advance(F, th0, s, X, vx, ds, h, sigma, wk):
+    """Integrate the slide from time s over ds > 0 (landing on s + ds). Returns (X, vx, h_next,
+    n_steps), n_steps = -1 if MAX_STEPS were not enough."""
+    if ds <= 0.0:
+        return X, vx, h, 0
+    if h <= 0.0:
+        h = 0.1 * TWO_PI / F[FW]
+    done = 0.0
+    n = 0
+    while done < ds:
+        if n >= MAX_STEPS:
+            return X, vx, h, -1
+        rest = ds - done
+        last = h >= rest
+        hs = rest if last else h
+        X1, v1, err = slide_step(F, th0, s + done, X, vx, hs, sigma, wk)
+        n += 1
+        if err <= 1.0:
+            X, vx = X1, v1
+            fac = MAX_FACTOR if err == 0.0 else min(MAX_FACTOR, SAFETY * err ** (-1.0 / 8.0))
+            if last:
+                h = max(h, hs * fac) if hs < h else hs * fac
+                break
+            done += hs
+            h = hs * fac
+        else:
+            h = hs * max(MIN_FACTOR, SAFETY * err ** (-1.0 / 8.0))
+    return X, vx, h, n
+
+
+@njit(cache=True)
+def slide_search(F, th0, vx0, sigma, s_max, h0, wk, st):
+    """End of a sliding segment from phase th0, velocity vx0, slip sign σ: the first root in
+    (0, s_max] of q = min(q1, q2) (:func:`slide_terms`). Returns status (0 found, 1 none before
+    s_max, 3 iteration cap); ``st`` = [s, X, v_x, h_next, code] with code 0 the slip stops
+    (v_x = v_sx), 1 release (N = 0)."""
+    w = F[FW]
+    lip = slide_lipschitz(F, vx0)
+    finish = NEWTON_FINISH * TWO_PI / w
+    s, X, vx, h = 0.0, 0.0, vx0, h0
+    for _ in range(MAX_ITER):
+        q1, q2, d1, d2 = slide_terms(F, th0 + w * s, vx, sigma)
+        q, dq, code = (q1, d1, 0) if q1 <= q2 else (q2, d2, 1)
+        if q <= 0.0 and not (s == 0.0 and dq > 0.0 and q == 0.0):
+            st[0], st[1], st[2], st[3], st[4] = s, X, vx, h, code
+            return 0
+        found = dq < 0.0 and q < -dq * finish
+        step = q / -dq if found else max(q / lip, XTOL)
+        if s + step > s_max:
+            X, vx, h, nst = slide_advance(F, th0, s, X, vx, s_max - s, h, sigma, wk)
+            st[0], st[1], st[2], st[3], st[4] = s_max, X, vx, h, code
+            return 1
+        X, vx, h, nst = slide_advance(F, th0, s, X, vx, step, h, sigma, wk)
+        s += step
+        if found:
+            st[0], st[1], st[2], st[3], st[4] = s, X, vx, h, code
+            return 0
+    st[0], st[1], st[2], st[3], st[4] = s, X, vx, h, 0
+    return 3
 
 
 # --- Python entry points (the PyBullet backend, tests) --------------------------------------

@@ -139,3 +139,48 @@ def test_bullet_schiller_naumann_flight_is_second_order(paper_scenes):
 def test_bullet_refuses_what_it_cannot_run_with_schiller_naumann(paper_scenes, opts):
     with pytest.raises(ValueError, match="Schiller-Naumann"):
         simulate(paper_scenes["A"].replace(**SN), backend="bullet", n_bounces=2, **opts)
+
+
+# ---------------------------------------------------------------- riding the plate
+
+def test_stick_search_finds_the_first_slip_or_release(paper_scenes):
+    """Sticking particle C (μ = 1.5) on the elliptical paper plate: the end of sticking against
+    a dense sampling of min(N, μN - Fs, μN + Fs) refined by brentq."""
+    sc = paper_scenes["C"].replace(**SN, **{"particle.friction": 1.5, "plate.phase_x": 0.5})
+    F = nlf.scene_flight_params(sc)
+    w, mu = F[nlf.FW], F[nlf.FMU]
+    for th0 in (3.3, 4.3, 5.3):
+        def q(s):
+            n, fs, _, _ = nlf.stick_terms(F, th0 + w * s)
+            return min(n, mu * n - fs, mu * n + fs)
+        assert q(0.0) > 0.0
+        s, code, status = nlf.stick_search(F, th0, 1.0)
+        grid = np.linspace(0.0, 2.0 / sc.plate.frequency, 40001)
+        i = int(np.argmax(np.array([q(x) for x in grid]) <= 0.0))
+        ref = brentq(q, grid[i - 1], grid[i], xtol=1e-16)
+        assert status == 0 and abs(s - ref) < 1e-13
+
+
+@pytest.mark.parametrize("th0, dslip, sigma", [(3.5, 0.01, 1.0), (4.5, -0.01, -1.0)])
+def test_slide_search_matches_solve_ivp(paper_scenes, th0, dslip, sigma):
+    """Particle C sliding on the paper plate with Schiller-Naumann drag: the end of the slide
+    (slip stops or release) and the velocity there against solve_ivp with terminal events."""
+    sc = paper_scenes["C"].replace(**SN, **{"particle.friction": 0.05, "plate.inclination": 0.05})
+    F = nlf.scene_flight_params(sc)
+    w, ax, phx = F[nlf.FW], F[nlf.FAX], F[nlf.FPHX]
+    vx0 = ax * w * math.cos(th0 + phx) + dslip
+
+    def e1(t, z):
+        return sigma * (z[1] - ax * w * math.cos(th0 + w * t + phx))
+
+    def e2(t, z):
+        return nlf.slide_accel(F, th0 + w * t, z[1], sigma)[1]
+    e1.terminal = e2.terminal = True
+    e1.direction = e2.direction = -1
+    r = solve_ivp(lambda t, z: [z[1], nlf.slide_accel(F, th0 + w * t, z[1], sigma)[0]], (0, 0.1),
+                  [0.0, vx0], method="DOP853", rtol=1e-13, atol=1e-20, events=(e1, e2))
+    st = np.zeros(5)
+    assert nlf.slide_search(F, th0, vx0, sigma, 1.0, 0.0, nlf.work_array(), st) == 0
+    assert st[0] == pytest.approx(r.t[-1], abs=1e-13)
+    assert st[2] == pytest.approx(r.y[1][-1], abs=1e-12)
+    assert st[1] == pytest.approx(r.y[0][-1], abs=1e-15)

@@ -11,8 +11,8 @@ user asked not to get it) ends with one line naming the first violation and exit
 Interrupted: 130. (``sweep`` also exits 1 when some task failed.)
 
 Each subcommand is one module of this package (``simulate``, ``report`` for reproduce and
-validate, ``calibrate``, ``bench``, ``sweep``, ``rotation``) that parses its options, checks
-the combinations and calls the study it runs; it registers itself through
+validate, ``calibrate``, ``bench``, ``sweep``, ``rotation``, ``assumptions``) that parses its
+options, checks the combinations and calls the study it runs; it registers itself through
 ``add_parser(subparsers)``, setting ``func`` (args -> exit code). The argparse value types
 shared by the subcommands are here.
 """
@@ -28,7 +28,8 @@ from ..errors import ImplausibleResult, InputError
 
 #: modules providing ``add_parser(subparsers)``; missing ones are skipped
 SUBCOMMAND_MODULES = tuple(f"bullet_salt.cli.{name}" for name in
-                           ("simulate", "report", "calibrate", "bench", "sweep", "rotation"))
+                           ("simulate", "report", "calibrate", "bench", "sweep", "rotation",
+                            "assumptions"))
 
 #: exit code of a --strict run whose result fails the plausibility monitor
 EXIT_IMPLAUSIBLE = 3

@@ -26,7 +26,7 @@ if TYPE_CHECKING:
 #: Modules that may add a section to the validate report: ``report_section(scene_path, quick,
 #: out_dir)`` returning a :class:`Section` (or the tuple ``(title, html_fragment,
 #: summary_dict)``); skipped when the module or the function is absent.
-SECTION_PROVIDERS = ("bullet_salt.report.rotation_section",)
+SECTION_PROVIDERS = ("bullet_salt.report.rotation_section", "bullet_salt.report.assumptions_section")
 
 
 @dataclass
@@ -229,6 +229,53 @@ def section_distributions(study: Study, summ: Mapping[str, Any], figs: Mapping[s
     return "".join(parts) + ks
 
 
+def reynolds_notes(study: Study) -> list[str]:
+    """One note per particle whose drag law is Stokes while a backend met Re > 1 (the largest
+    particle Reynolds number of its tables, ``attrs["reynolds"]``)."""
+    notes = []
+    for n, p in study.particles.items():
+        sc = study.scenes[n]
+        if not sc.drag or sc.fluid.nonlinear:
+            continue
+        met = {b: (p[b].attrs.get("reynolds") or {}).get("max") for b in study.backends}
+        top = max((v for v in met.values() if v is not None and math.isfinite(v)), default=math.nan)
+        if top > 1.0:
+            notes.append(f"Particle {n}: the drag law is Stokes but the particle reaches Re = {top:.3g} "
+                         f"(Schiller-Naumann would add {100 * (0.15 * top ** 0.687):.0f} % drag there); "
+                         f"see <code>bullet-salt assumptions</code> for what that changes.")
+    return notes
+
+
+def reynolds_html(study: Study) -> str:
+    """The largest particle Reynolds number each backend met, per particle, and the notes."""
+    rows = []
+    for n, p in study.particles.items():
+        sc = study.scenes[n]
+        for b in study.backends:
+            re = p[b].attrs.get("reynolds") or {}
+            rows.append([n, label(b), sc.fluid.drag_law if sc.drag else "none", fmt(re.get("max"), 1, 3),
+                         fmt(re.get("speed_at_max"), 1e3, 3)])
+    notes = "".join(f"<p class='bad'>{t}</p>" for t in reynolds_notes(study))
+    return ("<h3>Reynolds numbers (Re = ρ_f |v| D/η, largest over the speeds before and after every "
+            "event)</h3>" + html_table(["particle", "backend", "drag law", "largest Re", "at speed [mm/s]"], rows)
+            + notes)
+
+
+def scope_notes(study: Study) -> str:
+    """For scenes with the optional departures from the paper's model: which theory results
+    no longer hold (:func:`bullet_salt.theory.applicability`)."""
+    from ..theory import applicability
+    out = []
+    for n, sc in study.scenes.items():
+        if sc.ideal:
+            continue
+        bad = [f"{k}: {v['why']}" for k, v in applicability(sc).items() if not v["holds"]]
+        if bad:
+            out.append(f"<p class='bad'>Particle {n} ({', '.join(sc.departures())}): "
+                       + "; ".join(html.escape(b) for b in bad) + "</p>")
+    return "".join(out)
+
+
 def section_theory(study: Study, summ: Mapping[str, Any], figs: Mapping[str, Any]) -> str:
     from ..theory import down_fraction_theory
     from .compare import fig7_data
@@ -237,7 +284,7 @@ def section_theory(study: Study, summ: Mapping[str, Any], figs: Mapping[str, Any
         for b in study.backends:
             r = p[b].table2["resolved"]
             t2.append([n, label(b), fmt(r["speed"], 1e3), fmt(r["reynolds"], 1, 3), fmt(r["drag_force"], 1, 3),
-                       fmt(r["gravity_force"], 1, 3), fmt(r["ratio"], 1, 3)])
+                       fmt(r["gravity_force"], 1, 3), fmt(r["ratio"], 1, 3), fmt(r.get("sn_factor"), 1, 3)])
     t3 = []
     for n, p in study.particles.items():
         sc = study.scenes[n]
@@ -253,11 +300,16 @@ def section_theory(study: Study, summ: Mapping[str, Any], figs: Mapping[str, Any
             f7.append([n, label(b) if b else "paper's v_py1", fmt(v["vy1"], 1e3), fmt(v["threshold"], 1e3),
                        fmt(PAPER["fig7_threshold"].get(n), 1e3)])
     names = [label(b) for b in study.backends]
-    return (f"<h3>Fig. 5</h3>{embed_png(figs['fig5_phase']['png'], 'Fig. 5')}"
+    rho = sorted({sc.fluid.density for sc in study.scenes.values()})
+    return (scope_notes(study)
+            + f"<h3>Fig. 5</h3>{embed_png(figs['fig5_phase']['png'], 'Fig. 5')}"
             f"<h3>Fig. 7</h3>{embed_png(figs['fig7_impulse']['png'], 'Fig. 7')}"
             + html_table(["particle", "v_py1 from", "v_py1 [mm/s]", "threshold [mm/s]", "paper [mm/s]"], f7)
-            + "<h3>Table 2 (at the median |v_py1| of resolved impacts; ρ_air = 1.2 kg/m³)</h3>"
-            + html_table(["particle", "backend", "|v_py1| [mm/s]", "Re_p", "F_d [N]", "F_g [N]", "F_d/F_g"], t2)
+            + f"<h3>Table 2 (at the median |v_py1| of resolved impacts; ρ_air = "
+              f"{', '.join(f'{r:g}' for r in rho)} kg/m³)</h3>"
+            + html_table(["particle", "backend", "|v_py1| [mm/s]", "Re_p", "F_d [N]", "F_g [N]", "F_d/F_g",
+                          "Schiller-Naumann factor at Re_p"], t2)
+            + reynolds_html(study)
             + "<h3>Table 3 (pooled over all samples, resolved)</h3>"
             + html_table(["particle", "N_down/N paper", *names, "theory at median r",
                           "N_back/N paper", *names], t3))

@@ -87,7 +87,8 @@ class Analysis:
 def _attrs_summary(df) -> dict[str, Any]:
     a = df.attrs
     keep = ("backend", "seed", "n_particles", "n_bounces", "t_end", "skip", "wall_time_s", "steps",
-            "loop_time_s", "contact_queries", "forced_roots", "plausibility")
+            "loop_time_s", "contact_queries", "forced_roots", "plausibility",
+            "reynolds")
     out = {k: a[k] for k in keep if k in a}
     out["ended_by"] = dict(Counter(a.get("ended_by", [])))
     out["solver"] = a.get("solver")
