@@ -149,7 +149,7 @@ def test_stick_search_finds_the_first_slip_or_release(paper_scenes):
     sc = paper_scenes["C"].replace(**SN, **{"particle.friction": 1.5, "plate.phase_x": 0.5})
     F = nlf.scene_flight_params(sc)
     w, mu = F[nlf.FW], F[nlf.FMU]
-    for th0 in (3.3, 4.3, 5.3):
+    for th0 in (3.8, 4.5, 5.5):
         def q(s):
             n, fs, _, _ = nlf.stick_terms(F, th0 + w * s)
             return min(n, mu * n - fs, mu * n + fs)
