@@ -173,6 +173,10 @@ def _case(path: Path, name: str, raw: Any) -> HardCase:
         raise InputError(f"{where}: {exc}") from None
     except InputError as exc:
         raise InputError(f"{where}: {exc}") from None
+    if not scene.ideal:
+        raise InputError(f"{where}: hard cases test the paper's model and their analytic checks assume it; "
+                         f"{', '.join(scene.departures())} must stay at the default (tests/test_scene_options.py "
+                         f"and tests/test_nonlinear_drag.py check those options)")
     start = _table(f"{where}.start", raw["start"])
     if set(start) - _START_KEYS:
         raise InputError(f"{where}.start: unknown keys {sorted(set(start) - _START_KEYS)}")
