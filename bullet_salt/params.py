@@ -76,12 +76,16 @@ class Particle:
     """A spherical particle treated as a mass point (no rotation).
 
     diameter D [m], density ρ [kg/m³], normal restitution e in [0, 1],
-    Coulomb friction coefficient μ >= 0.
+    Coulomb friction coefficient μ >= 0. ``restitution_spread`` s in [0, 1): relative standard
+    deviation of e from impact to impact, e_i = clip(e (1 + s z_i), 0, 1) with z_i standard
+    normal (:mod:`bullet_salt.scatter`, docs/recurrence.md); 0 (default) is the paper's
+    constant e.
     """
     diameter: float
     density: float
     restitution: float
     friction: float
+    restitution_spread: float = 0.0
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "diameter",
@@ -91,6 +95,9 @@ class Particle:
         object.__setattr__(self, "restitution",
                            number("Particle.restitution", self.restitution, 0.0, 1.0))
         object.__setattr__(self, "friction", number("Particle.friction", self.friction, 0.0, 1e3))
+        object.__setattr__(self, "restitution_spread",
+                           number("Particle.restitution_spread", self.restitution_spread, 0.0, 1.0,
+                                  hi_open=True))
 
     @property
     def mass(self) -> float:
@@ -218,9 +225,10 @@ class Scene:
         """JSON-serialisable nested dict (recorded in every event table's attrs).
 
         Optional parameters at their defaults (``plate.inclination``, ``plate.phase_x``,
-        ``fluid.density``, ``fluid.drag_law``: :data:`OPTIONAL_DEFAULTS`) are left out, so the
-        paper's scenes keep the dict, attrs and sweep task ids they had before the options
-        existed (``dataclasses.asdict`` gives the full dict).
+        ``particle.restitution_spread``, ``fluid.density``, ``fluid.drag_law``:
+        :data:`OPTIONAL_DEFAULTS`) are left out, so scenes without them keep the dict, attrs
+        and sweep task ids they had before the options existed (``dataclasses.asdict`` gives
+        the full dict).
         """
         d = asdict(self)
         for part, key in OPTIONAL_DEFAULTS:
@@ -238,6 +246,7 @@ class Scene:
 #: (part, field) -> default of the optional parameters that :meth:`Scene.to_dict` leaves out
 #: at their defaults.
 OPTIONAL_DEFAULTS = {("plate", "inclination"): 0.0, ("plate", "phase_x"): 0.0,
+                     ("particle", "restitution_spread"): 0.0,
                      ("fluid", "density"): 1.2, ("fluid", "drag_law"): "stokes"}
 
 
@@ -253,7 +262,8 @@ def max_restitution(scene: Any) -> float:
 
 _PLATE_KEYS = {"ax": True, "ay": True, "frequency": True, "phase": False, "inclination": False,
                "phase_x": False}
-_PARTICLE_KEYS = {"diameter": True, "density": True, "restitution": True, "friction": True}
+_PARTICLE_KEYS = {"diameter": True, "density": True, "restitution": True, "friction": True,
+                  "restitution_spread": False}
 _FLUID_KEYS = {"viscosity": False, "density": False, "drag_law": False}
 #: keys whose value is a string (all others are numbers, scene.drag a bool)
 _STRING_KEYS = {("fluid", "drag_law")}

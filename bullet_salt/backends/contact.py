@@ -46,20 +46,20 @@ LOCK_FRACTION = 1e-6
 GAP, SLIP, SLIPR, ROLL = 0, 1, 2, 3
 
 # parameter vector layout; G the normal gravity g_n = g cos α (g on the paper's plate), Q = m r²/I
-# (0: mass point), R radius, KR rotational drag rate, LAM relaxation rate of v_x while rolling;
-# then the optional physics: GX tangential gravity -g sin α, PHX the drive's phase_x, LAW the
-# drag law (0 Stokes, 1 Schiller-Naumann), CRE = ρ_f D/η (Re = CRE |v|), VT terminal speed
-# under the full g, ATOLX / ATOLV the nonlinear flight's absolute tolerances
-# (:mod:`bullet_salt.nonlinear_flight`)
-G, K, AX, AY, W, E, MU, ULOCK, Q, R, KR, LAM, GX, PHX, LAW, CRE, VT, ATOLX, ATOLV = range(19)
+# (0: mass point), R radius, KR rotational drag rate, LAM relaxation rate of v_x while rolling,
+# SPREAD relative spread of e per impact (0: constant); then the optional physics: GX tangential
+# gravity -g sin α, PHX the drive's phase_x, LAW the drag law (0 Stokes, 1 Schiller-Naumann),
+# CRE = ρ_f D/η (Re = CRE |v|), VT terminal speed under the full g, ATOLX / ATOLV the nonlinear
+# flight's absolute tolerances (:mod:`bullet_salt.nonlinear_flight`)
+G, K, AX, AY, W, E, MU, ULOCK, Q, R, KR, LAM, SPREAD, GX, PHX, LAW, CRE, VT, ATOLX, ATOLV = range(20)
 #: drag-law codes of P[LAW]
 STOKES, SCHILLER_NAUMANN = 0, 1
 
 
 def params_vector(scene: Scene, lock_velocity: float | None = None,
                   inertia_factor: float = math.inf) -> np.ndarray:
-    """The kernel's parameter vector [g_n, k, ax, ay, ω, e, μ, lock speed, Q, r, k_r, λ, g_x,
-    φ_x, drag law, ρ_f D/η, v_t, atol_x, atol_v] (layout above; SI).
+    """The kernel's parameter vector [g_n, k, ax, ay, ω, e, μ, lock speed, Q, r, k_r, λ, spread,
+    g_x, φ_x, drag law, ρ_f D/η, v_t, atol_x, atol_v] (layout above; SI).
 
     ``inertia_factor`` c (I = c m r²); the default inf is the paper's mass point (Q = 0). On
     the paper's plate g_n = g and g_x = φ_x = 0 exactly.
@@ -75,8 +75,8 @@ def params_vector(scene: Scene, lock_velocity: float | None = None,
     vt = terminal_speed(scene.gravity, k, cre if law == SCHILLER_NAUMANN else 0.0)
     atx, atv = tolerances(scene.gravity, speed_scale(p.speed_amplitude, scene.gravity, q.diameter))
     return np.array([gn, k, p.ax, p.ay, p.omega, q.restitution, q.friction,
-                     float(lock_velocity), qq, 0.5 * q.diameter, kr, lam, gx, p.phase_x, law, cre,
-                     vt, atx, atv], dtype=np.float64)
+                     float(lock_velocity), qq, 0.5 * q.diameter, kr, lam, q.restitution_spread,
+                     gx, p.phase_x, law, cre, vt, atx, atv], dtype=np.float64)
 
 
 @njit(cache=True)

@@ -236,14 +236,14 @@ def reachable_start(scene: Scene, case: dict[str, float], lead: float, dt: float
     it back along the drag law (a factor e^{k dt} on velocity round-off). None if that start
     lies below the plate (the clipped flight cannot reach the case's point).
     """
-    g, k = scene.gravity, scene.kdrag
+    law = FlightLaw.of_scene(scene)
     n = math.floor((case["t_c"] - lead) / dt)
     t0 = (n + 1e-6) * dt
     s = case["t_c"] - t0
-    _, _, vx0, vy0 = flight(-s, case["x"], case["y"], case["vx1"], case["vy1"], g, k)
+    _, _, vx0, vy0 = law.state(-s, case["x"], case["y"], case["vx1"], case["vy1"])
     vx0 = min(max(vx0, -speed_cap), speed_cap)
     vy0 = min(max(vy0, -speed_cap), speed_cap)
-    dx, dy, _, _ = flight(s, 0.0, 0.0, vx0, vy0, g, k)      # displacement over the lead
+    dx, dy, _, _ = law.state(s, 0.0, 0.0, vx0, vy0)      # displacement over the lead
     p = scene.plate
     y0 = case["y"] - dy
     if y0 < p.ay * math.sin(p.omega * t0 + p.phase):
