@@ -160,24 +160,29 @@ def dop853_step(X, Y, vx, vy, h, gx, gn, k, c, atx, atv, wk):
         wk[i, 0], wk[i, 1] = ux, uy
         wk[i, 2], wk[i, 3] = accel(ux, uy, gx, gn, k, c)
     dX = dY = dvx = dvy = 0.0
-    e5 = np.zeros(4)
-    e3 = np.zeros(4)
+    e50 = e51 = e52 = e53 = e30 = e31 = e32 = e33 = 0.0
     for i in range(N_STAGES):
-        b = B[i]
-        dX += b * wk[i, 0]
-        dY += b * wk[i, 1]
-        dvx += b * wk[i, 2]
-        dvy += b * wk[i, 3]
-        for m in range(4):
-            e5[m] += E5[i] * wk[i, m]
-            e3[m] += E3[i] * wk[i, m]
+        b, c5, c3 = B[i], E5[i], E3[i]
+        k0, k1, k2, k3 = wk[i, 0], wk[i, 1], wk[i, 2], wk[i, 3]
+        dX += b * k0
+        dY += b * k1
+        dvx += b * k2
+        dvy += b * k3
+        e50 += c5 * k0
+        e51 += c5 * k1
+        e52 += c5 * k2
+        e53 += c5 * k3
+        e30 += c3 * k0
+        e31 += c3 * k1
+        e32 += c3 * k2
+        e33 += c3 * k3
     X1, Y1, vx1, vy1 = X + h * dX, Y + h * dY, vx + h * dvx, vy + h * dvy
     sc0 = atx + RTOL * max(abs(X), abs(X1))
     sc1 = atx + RTOL * max(abs(Y), abs(Y1))
     sc2 = atv + RTOL * max(abs(vx), abs(vx1))
     sc3 = atv + RTOL * max(abs(vy), abs(vy1))
-    n5 = (e5[0] / sc0) ** 2 + (e5[1] / sc1) ** 2 + (e5[2] / sc2) ** 2 + (e5[3] / sc3) ** 2
-    n3 = (e3[0] / sc0) ** 2 + (e3[1] / sc1) ** 2 + (e3[2] / sc2) ** 2 + (e3[3] / sc3) ** 2
+    n5 = (e50 / sc0) ** 2 + (e51 / sc1) ** 2 + (e52 / sc2) ** 2 + (e53 / sc3) ** 2
+    n3 = (e30 / sc0) ** 2 + (e31 / sc1) ** 2 + (e32 / sc2) ** 2 + (e33 / sc3) ** 2
     if n5 == 0.0 and n3 == 0.0:
         return X1, Y1, vx1, vy1, 0.0
     return X1, Y1, vx1, vy1, abs(h) * n5 / math.sqrt((n5 + 0.01 * n3) * 4.0)
@@ -480,7 +485,9 @@ def stick_search(F, th0, s_max):
             q, dq, code = mu * n - fs, mu * dn - dfs, 1
         if mu * n + fs < q:
             q, dq, code = mu * n + fs, mu * dn + dfs, 2
-        if q <= 0.0 and not (s == 0.0 and dq > 0.0 and q == 0.0):
+        if s == 0.0 and q == 0.0 and abs(dq) <= lip * XTOL:
+            dq = 0.0                           # a margin that starts at 0, flat to round-off
+        if q < 0.0 or (q == 0.0 and dq < 0.0):   # (as the Stokes search: q = 0 with q' >= 0 goes on)
             return s, code, 0
         if dq < 0.0 and q < -dq * finish:
             s += q / -dq
@@ -518,24 +525,30 @@ def slide_terms(F, th, vx, sigma):
 
 
 @njit(cache=True)
-def slide_lipschitz(F, vx0):
-    """Bound L on |dq1/dt|, |dq2/dt| over a slide from v_x = vx0 (inf if no bound exists).
+def slide_bounds(F, vx0):
+    """Bounds over a slide from v_x = vx0: (M1, L2) with |q1''| <= M1 and |q2'| <= L2
+    (:func:`slide_terms`; inf if no bound exists).
 
     |v_x| never exceeds max(|vx0|, (|g_x| + μ N_max)/k) (d|v_x|/dt <= |g_x| + μN - k|v_x|),
-    with f(V) <= 1.15 + 0.15 c V bounding N_max linearly in that speed."""
+    with f(V) <= 1.15 + 0.15 c V bounding N_max linearly in that speed. The slip's second
+    derivative is bounded (the drag's first derivative is: |f'(sp) sp' v_x| <= 0.103 (c sp)^0.687
+    |a_p|), so the slip search uses the quadratic lower bound like the Stokes SLIP search; N's
+    second derivative is not (where the plate's velocity vanishes), so N uses L2."""
     w, ax, ay, k, c, mu, gx, gn = F[FW], F[FAX], F[FAY], F[FK], F[FC], F[FMU], F[FGX], F[FGN]
     beta = 0.15 * mu * c * ay * w
     if beta >= 1.0 or k <= 0.0:
-        return math.inf
+        return math.inf, math.inf
     alpha = (abs(gx) + mu * (gn + ay * w * w + k * ay * w * (1.15 + 0.15 * c * ay * w))) / k
     vxm = max(abs(vx0), alpha / (1.0 - beta))
     v = vxm + ay * w
     fv = 1.0 + SN_A * (c * v) ** SN_B
     nmax = gn + ay * w * w + k * fv * ay * w
-    amax = abs(gx) + k * fv * v + mu * nmax
-    l1 = w * (amax + ax * w * w)
-    l2 = ay * w ** 3 + k * (SN_D * (c * v) ** SN_B * (amax + ay * w * w) + fv * ay * w * w)
-    return max(l1, l2)
+    amax = abs(gx) + k * fv * v + mu * nmax                 # |dv_x/dt|
+    ap = amax + ay * w * w                                  # |d(v_x, v_sy)/dt|
+    dfv = SN_D * (c * v) ** SN_B * ap                       # |f'(sp) sp' v| for |v| <= sp
+    l2 = ay * w ** 3 + k * (dfv + fv * ay * w * w)
+    m1 = w * (k * (dfv + fv * amax) + mu * l2 + ax * w ** 3)
+    return m1, l2
 
 
 @njit(cache=True)
@@ -604,21 +617,36 @@ def slide_advance(F, th0, s, X, vx, ds, h, sigma, wk):
 @njit(cache=True)
 def slide_search(F, th0, vx0, sigma, s_max, h0, wk, st):
     """End of a sliding segment from phase th0, velocity vx0, slip sign σ: the first root in
-    (0, s_max] of q = min(q1, q2) (:func:`slide_terms`). Returns status (0 found, 1 none before
-    s_max, 3 iteration cap); ``st`` = [s, X, v_x, h_next, code] with code 0 the slip stops
-    (v_x = v_sx), 1 release (N = 0)."""
+    (0, s_max] of q1 (the slip stops) or q2 (release, N = 0) (:func:`slide_terms`), each
+    advanced safely by its own bound (:func:`slide_bounds`: the quadratic lower bound of q1,
+    q2/L2). Returns status (0 found, 1 none before s_max, 3 iteration cap); ``st`` =
+    [s, X, v_x, h_next, code] with code 0 the slip stops (v_x = v_sx), 1 release (N = 0)."""
     w = F[FW]
-    lip = slide_lipschitz(F, vx0)
+    m1, l2 = slide_bounds(F, vx0)
     finish = NEWTON_FINISH * TWO_PI / w
     s, X, vx, h = 0.0, 0.0, vx0, h0
     for _ in range(MAX_ITER):
         q1, q2, d1, d2 = slide_terms(F, th0 + w * s, vx, sigma)
-        q, dq, code = (q1, d1, 0) if q1 <= q2 else (q2, d2, 1)
-        if q <= 0.0 and not (s == 0.0 and dq > 0.0 and q == 0.0):
-            st[0], st[1], st[2], st[3], st[4] = s, X, vx, h, code
+        # a root: q < 0, or q = 0 falling (q = 0 with q' >= 0 goes on, as in the Stokes search).
+        # A slide that starts where sticking ended has q1 = 0 and q1' = 0 (to round-off: the
+        # slip grows at second order): a start slope within what q1'' <= M1 changes in XTOL is 0
+        if s == 0.0 and q1 == 0.0 and abs(d1) <= m1 * XTOL:
+            d1 = 0.0
+        if q1 < 0.0 or (q1 == 0.0 and d1 < 0.0):
+            st[0], st[1], st[2], st[3], st[4] = s, X, vx, h, 0
             return 0
+        if q2 < 0.0 or (q2 == 0.0 and d2 < 0.0):
+            st[0], st[1], st[2], st[3], st[4] = s, X, vx, h, 1
+            return 0
+        q1 = max(q1, 0.0)
+        q2 = max(q2, 0.0)
+        rt = math.sqrt(d1 * d1 + 2.0 * m1 * q1)
+        dl1 = (d1 + rt) / m1 if d1 >= 0.0 else 2.0 * q1 / (rt - d1)
+        dl2 = q2 / l2
+        code = 0 if dl1 <= dl2 else 1
+        q, dq = (q1, d1) if code == 0 else (q2, d2)
         found = dq < 0.0 and q < -dq * finish
-        step = q / -dq if found else max(q / lip, XTOL)
+        step = q / -dq if found else max(min(dl1, dl2), XTOL)
         if s + step > s_max:
             X, vx, h, nst = slide_advance(F, th0, s, X, vx, s_max - s, h, sigma, wk)
             st[0], st[1], st[2], st[3], st[4] = s_max, X, vx, h, code

@@ -110,7 +110,8 @@ def forced_bound(v, k, w, c0, c1, c2):
 def evaluate(kind, s, P, th0, y0, v0, sigma, c0, c1, c2):
     """Function q(s) searched for its first root, its derivative, and bounds on q'' over [s, ∞).
 
-    GAP: q = h = y_p - y_s (flight). SLIP: q = σ (v_x - v_sx) (sliding contact).
+    GAP: q = h = y_p - y_s (flight). SLIP: q = σ (v_x - v_sx) (sliding contact; v_sx =
+    ax ω cos(θ + φ_x), the slide's forcing c0 + c1 sin θ + c2 cos θ with the normal phase θ).
     Returns (q, q', q'', m_lo, m_up) with -m_lo <= q'' <= m_up on [s, ∞).
     """
     k, w, ay, ax = P[K], P[W], P[AY], P[AX]
@@ -132,12 +133,14 @@ def evaluate(kind, s, P, th0, y0, v0, sigma, c0, c1, c2):
         return eval_slipr(s, P, th0, y0, v0, sigma, c0, c1, c2)
     if kind == ROLL:
         return eval_roll(s, P, th0, v0, sigma, c1, c2)
-    # SLIP
+    # SLIP: the forcing is in the normal phase θ, the plate's x stroke leads by φ_x
     x, v, a = forced_solution(s, th0, 0.0, v0, c0, c1, c2, k, w)
     sn, cs = math.sin(th), math.cos(th)
-    q = sigma * (v - ax * w * cs)
-    qd = sigma * (a + ax * w * w * sn)
-    q2 = sigma * (-k * a + c1 * w * cs - c2 * w * sn + ax * w * w * w * cs)
+    phx = P[PHX]
+    snx, csx = (sn, cs) if phx == 0.0 else (math.sin(th + phx), math.cos(th + phx))
+    q = sigma * (v - ax * w * csx)
+    qd = sigma * (a + ax * w * w * snx)
+    q2 = sigma * (-k * a + c1 * w * cs - c2 * w * sn + ax * w * w * w * csx)
     r = math.hypot(c1, c2)
     a0 = abs(c0) + r
     vmax = max(abs(v), a0 / k) if k > 0.0 else 0.0
