@@ -211,9 +211,10 @@ def effect_rows(effects: list[dict[str, Any]]) -> list[list[str]]:
     rows = []
     for e in effects:
         label, unit = _label(e["quantity"])
+        r, z = e["ratio"], e["z"]
         rows.append([e["particle"], label, _fmt(e["stokes"], unit), _fmt(e["schiller_naumann"], unit),
-                     f"{e['ratio']['ratio']:.3f} ± {e['ratio']['sem']:.3f}", f"{e['z']:+.1f}",
-                     "yes" if e["matters"] else "no"])
+                     f"{r['ratio']:.3f} ± {r['sem']:.3f}" if math.isfinite(r["ratio"]) else "–",
+                     f"{z:+.1f}" if math.isfinite(z) else "–", "yes" if e["matters"] else "no"])
     return rows
 
 
