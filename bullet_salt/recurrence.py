@@ -102,9 +102,10 @@ class Recurrence:
     the periodic particles; robust False if any periodic particle is fragile, True if all are
     robust, else None; n_periodic, n_fragile count particles; ``particles`` holds the
     per-particle records; n_release_states counts distinct (bit-identical) release states
-    (phase, v_y) over all particles: the normal motion does not depend on v_x, so particles
-    released at the same state have identical flights (heights, flight times, impact phases)
-    from then on and are not independent samples of them.
+    (phase, v_y) over all particles: with Stokes drag the normal motion does not depend on v_x,
+    so particles released at the same state have identical flights (heights, flight times,
+    impact phases) from then on and are not independent samples of them (Schiller-Naumann drag
+    couples v_x in: there the count is only an upper bound on the coincidences).
     """
     periodic: bool
     period_events: int | None
@@ -272,17 +273,19 @@ def _rerun_options(attrs: dict[str, Any]) -> dict[str, Any]:
 def kicked_start(scene, attrs: dict[str, Any], g: dict[str, np.ndarray], a: int, kick: float):
     """(scene, start, s0): the reference re-run of the flight after row ``a`` with v_y kicked.
 
-    The kicked state v_y + κ |v_y| is carried in closed form to half the row's flight time s0
+    The kicked state v_y + κ |v_y| is carried along the scene's flight to half the row's flight time s0
     (a restart on the plate itself would be decided by the round-off of a zero gap, which
     erases kicks below about 1e-9) and restarted there, with the plate phase set to the row's
     phase so that the restart carries θ bit for bit: t = 0 is the event, t = s0 the start.
     """
-    from .physics import flight, rotation_rates
+    from .nonlinear_flight import FlightLaw
+    from .physics import rotation_rates
     vy = float(g["vy_out"][a])
     vy_k = vy + kick * (abs(vy) if vy != 0.0 else scene.plate.speed_amplitude or 1.0)
     s0 = 0.5 * float(g["flight_time"][a])
-    k = scene.kdrag
-    x, y, vx, vyk = flight(s0, 0.0, float(g["y"][a]), float(g["vx_out"][a]), vy_k, scene.gravity, k)
+    # the scene's flight (closed-form Stokes on the paper's plate; tilted gravity and
+    # Schiller-Naumann drag when the scene has them)
+    x, y, vx, vyk = FlightLaw.of_scene(scene).state(s0, 0.0, float(g["y"][a]), float(g["vx_out"][a]), vy_k)
     start = {"t": [s0], "x": [x], "y": [y], "vx": [vx], "vy": [vyk]}
     if "spin_out" in g:
         c = float((attrs.get("rotation") or {}).get("inertia_factor") or math.inf)

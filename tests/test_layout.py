@@ -18,7 +18,7 @@ ALLOWED = {
     "params": {"errors"},
     "stats": {"errors", "events", "recurrence"},
     # the kicked re-runs of stats.recurrence: the exact reference through the registry only
-    "recurrence": {"errors", "events", "params", "physics", "backends"},
+    "recurrence": {"errors", "events", "params", "physics", "nonlinear_flight", "backends"},
     "theory": {"errors", "events", "params", "stats"},
     "plausibility": {"errors", "params"},
     "backends": {"errors", "events", "params", "physics", "nonlinear_flight", "scatter", "backends"},

@@ -32,7 +32,7 @@ def report_section(scene_path, quick: bool, out_dir):
             f"<h4>Transport ratio Schiller-Naumann / Stokes in both backends</h4>"
             f"{html_table(['particle', 'reference', 'PyBullet', 'difference / s.e.'], agree)}"
             f"<h4>Reynolds numbers</h4>"
-            f"{html_table(['particle', 'backend', 'drag law', 'largest Re', 'median Re at impact'], A.reynolds_rows(result))}"
+            f"{html_table(['particle', 'backend', 'drag law', 'largest Re', 'median Re at impact', 'periodic particles'], A.reynolds_rows(result))}"
             f"<h4>Transport velocity [mm/s] over inclination × φ_x (particle A, Stokes, reference)</h4>"
             f"{html_table(map_head, A.map_rows(m))}"
             f"<img src='{html.escape(paths['drag'].name)}' alt='drag law'>"

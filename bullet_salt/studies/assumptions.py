@@ -26,7 +26,7 @@ import pandas as pd
 
 from ..params import Scene, load_scene
 from ..simulate import simulate
-from ..stats import Resolution
+from ..stats import Resolution, recurrence
 from .fidelity import settled_starts
 from .plans import QuickFull
 from .rotation import (BLOCK, BULLET_DT, BULLET_SETTLE, BULLET_SKIP, STATS, case_summary, mean_sem,
@@ -103,7 +103,9 @@ def compare_laws(scenes: dict[str, Scene], run, resolution: Resolution = Resolut
         for law in LAWS:
             s = law_scene(sc, law)
             df = run(s)
-            r[law] = {**case_summary(df, resolution, block), "reynolds": reynolds_summary(df, s)}
+            rec = recurrence(df, kicks=())
+            r[law] = {**case_summary(df, resolution, block), "reynolds": reynolds_summary(df, s),
+                      "periodic_particles": rec.n_periodic, "particles": int(df["particle"].nunique())}
         r["transport_ratio"] = ratio_with_error(r["schiller-naumann"]["transport_velocity"],
                                                 r["stokes"]["transport_velocity"])
         out[name] = r
@@ -219,14 +221,17 @@ def effect_rows(effects: list[dict[str, Any]]) -> list[list[str]]:
 
 
 def reynolds_rows(result: dict[str, Any]) -> list[list[str]]:
-    """Table rows: particle, backend, law, largest Re met, median Re at impact."""
+    """Table rows: particle, backend, law, largest Re met, median Re at impact, and how many
+    particles ended on an exactly periodic orbit (their block noise understates the spread of
+    the statistics: docs/recurrence.md)."""
     rows = []
     for be in ("reference", "bullet"):
         for p, r in result[be].items():
             for law in LAWS:
                 re = r[law]["reynolds"]
                 rows.append([p, "reference" if be == "reference" else "PyBullet", LAW_LABELS[law],
-                             f"{re['max']:.3g}", f"{re['median_at_impact']:.3g}"])
+                             f"{re['max']:.3g}", f"{re['median_at_impact']:.3g}",
+                             f"{r[law].get('periodic_particles', 0)} of {r[law].get('particles', '?')}"])
     return rows
 
 
@@ -275,8 +280,9 @@ def markdown(result: dict[str, Any]) -> str:
     for a in result["agreement"]:
         lines.append(f"| {a['particle']} | {a['reference_ratio']['ratio']:.3f} ± {a['reference_ratio']['sem']:.3f} | "
                      f"{a['bullet_ratio']['ratio']:.3f} ± {a['bullet_ratio']['sem']:.3f} | {a['z']:+.1f} |")
-    lines += ["", "## Reynolds numbers (Re = ρ_f |v| D / η)", "",
-              "| particle | backend | drag law | largest Re met | median Re at impact |", "|---|---|---|---|---|"]
+    lines += ["", "## Reynolds numbers (Re = ρ_f |v| D / η) and periodic orbits", "",
+              "| particle | backend | drag law | largest Re met | median Re at impact | periodic particles |",
+              "|---|---|---|---|---|---|"]
     lines += [f"| {' | '.join(r)} |" for r in reynolds_rows(result)]
     m = result["map"]
     lines += ["", f"## Transport velocity [mm/s] over inclination × phase_x (particle {result['map_particle']}, "
