@@ -192,13 +192,15 @@ DEPARTURES = {"plate.inclination": "an inclined plate (plate.inclination != 0)",
 
 def refuse_departures(scene, backend: str, supported: tuple[str, ...], why: str = "",
                       way_out: str = "") -> None:
-    """InputError before the run if ``scene`` makes a departure from the paper's model
-    (:meth:`bullet_salt.Scene.departures`) that ``backend`` does not support (``supported``:
-    the dotted names it handles); the message names it, ``why`` and the ``way_out``."""
+    """:class:`bullet_salt.errors.RefusedSetting` (an InputError: exit code 2) before the run if
+    ``scene`` makes a departure from the paper's model (:meth:`bullet_salt.Scene.departures`)
+    that ``backend`` does not support (``supported``: the dotted names it handles); the
+    message names it, ``why`` and the ``way_out``."""
+    from ..errors import RefusedSetting
     bad = [d for d in scene.departures() if d not in supported]
     if bad:
         what = " and ".join(DEPARTURES[d] for d in bad)
-        raise InputError(f"backend {backend!r} cannot run {what}{': ' + why if why else ''}; "
+        raise RefusedSetting(f"backend {backend!r} cannot run {what}{': ' + why if why else ''}; "
                          f"{way_out or 'use the parameter at its default (the paper model)'}")
 
 
