@@ -42,19 +42,23 @@ from ..params import Scene
 from ..scatter import restitution_draw, scatter_attrs, stream_key
 from .base import (ROTATION_OPTIONS, Backend, Capabilities, Option, check_reynolds_range,
                    inertia_of, initial_spins, refuse_departures)
-from .contact import (AX, AY, E, G, GAP, K, KR, LAM, MAX_ITER, MU, Q, ROLL, SLIP, SLIPR,
-                      SPREAD, TWO_PI, ULOCK, W, XTOL, first_root, forced_solution, next_down,
-                      params_vector)
+from .. import nonlinear_flight as nlf
+from .contact import (ATOLV, ATOLX, AX, AY, CRE, E, G, GAP, GX, K, KR, LAM, LAW, MAX_ITER, MU,
+                      PHX, Q, ROLL, SCHILLER_NAUMANN, SLIP, SLIPR, SPREAD, TWO_PI, ULOCK, VT, W,
+                      XTOL, first_root, forced_solution, next_down, params_vector)
 
-#: optional departures from the paper's model the kernel runs (Scene.departures names)
-SUPPORTED_DEPARTURES: tuple[str, ...] = ()
+#: optional departures from the paper's model the kernel runs (Scene.departures names), for
+#: the mass point; the rotating sphere runs none of them (refused before the run)
+SUPPORTED_DEPARTURES: tuple[str, ...] = ("plate.inclination", "plate.phase_x", "fluid.drag_law")
 
 # end reasons (END_CHUNK: the buffer is full, the loop state saved: call again to resume)
 END_EVENTS, END_TIME, END_REST, END_CHUNK = 0, 1, 2, 3
 END_NAMES = ("n_bounces", "t_end", "at_rest")
 #: the kernel's saved loop state (:func:`run_particle`): int64 [I_SIZE], float64 [F_SIZE]
 I_RESUME, I_CYC, I_NEV, I_NREC, I_NZERO, I_NIMP, I_FLAGS, I_SIZE = 0, 1, 2, 3, 4, 5, 6, 8
-F_TH, F_X, F_Y, F_VX, F_VY, F_WR, F_SIGMA, F_CMAX, F_SIZE = range(9)
+#: (F_HSN: the step size the nonlinear flight's integrator tries next, carried from search to
+#: search; 0 for Stokes drag)
+F_TH, F_X, F_Y, F_VX, F_VY, F_WR, F_SIGMA, F_CMAX, F_HSN, F_SIZE = range(10)
 
 #: kernel output columns (the last two are the spin surface speed ω r before/after the event)
 N_OUT = 15
@@ -62,10 +66,13 @@ N_OUT = 15
 
 @njit(cache=True)
 def _slide_coeffs(P, sigma):
-    """Forcing of dvx/ds = -k vx + c0 + c1 sinθ + c2 cosθ while sliding with slip sign σ."""
+    """Forcing of dvx/ds = -k vx + c0 + c1 sinθ + c2 cosθ while sliding with slip sign σ
+    (kinetic friction -σ μ N/m, N/m = g_n - ay ω² sinθ + k ay ω cosθ, and on an inclined
+    plate the tangential gravity g_x)."""
     mu = P[MU]
-    ay, w, k = P[AY], P[W], P[K]
-    return -sigma * mu * P[G], sigma * mu * ay * w * w, -sigma * mu * k * ay * w
+    ay, w, k, gx = P[AY], P[W], P[K], P[GX]
+    c0 = -sigma * mu * P[G] if gx == 0.0 else gx - sigma * mu * P[G]
+    return c0, sigma * mu * ay * w * w, -sigma * mu * k * ay * w
 
 
 @njit(cache=True)
@@ -148,10 +155,11 @@ def _advance_phase(cyc, th, ds_phase):
 
 
 @njit(cache=True, inline="always")
-def _finish_in_flight(fin, t_end, s, x, y, vx, vy, wr, g, k, kr):
-    """t_end is reached in flight, s after the last event: the final state."""
+def _finish_in_flight(fin, t_end, s, x, y, vx, vy, wr, g, k, kr, gx):
+    """t_end is reached in flight, s after the last event: the final state (g: g_n, gx: the
+    tangential gravity)."""
     fin[0] = t_end
-    fin[1], fin[3] = flight_axis(s, x, vx, 0.0, k)
+    fin[1], fin[3] = flight_axis(s, x, vx, gx, k)
     fin[2], fin[4] = flight_axis(s, y, vy, -g, k)
     fin[6] = wr * math.exp(-kr * s)
 
@@ -177,16 +185,92 @@ def _plate_max(cmax, ay, th_a, dth, th_b, wrapped):
 
 
 @njit(cache=True, inline="always")
-def _stick_or_slide(mu, nval, ax, w, k, sn, cs, sigma):
-    """Contact mode of a mass point moving with the plate at phase (sn, cs) under normal force
-    per mass ``nval``: (True, sigma) if friction μN can supply the tangential force
-    m(a_sx + k v_sx) that keeps it there, else (False, slip sign σ) of the slide that starts."""
+def _stick_or_slide(mu, nval, ax, w, k, sn, cs, sigma, gx):
+    """Contact mode of a mass point moving with the plate at phase (sn, cs) of the plate's x
+    stroke (θ + φ_x) under normal force per mass ``nval``: (True, sigma) if friction μN can
+    supply the tangential force m(a_sx + k v_sx - g_x) that keeps it there, else (False, slip
+    sign σ) of the slide that starts."""
     freq = -ax * w * w * sn + k * ax * w * cs
+    if gx != 0.0:
+        freq -= gx
     if mu * nval - freq < 0.0:
         return False, -1.0
     if mu * nval + freq < 0.0:
         return False, 1.0
     return True, sigma
+
+
+# --- Schiller-Naumann drag: the flight and the riding searches of :mod:`..nonlinear_flight` ---
+
+@njit(cache=True)
+def _sn_params(P):
+    """The nonlinear flight's parameter vector F (:mod:`bullet_salt.nonlinear_flight`) from P."""
+    F = np.empty(12)
+    F[nlf.FGX], F[nlf.FGN], F[nlf.FK], F[nlf.FC], F[nlf.FVT] = P[GX], P[G], P[K], P[CRE], P[VT]
+    F[nlf.FATX], F[nlf.FATV], F[nlf.FAY], F[nlf.FW] = P[ATOLX], P[ATOLV], P[AY], P[W]
+    F[nlf.FAX], F[nlf.FPHX], F[nlf.FMU] = P[AX], P[PHX], P[MU]
+    return F
+
+
+@njit(cache=True, inline="always")
+def _sn_factor(F, sp):
+    """Schiller-Naumann factor f(sp) = 1 + 0.15 (c sp)^0.687."""
+    return 1.0 + nlf.SN_A * (F[nlf.FC] * sp) ** nlf.SN_B
+
+
+@njit(cache=True)
+def _sn_release_wait(F, th, vx, vy):
+    """Time after a release (or a rebound below the lock speed with N <= 0) at phase th,
+    velocity (vx, vy = v_sy), from which the gap search starts under nonlinear drag.
+
+    With h(0) = h'(0) = 0 the gap obeys h'' + k f_p h' = -N*, N* = g_n + a_sy + k f_p v_sy
+    (f_p the particle's drag factor): h >= 0 while N* <= 0. f_p stays in [1, f(V)] (V =
+    max(|v|, v_t) bounds the flight's speed), so N* <= N0 + δN with N0 the normal force at
+    the release's factor f0 and δN = k max(f(V) - f0, f0 - 1) ay ω: the search starts where
+    N0 + δN rises through 0 (closed form; 0 if it never falls below 0)."""
+    k, ay, w, gn = F[nlf.FK], F[nlf.FAY], F[nlf.FW], F[nlf.FGN]
+    sp = math.sqrt(vx * vx + vy * vy)
+    f0 = _sn_factor(F, sp)
+    fv = _sn_factor(F, max(sp, F[nlf.FVT]))
+    dn = k * max(fv - f0, f0 - 1.0) * ay * w
+    dth = next_down(-gn - dn, ay * w * w, -k * f0 * ay * w, th, True)
+    return dth / w if dth != math.inf else 0.0
+
+
+@njit(cache=True, inline="always")
+def _sn_normal(F, sn, cs, vx):
+    """N/m of a particle moving with the plate normally at phase (sn, cs), tangential
+    velocity vx, under nonlinear drag."""
+    ay, w = F[nlf.FAY], F[nlf.FW]
+    vsy = ay * w * cs
+    sp = math.sqrt(vx * vx + vsy * vsy)
+    return F[nlf.FGN] - ay * w * w * sn + F[nlf.FK] * _sn_factor(F, sp) * vsy
+
+
+@njit(cache=True, inline="always")
+def _sn_stick_or_slide(F, th, sigma):
+    """Contact mode at phase th of a particle at the plate's velocity under nonlinear drag:
+    (True, sigma) if friction can hold it (:func:`nonlinear_flight.stick_terms`), else
+    (False, slip sign of the slide that starts)."""
+    n, fs, _dn, _dfs = nlf.stick_terms(F, th)
+    mu = F[nlf.FMU]
+    if mu * n - fs < 0.0:
+        return False, -1.0
+    if mu * n + fs < 0.0:
+        return False, 1.0
+    return True, sigma
+
+
+@njit(cache=True)
+def _sn_always_stuck(F):
+    """True if a sticking particle provably never slips nor leaves the plate (nonlinear drag):
+    the lower bounds of N and of the friction margin over every phase are > 0."""
+    w, ax, ay, k, mu, gx, gn = (F[nlf.FW], F[nlf.FAX], F[nlf.FAY], F[nlf.FK], F[nlf.FMU],
+                                F[nlf.FGX], F[nlf.FGN])
+    fmax = _sn_factor(F, w * math.hypot(ax, ay))
+    nmin = gn - ay * w * w - k * fmax * ay * w
+    fmx = ax * w * w + abs(gx) + k * fmax * ax * w
+    return nmin > 0.0 and mu * nmin - fmx > 0.0
 
 
 @njit(cache=True, nogil=True)
@@ -208,12 +292,34 @@ def run_particle(P, phase0, t0, x0, y0, vx0, vy0, wr0, n_rows, t_end, skip, out,
     scatter stream key (:func:`bullet_salt.scatter.stream_key`); impact j uses e_j =
     restitution_draw(rkey, j, e, P[SPREAD]) when P[SPREAD] > 0, else e (j counts impacts over
     all calls).
+
+    Optional physics (the mass point only; docs/assumptions.md): ``g`` below is the normal
+    gravity g_n = g cos α and ``gx`` = -g sin α acts in flight, sticking and sliding; the
+    plate's x stroke leads by φ_x (every use of v_sx, a_sx, x_s); Schiller-Naumann drag
+    (P[LAW]) integrates the flight and the riding with :mod:`bullet_salt.nonlinear_flight`.
     """
     g, k, ax, ay, w, e, mu, ulock = P[G], P[K], P[AX], P[AY], P[W], P[E], P[MU], P[ULOCK]
     qq, kr = P[Q], P[KR]
     spread = P[SPREAD]
     rot = qq > 0.0
     cap = out.shape[0]
+    gx, phx = P[GX] + 0.0, P[PHX]
+    sn_law = P[LAW] == SCHILLER_NAUMANN
+    F = _sn_params(P)
+    wk = np.zeros((nlf.N_STAGES, 4))
+    st = np.zeros(6)
+    sta = np.zeros(6)
+    # friction margins μN ∓ m(a_sx + k v_sx - g_x) of a particle sticking (Stokes drag):
+    # c + a sinθ + b cosθ, with φ_x folded into the sinusoids of the normal phase θ
+    if phx == 0.0 and gx == 0.0:
+        c_p = (mu * g, -mu * ay * w * w + ax * w * w, mu * k * ay * w - k * ax * w)
+        c_m = (mu * g, -mu * ay * w * w - ax * w * w, mu * k * ay * w + k * ax * w)
+    else:
+        cphx, sphx = math.cos(phx), math.sin(phx)
+        fa = -ax * w * w * cphx - k * ax * w * sphx
+        fb = -ax * w * w * sphx + k * ax * w * cphx
+        c_p = (mu * g + gx, -mu * ay * w * w - fa, mu * k * ay * w - fb)
+        c_m = (mu * g - gx, -mu * ay * w * w + fa, mu * k * ay * w + fb)
     if istate[I_RESUME] == 0:
         nimp = 0  # impacts so far (the scatter counter)
         wr = wr0
@@ -231,12 +337,13 @@ def run_particle(P, phase0, t0, x0, y0, vx0, vy0, wr0, n_rows, t_end, skip, out,
         stick = True
         sigma = 0.0
         cmax = -math.inf  # running max of y for the pending row
+        hsn = 0.0  # the nonlinear integrator's next step size (0: its own first guess)
     else:  # resume: out[0] is the previous call's last row, its height still open
         cyc, nev, nrec, nzero = istate[I_CYC], istate[I_NEV], istate[I_NREC], istate[I_NZERO]
         nimp, flags = istate[I_NIMP], istate[I_FLAGS]
         in_contact, start_free, stick = (flags & 1) != 0, (flags & 2) != 0, (flags & 4) != 0
         th, x, y, vx, vy = fstate[F_TH], fstate[F_X], fstate[F_Y], fstate[F_VX], fstate[F_VY]
-        wr, sigma, cmax = fstate[F_WR], fstate[F_SIGMA], fstate[F_CMAX]
+        wr, sigma, cmax, hsn = fstate[F_WR], fstate[F_SIGMA], fstate[F_CMAX], fstate[F_HSN]
         nrow = 1
     # constants of N/m = g + a_sy + k v_sy = g - ay w² sinθ + k ay w cosθ
     na, nb = -ay * w * w, k * ay * w
@@ -247,7 +354,7 @@ def run_particle(P, phase0, t0, x0, y0, vx0, vy0, wr0, n_rows, t_end, skip, out,
             istate[I_NIMP] = nimp
             istate[I_FLAGS] = (1 if in_contact else 0) | (2 if start_free else 0) | (4 if stick else 0)
             fstate[F_TH], fstate[F_X], fstate[F_Y], fstate[F_VX], fstate[F_VY] = th, x, y, vx, vy
-            fstate[F_WR], fstate[F_SIGMA], fstate[F_CMAX] = wr, sigma, cmax
+            fstate[F_WR], fstate[F_SIGMA], fstate[F_CMAX], fstate[F_HSN] = wr, sigma, cmax, hsn
             return nrow, END_CHUNK
         t_now = (cyc * TWO_PI + th - phase0) / w
         fin[0] = t_now; fin[1] = x; fin[2] = y; fin[3] = vx; fin[4] = vy
@@ -257,34 +364,57 @@ def run_particle(P, phase0, t0, x0, y0, vx0, vy0, wr0, n_rows, t_end, skip, out,
         if s_max <= 0.0:
             return nrow, END_TIME
         if not in_contact:
-            s0 = 0.0
-            if start_free:
-                # h'' + k h' = -N/m >= 0 until N rises through 0 again (-N falls through 0)
-                dth = next_down(-g, -na, -nb, th, True)
-                s0 = dth / w if dth != math.inf else 0.0
-                start_free = False
-            s_hit, status = first_root(GAP, P, th, y, vy, 0.0, 0.0, 0.0, 0.0, s0, s_max)
-            if status == 3:
-                counters[1] += 1
-            # highest point of this flight
-            if vy > 0.0:
-                ua = apex_time(vy, g, k)
-                if ua < s_hit:
-                    yap = flight_axis(ua, y, vy, -g, k)[0]
-                    if yap > cmax:
-                        cmax = yap
-            if y > cmax:
-                cmax = y
-            if status == 1 or status == 2:
-                if t_end >= 0.0:
-                    _finish_in_flight(fin, t_end, s_max, x, y, vx, vy, wr, g, k, kr)
+            if sn_law:
+                # nonlinear drag: the integrated flight and its rigorous gap search
+                s0 = 0.0
+                if start_free:
+                    s0 = min(_sn_release_wait(F, th, vx, vy), s_max)
+                    start_free = False
+                status = nlf.gap_root(F, th, y, vx, vy, s0, s_max, hsn, wk, st)
+                s_hit, hsn = st[0], st[5]
+                if status == 3:
+                    counters[1] += 1
+                if vy > 0.0:
+                    nlf.apex(F, vx, vy, hsn, wk, sta)
+                    if sta[0] < s_hit and y + sta[2] > cmax:
+                        cmax = y + sta[2]
+                if y > cmax:
+                    cmax = y
+                if status == 1:
+                    fin[0] = t_end; fin[1] = x + st[1]; fin[2] = y + st[2]
+                    fin[3] = st[3]; fin[4] = st[4]; fin[6] = wr
                     return nrow, END_TIME
-                return nrow, END_REST
-            x, vx1 = flight_axis(s_hit, x, vx, 0.0, k)
-            y, vy1 = flight_axis(s_hit, y, vy, -g, k)
+                x, vx1, vy1 = x + st[1], st[3], st[4]
+            else:
+                s0 = 0.0
+                if start_free:
+                    # h'' + k h' = -N/m >= 0 until N rises through 0 again (-N falls through 0)
+                    dth = next_down(-g, -na, -nb, th, True)
+                    s0 = dth / w if dth != math.inf else 0.0
+                    start_free = False
+                s_hit, status = first_root(GAP, P, th, y, vy, 0.0, 0.0, 0.0, 0.0, s0, s_max)
+                if status == 3:
+                    counters[1] += 1
+                # highest point of this flight
+                if vy > 0.0:
+                    ua = apex_time(vy, g, k)
+                    if ua < s_hit:
+                        yap = flight_axis(ua, y, vy, -g, k)[0]
+                        if yap > cmax:
+                            cmax = yap
+                if y > cmax:
+                    cmax = y
+                if status == 1 or status == 2:
+                    if t_end >= 0.0:
+                        _finish_in_flight(fin, t_end, s_max, x, y, vx, vy, wr, g, k, kr, gx)
+                        return nrow, END_TIME
+                    return nrow, END_REST
+                x, vx1 = flight_axis(s_hit, x, vx, gx, k)
+                y, vy1 = flight_axis(s_hit, y, vy, -g, k)
             cyc, th = _advance_phase(cyc, th, w * s_hit)
             sn, cs = math.sin(th), math.cos(th)
-            ys, vsx, vsy = ay * sn, ax * w * cs, ay * w * cs
+            csx = cs if phx == 0.0 else math.cos(th + phx)
+            ys, vsx, vsy = ay * sn, ax * w * csx, ay * w * cs
             y = ys
             if y > cmax:
                 cmax = y
@@ -298,7 +428,7 @@ def run_particle(P, phase0, t0, x0, y0, vx0, vy0, wr0, n_rows, t_end, skip, out,
                 wr1 = wr
                 vx2, vy2 = impact_law(vx1, vy1, vsx, vsy, ei, mu)
             urel = vy2 - vsy
-            nval = g + na * sn + nb * cs
+            nval = g + na * sn + nb * cs if not sn_law else _sn_normal(F, sn, cs, vx2)
             contact = False
             if urel <= ulock:
                 if nval > 0.0:
@@ -329,17 +459,73 @@ def run_particle(P, phase0, t0, x0, y0, vx0, vy0, wr0, n_rows, t_end, skip, out,
                 u = vx - vsx
                 stick = u == 0.0
                 sigma = 1.0 if u > 0.0 else -1.0
-                if stick:  # sticking possible only if friction can hold it
-                    stick, sigma = _stick_or_slide(mu, nval, ax, w, k, sn, cs, sigma)
+                if stick and sn_law:
+                    stick, sigma = _sn_stick_or_slide(F, th, sigma)
+                elif stick:  # sticking possible only if friction can hold it
+                    snx = sn if phx == 0.0 else math.sin(th + phx)
+                    stick, sigma = _stick_or_slide(mu, nval, ax, w, k, snx, csx, sigma, gx)
             continue
         # ---- contact mode: y = y_s, v_y = v_sy; tangential stick / slide ----
-        dth_rel = next_down(g, na, nb, th)
-        s_rel = dth_rel / w if dth_rel != math.inf else math.inf
-        if s_rel == math.inf and t_end < 0.0:
-            # the plate always pushes: no event can ever follow, the particle stays on it
-            fin[5] = 1.0
-            return nrow, END_REST
-        if rot:
+        if not sn_law:
+            dth_rel = next_down(g, na, nb, th)
+            s_rel = dth_rel / w if dth_rel != math.inf else math.inf
+            if s_rel == math.inf and t_end < 0.0:
+                # the plate always pushes: no event can ever follow, the particle stays on it
+                fin[5] = 1.0
+                return nrow, END_REST
+        if sn_law:
+            # nonlinear drag: stick and slide searches with rigorous bounds (nonlinear_flight)
+            th_a = th
+            if stick:
+                if s_max == math.inf and _sn_always_stuck(F):
+                    fin[5] = 1.0
+                    return nrow, END_REST
+                s_seg, code, status = nlf.stick_search(F, th, s_max)
+                if status == 3:
+                    counters[1] += 1
+                    if s_max == math.inf:      # no end found: it stays on the plate
+                        fin[5] = 1.0
+                        return nrow, END_REST
+                cyc, th = _advance_phase(cyc, th, w * s_seg)
+                x = x + ax * (math.sin(th + phx) - math.sin(th_a + phx))
+                vx = ax * w * math.cos(th + phx)
+                cmax = _plate_max(cmax, ay, th_a, w * s_seg, th, True)
+                if status == 1:
+                    _finish_on_plate(fin, t_end, x, vx, wr, ay, w, th)
+                    return nrow, END_TIME
+                released = status == 0 and code == 0
+                if status == 0 and code != 0:
+                    stick = False
+                    sigma = -1.0 if code == 1 else 1.0
+            else:
+                status = nlf.slide_search(F, th, vx, sigma, s_max, hsn, wk, st)
+                s_seg, hsn, code = st[0], st[3], int(st[4])
+                if status == 3:
+                    counters[1] += 1
+                cyc, th = _advance_phase(cyc, th, w * s_seg)
+                x, vx = x + st[1], st[2]
+                cmax = _plate_max(cmax, ay, th_a, w * s_seg, th, False)
+                if status == 3 and s_max == math.inf:   # slides on without an end found
+                    fin[5] = 1.0
+                    return nrow, END_REST
+                if status == 1:
+                    _finish_on_plate(fin, t_end, x, vx, wr, ay, w, th)
+                    return nrow, END_TIME
+                released = status == 0 and code == 1
+                if status == 0 and code == 0:      # the slip stopped: stick, or slide on
+                    vx = ax * w * math.cos(th + phx)
+                    stick, sigma = _sn_stick_or_slide(F, th, sigma)
+            nzero = nzero + 1 if s_seg <= XTOL and not released else 0
+            if nzero > 2:
+                # degenerate transition (a margin and its slope ~0: stick and slide alternate
+                # at zero length): slide 10 XTOL on with the last slip sign, then decide again
+                counters[2] += 1
+                nzero = 0
+                stick = False
+                dX, vx, hsn, _n = nlf.slide_advance(F, th, 0.0, 0.0, vx, 10.0 * XTOL, hsn, sigma, wk)
+                cyc, th = _advance_phase(cyc, th, w * 10.0 * XTOL)
+                x = x + dX
+        elif rot:
             lim = min(s_rel, s_max)
             th_a = th
             if stick:
@@ -391,8 +577,6 @@ def run_particle(P, phase0, t0, x0, y0, vx0, vy0, wr0, n_rows, t_end, skip, out,
                 return nrow, END_TIME
             released = ended
         elif stick:
-            c_p = (mu * g, -mu * ay * w * w + ax * w * w, mu * k * ay * w - k * ax * w)
-            c_m = (mu * g, -mu * ay * w * w - ax * w * w, mu * k * ay * w + k * ax * w)
             dp = next_down(c_p[0], c_p[1], c_p[2], th)
             dm = next_down(c_m[0], c_m[1], c_m[2], th)
             d = min(dp, dm)
@@ -405,8 +589,12 @@ def run_particle(P, phase0, t0, x0, y0, vx0, vy0, wr0, n_rows, t_end, skip, out,
                 return nrow, END_REST
             th_a = th
             cyc, th = _advance_phase(cyc, th, w * s_seg)
-            x = x + ax * (math.sin(th) - math.sin(th_a))
-            vx = ax * w * math.cos(th)
+            if phx == 0.0:
+                x = x + ax * (math.sin(th) - math.sin(th_a))
+                vx = ax * w * math.cos(th)
+            else:
+                x = x + ax * (math.sin(th + phx) - math.sin(th_a + phx))
+                vx = ax * w * math.cos(th + phx)
             cmax = _plate_max(cmax, ay, th_a, w * s_seg, th, True)
             if s_seg == s_max and s_max < min(s_slip, s_rel):
                 _finish_on_plate(fin, t_end, x, vx, wr, ay, w, th)
@@ -433,19 +621,23 @@ def run_particle(P, phase0, t0, x0, y0, vx0, vy0, wr0, n_rows, t_end, skip, out,
             if status != 0 and s_w == s_max and s_max < s_rel:
                 _finish_on_plate(fin, t_end, x, vx, wr, ay, w, th)
                 return nrow, END_TIME
-            if forced and s_w < s_rel and vx != ax * w * math.cos(th):
+            vsx_now = ax * w * (math.cos(th) if phx == 0.0 else math.cos(th + phx))
+            if forced and s_w < s_rel and vx != vsx_now:
                 released = False
-                sigma = 1.0 if vx > ax * w * math.cos(th) else -1.0
+                sigma = 1.0 if vx > vsx_now else -1.0
             elif status == 0 and s_w < s_rel:
                 released = False
                 sn, cs = math.sin(th), math.cos(th)
-                vx = ax * w * cs
-                stick, sigma = _stick_or_slide(mu, g + na * sn + nb * cs, ax, w, k, sn, cs, sigma)
+                snx, csx = (sn, cs) if phx == 0.0 else (math.sin(th + phx), math.cos(th + phx))
+                vx = ax * w * csx
+                stick, sigma = _stick_or_slide(mu, g + na * sn + nb * cs, ax, w, k, snx, csx,
+                                               sigma, gx)
             else:
                 released = True
         if released:
             sn, cs = math.sin(th), math.cos(th)
-            ys, vsx, vsy = ay * sn, ax * w * cs, ay * w * cs
+            csx = cs if phx == 0.0 else math.cos(th + phx)
+            ys, vsx, vsy = ay * sn, ax * w * csx, ay * w * cs
             y = ys
             vy = vsy
             if nev >= skip:
@@ -494,9 +686,12 @@ class ReferenceBackend(Backend):
             lock_velocity: float | None, rotation: bool, inertia_factor: float, initial_spin,
             seed: int = 0):
         """Run the exact reference for every start row (the contract: :class:`Backend`)."""
-        refuse_departures(scene, "reference", SUPPORTED_DEPARTURES,
-                          "the exact kernel does not implement it yet",
-                          "use the PyBullet backend, or the parameter at its default")
+        refuse_departures(scene, "reference", SUPPORTED_DEPARTURES if not rotation else (),
+                          "the rotating sphere's contact modes (rolling, sliding with spin) are "
+                          "not derived with tangential gravity, a phase-shifted stroke or a "
+                          "nonlinear drag",
+                          "use rotation=False (the mass point runs all three), or the bullet "
+                          "backend (a rotating sphere with inclination and phase_x)")
         check_reynolds_range(scene)
         c = inertia_of(rotation, inertia_factor)
         P = params_vector(scene, lock_velocity, c)
