@@ -35,7 +35,8 @@ def _run(scene, rows_per_call, n_rows, t_end, skip, c, seed=3):
         out[0] = out[n - 1]
 
 
-@pytest.mark.parametrize("case", ["mass_point", "scatter", "rotation", "t_end", "at_rest"])
+@pytest.mark.parametrize("case", ["mass_point", "scatter", "rotation", "t_end", "at_rest", "options",
+                                  "options_t_end"])
 def test_resumed_rows_equal_one_calls(case):
     from bullet_salt import load_scene
     sc = load_scene(PAPER, "A")
@@ -44,6 +45,11 @@ def test_resumed_rows_equal_one_calls(case):
         sc = sc.replace(**{"particle.restitution_spread": 0.05})
     elif case == "rotation":
         c = inertia_of(True, 0.4)
+    elif case.startswith("options"):      # the scene options: the integrator's step size is state too
+        sc = sc.replace(**{"plate.inclination": 0.03, "plate.phase_x": math.pi / 2,
+                           "fluid.drag_law": "schiller-naumann"})
+        if case == "options_t_end":
+            n_rows, t_end = -1, 6.0
     elif case == "t_end":
         n_rows, t_end = -1, 6.0           # no event cap: the buffer of one call must be large enough
     elif case == "at_rest":               # Γ = 0.5: the plate always pushes once chatter collapses
