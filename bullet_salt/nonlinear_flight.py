@@ -494,6 +494,8 @@ def stick_search(F, th0, s_max):
             if s > s_max:
                 return s_max, code, 1
             return s, code, 0
+        if lip == 0.0:                       # a still plate: every margin is constant, q > 0
+            return s_max, code, 1
         s += max(q / lip, XTOL)              # safe; an XTOL step may overshoot by < XTOL
         if s > s_max:
             return s_max, code, 1
@@ -642,7 +644,7 @@ def slide_search(F, th0, vx0, sigma, s_max, h0, wk, st):
         q2 = max(q2, 0.0)
         rt = math.sqrt(d1 * d1 + 2.0 * m1 * q1)
         dl1 = (d1 + rt) / m1 if d1 >= 0.0 else 2.0 * q1 / (rt - d1)
-        dl2 = q2 / l2
+        dl2 = q2 / l2 if l2 > 0.0 else math.inf     # l2 = 0: a still plate, N constant
         code = 0 if dl1 <= dl2 else 1
         q, dq = (q1, d1) if code == 0 else (q2, d2)
         found = dq < 0.0 and q < -dq * finish

@@ -161,3 +161,50 @@ def test_mujoco_refuses_the_options_before_the_run(paper_scenes):
     for opts in ({"plate.inclination": 0.05}, {"plate.phase_x": 1.0}, SN):
         with pytest.raises(RefusedSetting, match="mujoco.*reference or the bullet backend"):
             simulate(paper_scenes["B"].replace(**opts), backend="mujoco", n_bounces=2)
+
+
+@pytest.mark.parametrize("alpha_deg, mu", [(10.0, 0.3), (20.0, 0.2)])
+def test_slide_on_a_still_inclined_plate_with_schiller_naumann_matches_solve_ivp(alpha_deg, mu):
+    """The same slide under Schiller-Naumann drag (no closed form): dv/dt = -g sin α
+    - k f(|v|) v ∓ μ g cos α against solve_ivp (rtol 1e-12), through the stop; then at rest
+    if tan α <= μ, else sliding back down."""
+    a = math.radians(alpha_deg)
+    sc = Scene(Plate(0.0, 0.0, 280.0, inclination=a), Particle(100e-6, 2500.0, 0.0, mu),
+               drag=True).replace(**SN)
+    g, k, c, v0 = sc.gravity, sc.kdrag, sc.fluid.reynolds_per_speed(100e-6), 0.05
+
+    def rhs(sign):
+        return lambda t, z: [z[1], -g * math.sin(a) - k * (1 + 0.15 * (c * abs(z[1])) ** 0.687) * z[1]
+                             - sign * mu * g * math.cos(a)]
+    stop = lambda t, z: z[1]
+    stop.terminal = True
+    up = solve_ivp(rhs(1.0), (0, 1), [0.0, v0], method="DOP853", rtol=1e-13, atol=1e-18, events=stop,
+                   dense_output=True)
+    t_stop, x_stop = up.t_events[0][0], up.y_events[0][0][0]
+    for t in (0.3 * t_stop, 0.8 * t_stop):
+        x, v, on = _slide(sc, v0, t)
+        xe, ve = up.sol(t)
+        assert on and v == pytest.approx(ve, rel=1e-10) and x == pytest.approx(xe, rel=1e-10)
+    t = 3.0 * t_stop
+    x, v, on = _slide(sc, v0, t)
+    if math.tan(a) <= mu:
+        assert v == 0.0 and x == pytest.approx(x_stop, rel=1e-10)
+    else:
+        dn = solve_ivp(rhs(-1.0), (t_stop, t), [x_stop, 0.0], method="DOP853", rtol=1e-13, atol=1e-18)
+        assert v == pytest.approx(dn.y[1, -1], rel=1e-9) and x == pytest.approx(dn.y[0, -1], rel=1e-9)
+
+
+def test_integrated_riding_with_zero_fluid_density_is_the_closed_form_kernel(paper_scenes):
+    """Schiller-Naumann with ρ_f = 0 runs the integrated flight and the stick/slide searches
+    of nonlinear_flight on the Stokes ODE: the table equals the closed-form kernel's to 1e-9
+    over 300 events of a contact-heavy scene (particle C at Γ = 1.5, inclined, elliptical
+    drive; releases from sliding contact), far beyond the few events chaos allows (A, B)."""
+    sc = paper_scenes["C"]
+    ay = 1.5 * sc.gravity / sc.plate.omega ** 2
+    sc = sc.replace(**{"plate.ay": ay, "plate.ax": 3 * ay, "plate.inclination": 0.03, "plate.phase_x": 0.7})
+    a = simulate(sc, backend="reference", n_bounces=300, seed=2, skip=0)
+    b = simulate(sc.replace(**SN, **{"fluid.density": 0.0}), backend="reference", n_bounces=300, seed=2, skip=0)
+    assert (a["kind"] == "release").sum() >= 20
+    cols = ["t", "x", "vx_in", "vy_in", "vx_out", "vy_out"]
+    assert np.allclose(a[cols].to_numpy(), b[cols].to_numpy(), rtol=0, atol=1e-9)
+    assert (a["kind"] == b["kind"]).all() and (a["contact"] == b["contact"]).all()
