@@ -119,6 +119,10 @@ def test_elliptical_drive_columns_and_period_one_orbit(ax, phase_x):
     p = sc.plate
     assert np.allclose(df["vsx"], p.ax * w * np.cos(df["phase"] + phase_x), rtol=0, atol=1e-15)
     assert np.allclose(df["vsy"], p.ay * w * np.cos(df["phase"]), rtol=0, atol=1e-15)
+    # the friction impulse stops the slip at every impact (μ(1 + e)|Δv_y| exceeds it): the
+    # particle leaves with the plate's v_sx and keeps it (no drag), x advancing by v_sx / f
+    assert (df["vx_out"] == df["vsx"]).all()
+    assert np.allclose(np.diff(df["x"]), df["vsx"].to_numpy()[:-1] / f, rtol=1e-12, atol=1e-18)
 
 
 def test_elliptical_drive_columns_in_a_chaotic_run(paper_scenes):
@@ -208,3 +212,43 @@ def test_integrated_riding_with_zero_fluid_density_is_the_closed_form_kernel(pap
     cols = ["t", "x", "vx_in", "vy_in", "vx_out", "vy_out"]
     assert np.allclose(a[cols].to_numpy(), b[cols].to_numpy(), rtol=0, atol=1e-9)
     assert (a["kind"] == b["kind"]).all() and (a["contact"] == b["contact"]).all()
+
+
+def test_inclination_and_phase_x_mirror_exactly(paper_scenes):
+    """x -> -x maps the scene (α, φ_x) to (-α, φ_x + π): the mass point's normal motion does
+    not depend on x (Stokes drag), so the event times are identical and x, v_x, v_sx change
+    sign (to round-off of sin(θ + φ_x + π)): a check of both options' sign conventions."""
+    sc = paper_scenes["A"]
+    for a, ph in ((0.03, 0.0), (0.02, -math.pi / 2)):
+        d1 = simulate(sc.replace(**{"plate.inclination": a, "plate.phase_x": ph}), n_bounces=1000, seed=0)
+        d2 = simulate(sc.replace(**{"plate.inclination": -a, "plate.phase_x": ph + math.pi}), n_bounces=1000, seed=0)
+        assert np.array_equal(d1["t"], d2["t"]) and np.array_equal(d1["kind"], d2["kind"])
+        for c in ("x", "vx_out", "vsx"):
+            assert np.allclose(d1[c], -d2[c], rtol=1e-9, atol=1e-15 * np.abs(d1[c]).max()), c
+
+
+def test_assumptions_study_cli(tmp_path, monkeypatch):
+    """The study with a plan smaller than --quick (suite time): every file is written; C's
+    transport under Schiller-Naumann is faster in the reference (measured 1.117 ± 0.001 in
+    the full plan, on a periodic orbit), A meets Re > 10; the map marks tan α > μ as runaway
+    and obeys the mirror symmetry v(α, φ_x) = -v(-α, φ_x + π)."""
+    import json
+    from bullet_salt.cli import main
+    from bullet_salt.studies import assumptions as AS
+    small = AS.AssumptionsPlan(n_particles=3, n_events=300, bullet_particles=1, bullet_t_sim=0.3,
+                               bullet_block=10, inclination_deg=(-2.0, 2.0, 8.0), phase_x=(0.0, math.pi),
+                               map_particles=2, map_events=200)
+    monkeypatch.setattr(AS, "PLANS", AS.QuickFull(full=AS.PLANS.full, quick=small))
+    assert main(["assumptions", "--out", str(tmp_path), "--quick"]) == 0
+    for f in ("assumptions.json", "assumptions.md", "assumptions_drag.png", "assumptions_map.png"):
+        assert (tmp_path / f).stat().st_size > 200
+    res = json.loads((tmp_path / "assumptions.json").read_text())
+    c = res["reference"]["C"]["transport_ratio"]
+    assert c["ratio"] > 1.05, c
+    assert res["reference"]["A"]["stokes"]["reynolds"]["max"] > 10
+    m = res["map"]
+    assert m["runaway"] == [False, False, True]
+    v = np.asarray(m["velocity"])
+    assert v[1, 0] == pytest.approx(-v[0, 1], rel=1e-9) and v[0, 0] == pytest.approx(-v[1, 1], rel=1e-9)
+    assert v[2].max() < -0.1                          # runaway: faster downhill than any held row
+    assert "runaway" in (tmp_path / "assumptions.md").read_text()

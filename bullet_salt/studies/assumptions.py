@@ -11,7 +11,10 @@ elliptical drives (docs/assumptions.md).
    per backend, its agreement between the backends, and the Reynolds numbers met.
 2. **Map.** The transport velocity of particle A with Stokes drag on the scene's plate over
    inclination α × drive phase φ_x (reference), with the uphill stall line: per φ_x, the α at
-   which the transport velocity crosses zero (linear interpolation between grid points).
+   which the transport velocity crosses zero (linear interpolation between grid points). Rows
+   with tan α > μ are marked as runaway: friction, at most μ g cos α on average (the mean
+   normal force is g cos α), cannot hold the particle against g sin α in any regime, so it
+   accelerates downhill and its "transport velocity" grows with the run's length.
 """
 from __future__ import annotations
 
@@ -146,7 +149,8 @@ def law_effects(res: dict[str, Any], z: float = 2.0) -> list[dict[str, Any]]:
 
 def transport_map(scene: Scene, inclination_deg, phase_x, n_particles: int, n_events: int) -> dict[str, Any]:
     """Transport velocity (mean ± s.e. over particles) over inclination [°] × phase_x [rad]
-    (reference, Stokes drag), and the uphill stall line (:func:`stall_line`)."""
+    (reference, Stokes drag), the uphill stall line (:func:`stall_line`) and per inclination
+    whether it is a runaway (tan |α| > μ: the particle accelerates downhill, module docstring)."""
     base = law_scene(scene, "stokes")
     v = np.full((len(inclination_deg), len(phase_x)), np.nan)
     err = np.full_like(v, np.nan)
@@ -158,6 +162,8 @@ def transport_map(scene: Scene, inclination_deg, phase_x, n_particles: int, n_ev
     return {"inclination_deg": list(map(float, inclination_deg)), "phase_x": list(map(float, phase_x)),
             "velocity": v.tolist(), "velocity_sem": err.tolist(),
             "stall_inclination_deg": stall_line(inclination_deg, v),
+            "runaway": [bool(math.tan(abs(math.radians(a))) > base.particle.friction) for a in inclination_deg],
+            "friction": base.particle.friction,
             "n_particles": n_particles, "n_events": n_events}
 
 
@@ -238,8 +244,9 @@ def reynolds_rows(result: dict[str, Any]) -> list[list[str]]:
 def map_rows(cmap: dict[str, Any]) -> list[list[str]]:
     """Rows of the map table: inclination, then mean ± s.e. [mm/s] per phase_x."""
     rows = []
+    run = cmap.get("runaway", [False] * len(cmap["inclination_deg"]))
     for i, a in enumerate(cmap["inclination_deg"]):
-        rows.append([f"{a:g}°"] + [f"{cmap['velocity'][i][j] * 1e3:.2f} ± {cmap['velocity_sem'][i][j] * 1e3:.2f}"
+        rows.append([f"{a:g}°" + (" (runaway: tan α > μ)" if run[i] else "")] + [f"{cmap['velocity'][i][j] * 1e3:.2f} ± {cmap['velocity_sem'][i][j] * 1e3:.2f}"
                                    for j in range(len(cmap["phase_x"]))])
     rows.append(["stall α"] + [("–" if not math.isfinite(s) else f"{s:.2f}°") for s in cmap["stall_inclination_deg"]])
     return rows
@@ -290,6 +297,10 @@ def markdown(result: dict[str, Any]) -> str:
               "| α \\ φ_x | " + " | ".join(phase_label(p) for p in m["phase_x"]) + " |",
               "|---" * (len(m["phase_x"]) + 1) + "|"]
     lines += [f"| {' | '.join(r)} |" for r in map_rows(m)]
+    if any(m.get("runaway", ())):
+        lines += ["", f"Runaway rows: tan α > μ = {m['friction']:g}. On average the friction is at most "
+                      "μ g cos α (the mean normal force is g cos α), less than g sin α: the particle "
+                      "accelerates downhill in any regime, and the value grows with the run's length."]
     lines += ["", "Figures: assumptions_drag.png, assumptions_map.png.", ""]
     return "\n".join(lines)
 
@@ -329,7 +340,9 @@ def figure_map(cmap: dict[str, Any], path: Path) -> None:
     v = np.asarray(cmap["velocity"], dtype=float) * 1e3
     a = np.asarray(cmap["inclination_deg"], dtype=float)
     fig, ax = plt.subplots(figsize=(6.5, 4.6))
-    lim = float(np.nanmax(np.abs(v))) if np.isfinite(v).any() else 1.0
+    run = np.asarray(cmap.get("runaway", [False] * len(a)), dtype=bool)
+    held = v[~run] if (~run).any() else v                 # runaway rows would swamp the scale
+    lim = float(np.nanmax(np.abs(held))) if np.isfinite(held).any() else 1.0
     im = ax.imshow(v, origin="lower", cmap="coolwarm_r", vmin=-lim, vmax=lim, aspect="auto")
     for i in range(v.shape[0]):
         for j in range(v.shape[1]):
@@ -339,7 +352,7 @@ def figure_map(cmap: dict[str, Any], path: Path) -> None:
     ok = np.isfinite(stall)
     ax.plot(np.arange(len(stall))[ok], rows[ok], "k-o", ms=4, lw=1.5, label="uphill stall (v = 0)")
     ax.set_xticks(range(len(cmap["phase_x"])), [phase_label(p) for p in cmap["phase_x"]])
-    ax.set_yticks(range(len(a)), [f"{x:g}°" for x in a])
+    ax.set_yticks(range(len(a)), [f"{x:g}°" + (" run-\naway" if r else "") for x, r in zip(a, run)])
     ax.set_xlabel("drive phase φ_x (x leads y)")
     ax.set_ylabel("inclination α (+x uphill)")
     ax.set_title("transport velocity [mm/s], particle A, Stokes (reference)")
