@@ -213,13 +213,13 @@ def _sn_params(P):
 
 
 @njit(cache=True, inline="always")
-def _sn_factor(F, sp):
-    """Schiller-Naumann factor f(sp) = 1 + 0.15 (c sp)^0.687."""
-    return 1.0 + nlf.SN_A * (F[nlf.FC] * sp) ** nlf.SN_B
+def _sn_factor(P, sp):
+    """Schiller-Naumann factor f(sp) = 1 + 0.15 (c sp)^0.687 (c = P[CRE])."""
+    return 1.0 + nlf.SN_A * (P[CRE] * sp) ** nlf.SN_B
 
 
 @njit(cache=True)
-def _sn_release_wait(F, th, vx, vy):
+def _sn_release_wait(P, th, vx, vy):
     """Time after a release (or a rebound below the lock speed with N <= 0) at phase th,
     velocity (vx, vy = v_sy), from which the gap search starts under nonlinear drag.
 
@@ -228,30 +228,30 @@ def _sn_release_wait(F, th, vx, vy):
     max(|v|, v_t) bounds the flight's speed), so N* <= N0 + δN with N0 the normal force at
     the release's factor f0 and δN = k max(f(V) - f0, f0 - 1) ay ω: the search starts where
     N0 + δN rises through 0 (closed form; 0 if it never falls below 0)."""
-    k, ay, w, gn = F[nlf.FK], F[nlf.FAY], F[nlf.FW], F[nlf.FGN]
+    k, ay, w, gn = P[K], P[AY], P[W], P[G]
     sp = math.sqrt(vx * vx + vy * vy)
-    f0 = _sn_factor(F, sp)
-    fv = _sn_factor(F, max(sp, F[nlf.FVT]))
+    f0 = _sn_factor(P, sp)
+    fv = _sn_factor(P, max(sp, P[VT]))
     dn = k * max(fv - f0, f0 - 1.0) * ay * w
     dth = next_down(-gn - dn, ay * w * w, -k * f0 * ay * w, th, True)
     return dth / w if dth != math.inf else 0.0
 
 
-@njit(cache=True, inline="always")
-def _sn_normal(F, sn, cs, vx):
+@njit(cache=True)
+def _sn_normal(P, sn, cs, vx):
     """N/m of a particle moving with the plate normally at phase (sn, cs), tangential
     velocity vx, under nonlinear drag."""
-    ay, w = F[nlf.FAY], F[nlf.FW]
+    ay, w = P[AY], P[W]
     vsy = ay * w * cs
     sp = math.sqrt(vx * vx + vsy * vsy)
-    return F[nlf.FGN] - ay * w * w * sn + F[nlf.FK] * _sn_factor(F, sp) * vsy
+    return P[G] - ay * w * w * sn + P[K] * _sn_factor(P, sp) * vsy
 
 
-@njit(cache=True, inline="always")
-def _sn_stick_or_slide(F, th, sigma):
-    """Contact mode at phase th of a particle at the plate's velocity under nonlinear drag:
-    (True, sigma) if friction can hold it (:func:`nonlinear_flight.stick_terms`), else
-    (False, slip sign of the slide that starts)."""
+@njit(cache=True)
+def _sn_mode(F, th, sigma):
+    """Contact mode at phase th of a particle at the plate's velocity under nonlinear drag
+    (F: :func:`_sn_params`): (True, sigma) if friction can hold it
+    (:func:`nonlinear_flight.stick_terms`), else (False, slip sign of the slide that starts)."""
     n, fs, _dn, _dfs = nlf.stick_terms(F, th)
     mu = F[nlf.FMU]
     if mu * n - fs < 0.0:
@@ -262,15 +262,106 @@ def _sn_stick_or_slide(F, th, sigma):
 
 
 @njit(cache=True)
+def _sn_stick_or_slide(P, th, sigma):
+    """:func:`_sn_mode` from P."""
+    return _sn_mode(_sn_params(P), th, sigma)
+
+
+@njit(cache=True)
 def _sn_always_stuck(F):
     """True if a sticking particle provably never slips nor leaves the plate (nonlinear drag):
     the lower bounds of N and of the friction margin over every phase are > 0."""
     w, ax, ay, k, mu, gx, gn = (F[nlf.FW], F[nlf.FAX], F[nlf.FAY], F[nlf.FK], F[nlf.FMU],
                                 F[nlf.FGX], F[nlf.FGN])
-    fmax = _sn_factor(F, w * math.hypot(ax, ay))
+    fmax = 1.0 + nlf.SN_A * (F[nlf.FC] * w * math.hypot(ax, ay)) ** nlf.SN_B
     nmin = gn - ay * w * w - k * fmax * ay * w
     fmx = ax * w * w + abs(gx) + k * fmax * ax * w
     return nmin > 0.0 and mu * nmin - fmx > 0.0
+
+
+@njit(cache=True)
+def _sn_flight(P, th, y, vx, vy, s0, s_max, hsn, cmax):
+    """A flight under nonlinear drag from phase th, height y, velocity (vx, vy): the gap
+    search (:func:`nonlinear_flight.gap_root`, from s0) and the running maximum of y with the
+    flight's apex if it comes first. Out of line, with its own work arrays, so the Stokes
+    kernel does not carry them. Returns (status, s, X, Y, vx, vy, h_next, cmax) at the root
+    (or s_max): the displacement (X, Y) and velocity there."""
+    F = _sn_params(P)
+    wk = np.zeros((nlf.N_STAGES, 4))
+    st = np.zeros(6)
+    status = nlf.gap_root(F, th, y, vx, vy, s0, s_max, hsn, wk, st)
+    s_hit, hsn = st[0], st[5]
+    if vy > 0.0:
+        sta = np.zeros(6)
+        nlf.apex(F, vx, vy, hsn, wk, sta)
+        if sta[0] < s_hit and y + sta[2] > cmax:
+            cmax = y + sta[2]
+    return status, s_hit, st[1], st[2], st[3], st[4], hsn, cmax
+
+
+@njit(cache=True)
+def _sn_contact(P, cyc, th, x, vx, wr, cmax, stick, sigma, nzero, hsn, s_max, t_end, fin, counters):
+    """One contact segment under nonlinear drag (sticking or sliding, the searches of
+    :mod:`bullet_salt.nonlinear_flight`), out of line like :func:`_sn_flight`.
+
+    Returns (end, cyc, th, x, vx, cmax, stick, sigma, released, nzero, h_next): ``end`` -1 to
+    go on, else the kernel's end reason (END_REST, END_TIME with ``fin`` written)."""
+    F = _sn_params(P)
+    ax, ay, w, phx = P[AX], P[AY], P[W], P[PHX]
+    wk = np.zeros((nlf.N_STAGES, 4))
+    st = np.zeros(6)
+    th_a = th
+    released = False
+    if stick:
+        if s_max == math.inf and _sn_always_stuck(F):
+            fin[5] = 1.0
+            return END_REST, cyc, th, x, vx, cmax, stick, sigma, released, nzero, hsn
+        s_seg, code, status = nlf.stick_search(F, th, s_max)
+        if status == 3:
+            counters[1] += 1
+            if s_max == math.inf:      # no end found: it stays on the plate
+                fin[5] = 1.0
+                return END_REST, cyc, th, x, vx, cmax, stick, sigma, released, nzero, hsn
+        cyc, th = _advance_phase(cyc, th, w * s_seg)
+        x = x + ax * (math.sin(th + phx) - math.sin(th_a + phx))
+        vx = ax * w * math.cos(th + phx)
+        cmax = _plate_max(cmax, ay, th_a, w * s_seg, th, True)
+        if status == 1:
+            _finish_on_plate(fin, t_end, x, vx, wr, ay, w, th)
+            return END_TIME, cyc, th, x, vx, cmax, stick, sigma, released, nzero, hsn
+        released = status == 0 and code == 0
+        if status == 0 and code != 0:
+            stick = False
+            sigma = -1.0 if code == 1 else 1.0
+    else:
+        status = nlf.slide_search(F, th, vx, sigma, s_max, hsn, wk, st)
+        s_seg, hsn, code = st[0], st[3], int(st[4])
+        if status == 3:
+            counters[1] += 1
+        cyc, th = _advance_phase(cyc, th, w * s_seg)
+        x, vx = x + st[1], st[2]
+        cmax = _plate_max(cmax, ay, th_a, w * s_seg, th, False)
+        if status == 3 and s_max == math.inf:   # slides on without an end found
+            fin[5] = 1.0
+            return END_REST, cyc, th, x, vx, cmax, stick, sigma, released, nzero, hsn
+        if status == 1:
+            _finish_on_plate(fin, t_end, x, vx, wr, ay, w, th)
+            return END_TIME, cyc, th, x, vx, cmax, stick, sigma, released, nzero, hsn
+        released = status == 0 and code == 1
+        if status == 0 and code == 0:      # the slip stopped: stick, or slide on
+            vx = ax * w * math.cos(th + phx)
+            stick, sigma = _sn_mode(F, th, sigma)
+    nzero = nzero + 1 if s_seg <= XTOL and not released else 0
+    if nzero > 2:
+        # degenerate transition (a margin and its slope ~0: stick and slide alternate at zero
+        # length): slide 10 XTOL on with the last slip sign, then decide again
+        counters[2] += 1
+        nzero = 0
+        stick = False
+        dX, vx, hsn, _n = nlf.slide_advance(F, th, 0.0, 0.0, vx, 10.0 * XTOL, hsn, sigma, wk)
+        cyc, th = _advance_phase(cyc, th, w * 10.0 * XTOL)
+        x = x + dX
+    return -1, cyc, th, x, vx, cmax, stick, sigma, released, nzero, hsn
 
 
 @njit(cache=True, nogil=True)
@@ -305,10 +396,6 @@ def run_particle(P, phase0, t0, x0, y0, vx0, vy0, wr0, n_rows, t_end, skip, out,
     cap = out.shape[0]
     gx, phx = P[GX] + 0.0, P[PHX]
     sn_law = P[LAW] == SCHILLER_NAUMANN
-    F = _sn_params(P)
-    wk = np.zeros((nlf.N_STAGES, 4))
-    st = np.zeros(6)
-    sta = np.zeros(6)
     # friction margins μN ∓ m(a_sx + k v_sx - g_x) of a particle sticking (Stokes drag):
     # c + a sinθ + b cosθ, with φ_x folded into the sinusoids of the normal phase θ
     if phx == 0.0 and gx == 0.0:
@@ -368,23 +455,19 @@ def run_particle(P, phase0, t0, x0, y0, vx0, vy0, wr0, n_rows, t_end, skip, out,
                 # nonlinear drag: the integrated flight and its rigorous gap search
                 s0 = 0.0
                 if start_free:
-                    s0 = min(_sn_release_wait(F, th, vx, vy), s_max)
+                    s0 = min(_sn_release_wait(P, th, vx, vy), s_max)
                     start_free = False
-                status = nlf.gap_root(F, th, y, vx, vy, s0, s_max, hsn, wk, st)
-                s_hit, hsn = st[0], st[5]
+                status, s_hit, dX, dY, vx1, vy1, hsn, cmax = _sn_flight(P, th, y, vx, vy, s0, s_max,
+                                                                        hsn, cmax)
                 if status == 3:
                     counters[1] += 1
-                if vy > 0.0:
-                    nlf.apex(F, vx, vy, hsn, wk, sta)
-                    if sta[0] < s_hit and y + sta[2] > cmax:
-                        cmax = y + sta[2]
                 if y > cmax:
                     cmax = y
                 if status == 1:
-                    fin[0] = t_end; fin[1] = x + st[1]; fin[2] = y + st[2]
-                    fin[3] = st[3]; fin[4] = st[4]; fin[6] = wr
+                    fin[0] = t_end; fin[1] = x + dX; fin[2] = y + dY
+                    fin[3] = vx1; fin[4] = vy1; fin[6] = wr
                     return nrow, END_TIME
-                x, vx1, vy1 = x + st[1], st[3], st[4]
+                x = x + dX
             else:
                 s0 = 0.0
                 if start_free:
@@ -428,7 +511,7 @@ def run_particle(P, phase0, t0, x0, y0, vx0, vy0, wr0, n_rows, t_end, skip, out,
                 wr1 = wr
                 vx2, vy2 = impact_law(vx1, vy1, vsx, vsy, ei, mu)
             urel = vy2 - vsy
-            nval = g + na * sn + nb * cs if not sn_law else _sn_normal(F, sn, cs, vx2)
+            nval = g + na * sn + nb * cs if not sn_law else _sn_normal(P, sn, cs, vx2)
             contact = False
             if urel <= ulock:
                 if nval > 0.0:
@@ -460,7 +543,7 @@ def run_particle(P, phase0, t0, x0, y0, vx0, vy0, wr0, n_rows, t_end, skip, out,
                 stick = u == 0.0
                 sigma = 1.0 if u > 0.0 else -1.0
                 if stick and sn_law:
-                    stick, sigma = _sn_stick_or_slide(F, th, sigma)
+                    stick, sigma = _sn_stick_or_slide(P, th, sigma)
                 elif stick:  # sticking possible only if friction can hold it
                     snx = sn if phx == 0.0 else math.sin(th + phx)
                     stick, sigma = _stick_or_slide(mu, nval, ax, w, k, snx, csx, sigma, gx)
@@ -475,56 +558,10 @@ def run_particle(P, phase0, t0, x0, y0, vx0, vy0, wr0, n_rows, t_end, skip, out,
                 return nrow, END_REST
         if sn_law:
             # nonlinear drag: stick and slide searches with rigorous bounds (nonlinear_flight)
-            th_a = th
-            if stick:
-                if s_max == math.inf and _sn_always_stuck(F):
-                    fin[5] = 1.0
-                    return nrow, END_REST
-                s_seg, code, status = nlf.stick_search(F, th, s_max)
-                if status == 3:
-                    counters[1] += 1
-                    if s_max == math.inf:      # no end found: it stays on the plate
-                        fin[5] = 1.0
-                        return nrow, END_REST
-                cyc, th = _advance_phase(cyc, th, w * s_seg)
-                x = x + ax * (math.sin(th + phx) - math.sin(th_a + phx))
-                vx = ax * w * math.cos(th + phx)
-                cmax = _plate_max(cmax, ay, th_a, w * s_seg, th, True)
-                if status == 1:
-                    _finish_on_plate(fin, t_end, x, vx, wr, ay, w, th)
-                    return nrow, END_TIME
-                released = status == 0 and code == 0
-                if status == 0 and code != 0:
-                    stick = False
-                    sigma = -1.0 if code == 1 else 1.0
-            else:
-                status = nlf.slide_search(F, th, vx, sigma, s_max, hsn, wk, st)
-                s_seg, hsn, code = st[0], st[3], int(st[4])
-                if status == 3:
-                    counters[1] += 1
-                cyc, th = _advance_phase(cyc, th, w * s_seg)
-                x, vx = x + st[1], st[2]
-                cmax = _plate_max(cmax, ay, th_a, w * s_seg, th, False)
-                if status == 3 and s_max == math.inf:   # slides on without an end found
-                    fin[5] = 1.0
-                    return nrow, END_REST
-                if status == 1:
-                    _finish_on_plate(fin, t_end, x, vx, wr, ay, w, th)
-                    return nrow, END_TIME
-                released = status == 0 and code == 1
-                if status == 0 and code == 0:      # the slip stopped: stick, or slide on
-                    vx = ax * w * math.cos(th + phx)
-                    stick, sigma = _sn_stick_or_slide(F, th, sigma)
-            nzero = nzero + 1 if s_seg <= XTOL and not released else 0
-            if nzero > 2:
-                # degenerate transition (a margin and its slope ~0: stick and slide alternate
-                # at zero length): slide 10 XTOL on with the last slip sign, then decide again
-                counters[2] += 1
-                nzero = 0
-                stick = False
-                dX, vx, hsn, _n = nlf.slide_advance(F, th, 0.0, 0.0, vx, 10.0 * XTOL, hsn, sigma, wk)
-                cyc, th = _advance_phase(cyc, th, w * 10.0 * XTOL)
-                x = x + dX
+            end, cyc, th, x, vx, cmax, stick, sigma, released, nzero, hsn = _sn_contact(
+                P, cyc, th, x, vx, wr, cmax, stick, sigma, nzero, hsn, s_max, t_end, fin, counters)
+            if end >= 0:
+                return nrow, end
         elif rot:
             lim = min(s_rel, s_max)
             th_a = th
