@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import sys
 import threading
+import warnings
 from typing import Any, Mapping
 
 import numpy as np
@@ -204,6 +205,10 @@ def simulate(scene: Scene, backend: str = "reference", n_bounces: int | None = 2
     df.attrs["plausibility"] = counts
     if strict and first is not None:
         raise ImplausibleResult(f"{backend} backend: {first}")
+    re = backends.reynolds_record(scene, df)
+    if re["beyond_validity"]:
+        warnings.warn(f"Schiller-Naumann drag used beyond its range: the run met Re = {re['max']:.3g} "
+                      f"(valid to about 800); attrs['reynolds'] flags it", RuntimeWarning, stacklevel=2)
     df.attrs.update({
         "scene": scene.to_dict(),
         "backend": backend,
@@ -213,5 +218,6 @@ def simulate(scene: Scene, backend: str = "reference", n_bounces: int | None = 2
         "t_end": t_end,
         "skip": int(skip),
         "initial_state": "given" if initial_state is not None else "random",
+        "reynolds": re,
     })
     return df

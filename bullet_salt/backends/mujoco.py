@@ -96,10 +96,11 @@ except ImportError as exc:  # pragma: no cover - exercised only without the extr
 from .. import errors
 from ..errors import InputError, RefusedSetting
 from ..events import build_table
+from ..nonlinear_flight import FlightLaw
 from ..params import Scene, max_restitution
 from ..physics import SPIN_CONVENTION, flight, flight_velocity, rotation_rates
 from .base import (ROTATION_OPTIONS, Backend, Capabilities, Option, check_choice, check_flag,
-                   inertia_of, initial_spins)
+                   inertia_of, initial_spins, refuse_departures)
 from .stepping import Units, gap_root, grid_start, impact_error_bound, rows_to_si
 
 #: Default physical time step [s]: the single-impact targets (median |Δv| <= 0.005 Aω, max <=
@@ -107,6 +108,10 @@ from .stepping import Units, gap_root, grid_start, impact_error_bound, rows_to_s
 DEFAULT_DT = 1e-5
 
 DRAG_COUPLINGS = ("exact", "viscosity")
+
+#: optional departures from the paper's model this backend runs (Scene.departures names): none,
+#: refused before the run (the reference and PyBullet backends run them)
+SUPPORTED_DEPARTURES: tuple[str, ...] = ()
 
 END_NAMES = ("n_bounces", "t_end")
 
@@ -492,6 +497,10 @@ class MujocoBackend(Backend):
                              f"({0.05 * scene.plate.period:.3g} s)")
         settings = MujocoSettings() if settings is None else settings
         c = inertia_of(rotation, inertia_factor)
+        refuse_departures(scene, "mujoco", SUPPORTED_DEPARTURES,
+                          "this backend models the paper's plate only (level plate, straight "
+                          "stroke, Stokes drag)",
+                          "use the reference or the bullet backend, or the parameter at its default")
         check_setting(scene, dt, drag_coupling, settings, friction_correction, c)
         spins = initial_spins(starts, len(starts), initial_spin, rotation)
         return _run(scene, starts, n_bounces, t_end, skip, dt, settings, drag_coupling,
@@ -555,6 +564,7 @@ def _run_world(world: MujocoWorld, scene: Scene, starts: pd.DataFrame, n_bounces
     L, T = u.length, u.time
     dt = world.dt
     g, k = world.g, world.k
+    law = FlightLaw(0.0, g, k)        # the paper's flight (closed-form Stokes, level plate)
     ax, ay = p.ax / L, p.ay / L
     w = p.omega * T
     ph = p.phase
@@ -574,7 +584,7 @@ def _run_world(world: MujocoWorld, scene: Scene, starts: pd.DataFrame, n_bounces
     entries: list[tuple[int, int, tuple]] = []
     for i, row in enumerate(starts.itertuples(index=False)):
         s_back = enter[i] * dt - row.t / T    # in (-dt, 0]
-        xb, yb, vxb, vyb = grid_start(i, row, enter[i], dt, u, g, k, ay, w, ph, dt_si)
+        xb, yb, vxb, vyb = grid_start(i, row, enter[i], dt, u, law, ay, w, ph, dt_si)
         vxh, vyh = flight_velocity(-0.5 * dt, vxb, vyb, g, k)
         spin_h = 0.0 if spins is None else spins[i] * T * math.exp(-kr * (s_back - 0.5 * dt))
         entries.append((enter[i], i, (xb, yb, vxh, vyh, spin_h)))
@@ -665,7 +675,7 @@ def _run_world(world: MujocoWorld, scene: Scene, starts: pd.DataFrame, n_bounces
         x_n = float(sq[i, 0]) - dt * vx1                        # position at t
         y_n = float(sq[i, 2]) - dt * vz1 - r - lifted.get(i, 0.0)   # before the recovery lift
         vx_n, vy_n = flight_velocity(half, vx0, vz0, g, k)
-        tc, ok = gap_root(t, dt, x_n, y_n, vx_n, vy_n, g, k, ay, w, ph)
+        tc, ok = gap_root(t, dt, x_n, y_n, vx_n, vy_n, law, ay, w, ph)
         if not ok:
             counters["unbracketed"] += 1
         xc, yc, vxi, vyi = flight(tc - t, x_n, y_n, vx_n, vy_n, g, k)
@@ -771,7 +781,7 @@ def _run_world(world: MujocoWorld, scene: Scene, starts: pd.DataFrame, n_bounces
     counters["loop_s"] = _time.perf_counter() - t_loop
     counters["steps"] = step_n + 1 - n0
     ends = [END_NAMES[0] if done[i] else END_NAMES[reason] for i in range(n)]
-    return rows_to_si(rows, scene, u, g, k, rotating), ends, counters
+    return rows_to_si(rows, scene, u, law, rotating), ends, counters
 
 
 def free_flight(scene: Scene, x: float, y: float, vx: float, vy: float, n_steps: int,

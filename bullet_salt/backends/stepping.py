@@ -17,7 +17,8 @@ a contact found at the start of step n is solved on that pre-step velocity. From
   monitor, and the base of PyBullet's refusal rule).
 
 Every function takes and returns internal units unless it says SI; nothing here holds an
-engine handle.
+engine handle. The flight is a :class:`bullet_salt.nonlinear_flight.FlightLaw` (closed-form
+Stokes on the paper's plate, tilted or integrated for the scene options).
 """
 from __future__ import annotations
 
@@ -29,7 +30,6 @@ import numpy as np
 
 from ..errors import InputError
 from ..params import Scene, max_restitution
-from ..physics import apex_time, flight
 
 
 @dataclass(frozen=True)
@@ -48,22 +48,24 @@ class Units:
         return self.length / self.time ** 2
 
 
-def grid_start(i: int, row: Any, step: int, dt: float, units: Units, g: float, k: float,
+def grid_start(i: int, row: Any, step: int, dt: float, units: Units, law: Any,
                ay: float, w: float, ph: float, dt_si: float) -> tuple[float, float, float, float]:
     """State (x, y, vx, vy) [L, L/T] at the grid time ``step`` dt of start row ``i`` (``row``:
     t, x, y, vx, vy in SI), moved back along its exact flight by less than dt.
 
     Raises InputError if that backward flight crosses the plate (checked at 32 points): the
     particle cannot start on its grid step then. ``dt``: the step [T]; ``dt_si``: the step
-    [s] (for the message); ``ay`` [L], ``w`` [1/T], ``ph`` [rad]: the plate."""
+    [s] (for the message); ``law``: the flight in internal units
+    (:class:`bullet_salt.nonlinear_flight.FlightLaw`); ``ay`` [L], ``w`` [1/T], ``ph`` [rad]:
+    the plate."""
     L, T, V = units.length, units.time, units.velocity
     ti = row.t / T
     x, y, vx, vy = row.x / L, row.y / L, row.vx / V, row.vy / V
     s_back = step * dt - ti    # in (-dt, 0]
-    state = flight(s_back, x, y, vx, vy, g, k)
+    state = law.state(s_back, x, y, vx, vy)
     for j in range(1, 33):
         s = s_back * j / 32
-        yy = flight(s, x, y, vx, vy, g, k)[1]
+        yy = law.state(s, x, y, vx, vy)[1]
         if yy < ay * math.sin(w * (ti + s) + ph) - 1e-9 * max(ay, 1.0):
             raise InputError(f"initial_state row {i}: the particle's flight back to the time "
                              f"step before its start ({step * dt_si!r} s) crosses the plate")
@@ -71,13 +73,13 @@ def grid_start(i: int, row: Any, step: int, dt: float, units: Units, g: float, k
 
 
 def gap_root(t_n: float, dt: float, x_n: float, y_n: float, vx_n: float, vy_n: float,
-             g: float, k: float, ay: float, w: float, ph: float) -> tuple[float, bool]:
+             law: Any, ay: float, w: float, ph: float) -> tuple[float, bool]:
     """Impact time in [t_n - dt, t_n] of the incoming exact flight whose state at t_n is
     (x_n, y_n) (the sphere's lowest point) and (vx_n, vy_n): the root of the gap
     y(t) - ay sin(w t + ph), by Newton from the linear interpolation of the gap, safeguarded
     by bisection. Returns (t_c, bracketed); not bracketed: (t_n, False)."""
     def h(s: float) -> tuple[float, float]:
-        _, yy, _, vv = flight(s, x_n, y_n, vx_n, vy_n, g, k)
+        _, yy, _, vv = law.state(s, x_n, y_n, vx_n, vy_n)
         th = w * (t_n + s) + ph
         return yy - ay * math.sin(th), vv - ay * w * math.cos(th)
 
@@ -111,13 +113,13 @@ ROW_FIELDS = ("kind", "t", "theta", "x", "y", "vx_in", "vy_in", "vx_out", "vy_ou
               "contact", "unused", "spin_in", "spin_out")
 
 
-def rows_to_si(rows: Sequence[Sequence[Sequence[float]]], scene: Scene, units: Units, g: float,
-               k: float, rotating: bool) -> dict[str, np.ndarray]:
+def rows_to_si(rows: Sequence[Sequence[Sequence[float]]], scene: Scene, units: Units, law: Any,
+               rotating: bool) -> dict[str, np.ndarray]:
     """Rows per sphere (internal units, layout :data:`ROW_FIELDS`) -> the data dict of
     :func:`bullet_salt.events.build_table` (SI), with the ``height`` column: the highest y
     until the next row, from the exact flight after the row (its apex, if reached before the
-    next row) or, for a contact interval, the plate's top if the plate passes it. ``g``, ``k``:
-    the physical gravity [L/T²] and drag rate [1/T]."""
+    next row) or, for a contact interval, the plate's top if the plate passes it. ``law``: the
+    flight in internal units (:class:`bullet_salt.nonlinear_flight.FlightLaw`)."""
     T, L, V = units.time, units.length, units.velocity
     ay = scene.plate.ay / L
     cols = {c: [] for c in ("particle", "kind_code", "t", "phase", "x", "y", "vx_in", "vy_in",
@@ -135,9 +137,9 @@ def rows_to_si(rows: Sequence[Sequence[Sequence[float]]], scene: Scene, units: U
                     if ((0.5 * math.pi - th_a) % (2 * math.pi)) <= th_b - th_a:
                         hmax = max(hmax, ay)
                 elif row[8] > 0.0:
-                    ua = apex_time(row[8], g, k)
+                    ua, y_apex = law.apex(y0, row[7], row[8])
                     if ua < nxt[1] - row[1]:
-                        hmax = max(hmax, flight(ua, 0.0, y0, 0.0, row[8], g, k)[1])
+                        hmax = max(hmax, y_apex)
             cols["particle"].append(i)
             cols["kind_code"].append(int(row[0]))
             cols["t"].append(row[1] * T)

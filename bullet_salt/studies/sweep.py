@@ -35,17 +35,17 @@ from ..io import atomic_write, dumps, encode_columns, null_to_nan, prepare_out_d
 from .. import errors
 from ..errors import InputError
 from ..backends import get as get_backend, names as backend_names
-from ..params import Scene, load_scene, read_toml
+from ..params import DRAG_LAWS, Scene, load_scene, read_toml
 from ..stats import Resolution, check_definition, flatten, recurrence, subset_statistics
 from ..stats import key as stat_key
 
 #: Version of the task payload; part of every task id.
 TASK_FORMAT = 1
 #: Scene parameters a grid may vary (dotted as in :meth:`Scene.replace`).
-SCENE_PARAMETERS = ("plate.ax", "plate.ay", "plate.frequency", "plate.phase", "particle.diameter",
-                    "particle.density", "particle.restitution", "particle.friction",
-                    "particle.restitution_spread",
-                    "fluid.viscosity", "gravity", "drag")
+SCENE_PARAMETERS = ("plate.ax", "plate.ay", "plate.frequency", "plate.phase", "plate.inclination",
+                    "plate.phase_x", "particle.diameter", "particle.density", "particle.restitution",
+                    "particle.friction", "particle.restitution_spread", "fluid.viscosity",
+                    "fluid.density", "fluid.drag_law", "gravity", "drag")
 #: Derived parameters: applied after the scene parameters of a point, in this order.
 #: plate.gamma sets ay = Γ g / ω²; plate.ax_over_ay sets ax = r ay.
 DERIVED_PARAMETERS = ("plate.gamma", "plate.ax_over_ay")
@@ -102,11 +102,20 @@ def _int(path: Path, key: str, v: Any, lo: int) -> int:
 
 
 def parse_values(path: Path, key: str, spec: Any) -> list[Any]:
-    """A list of values, or a range table ``{start, stop, num, log=false}`` (stop included)."""
-    if key == "drag":
+    """A list of values, or a range table ``{start, stop, num, log=false}`` (stop included);
+    ``drag`` takes booleans and ``fluid.drag_law`` names of drag laws. ``key`` is the key's
+    full name in the file (``vary.drag``, ``grids.g.set.fluid.drag_law``, ...)."""
+    param = key.rsplit("vary.", 1)[-1].rsplit("set.", 1)[-1]
+    if param == "drag":
         vals = spec if isinstance(spec, list) else [spec]
         if not vals or not all(isinstance(v, bool) for v in vals):
             raise _err(path, key, f"must be true/false or a non-empty list of them, got {spec!r}")
+        return list(vals)
+    if param == "fluid.drag_law":
+        vals = spec if isinstance(spec, list) else [spec]
+        if not vals or not all(v in DRAG_LAWS for v in vals):
+            raise _err(path, key, f"must be one of {', '.join(map(repr, DRAG_LAWS))} or a non-empty "
+                                  f"list of them, got {spec!r}")
         return list(vals)
     if isinstance(spec, list):
         if not spec:
@@ -817,6 +826,11 @@ def map_table(summary: pd.DataFrame, tasks: list[dict[str, Any]], grid: str, axe
     return agg
 
 
+def _tick(v: Any) -> str:
+    """An axis value as a tick label (numbers to 3 digits; strings such as drag laws as they are)."""
+    return v if isinstance(v, str) else f"{v:.3g}"
+
+
 def plot_map(maps: pd.DataFrame, grid: str, axes: list[str], path: Path) -> None:
     """Heat maps (2 axes) or curves (1 axis) of the seed-mean map quantities, one row per backend;
     points where some seed sits on a fragile exact recurrence (``knife_edge.mean`` > 0) are
@@ -842,8 +856,8 @@ def plot_map(maps: pd.DataFrame, grid: str, axes: list[str], path: Path) -> None
             else:
                 piv = m.pivot_table(index=axes[1], columns=axes[0], values=f"{q}.mean") * scale
                 im = ax.imshow(piv.to_numpy(), origin="lower", aspect="auto", cmap="viridis")
-                ax.set_xticks(range(piv.shape[1]), [f"{v:.3g}" for v in piv.columns], rotation=45)
-                ax.set_yticks(range(piv.shape[0]), [f"{v:.3g}" for v in piv.index])
+                ax.set_xticks(range(piv.shape[1]), [_tick(v) for v in piv.columns], rotation=45)
+                ax.set_yticks(range(piv.shape[0]), [_tick(v) for v in piv.index])
                 ax.set_xlabel(axes[0])
                 ax.set_ylabel(axes[1])
                 fig.colorbar(im, ax=ax, label=label)
