@@ -48,8 +48,15 @@ def test_file_covers_the_issue():
             assert dt <= 0.05 * c.scene.plate.period
 
 
+def _has(module: str) -> bool:
+    import importlib.util
+    return importlib.util.find_spec(module) is not None
+
+
 @pytest.mark.parametrize("name,backend", RUNS)
 def test_hard_case(runs, name, backend):
+    if backend == "mujoco" and not _has("mujoco"):
+        pytest.skip("the MuJoCo backend needs the extra: pip install 'bullet-salt[mujoco]'")
     run = runs(name, backend)
     if run.plan.expect_refusal:
         # an expected refusal is a checked outcome: refused before the run, with the message

@@ -32,7 +32,7 @@ ALLOWED = {
 #: the engine modules (one backend each)
 ENGINES = {"backends.reference", "backends.bullet", "backends.mujoco"}
 #: engine modules a study may import directly because it is about that engine
-ENGINE_MODULES = {"studies.bench": {"backends.bullet"}, "studies.cases": {"backends.bullet"}}
+ENGINE_MODULES = {"studies.bench": {"backends.bullet"}, "studies.cases": {"backends.bullet", "backends.mujoco"}}
 
 
 def _imports(path: Path) -> list[tuple[str, list[str], int]]:

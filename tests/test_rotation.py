@@ -255,9 +255,15 @@ def test_study_cli_writes_outputs_and_solid_sphere_slows_transport(tmp_path, mon
         tr = res["particles"][p]["transport_ratio"]
         assert tr["ratio"] + 3 * tr["sem"] < 0.9, (p, tr)
     assert len(res["conclusions"]) == 4
-    assert res["backends"] == ["reference", "bullet"]
-    assert set(res["bullet"]["particles"]) == set("ABC") and len(res["bullet"]["agreement"]) == 3
-    assert "## PyBullet" in (tmp_path / "rotation.md").read_text()
+    engines, notes = rotation.available_engines()
+    assert res["backends"] == ["reference", *engines] and res["notes"] == list(notes)
+    md = (tmp_path / "rotation.md").read_text()
+    for e in engines:     # three ways with the mujoco extra: reference, PyBullet, MuJoCo
+        assert set(res[e]["particles"]) == set("ABC") and len(res[e]["agreement"]) == 3
+        assert f"## {rotation.ENGINE_LABELS[e]}" in md
+        for a in res[e]["agreement"]:   # every engine's rotation slows transport, as the reference's
+            assert a["engine_ratio"]["ratio"] < 0.95, (e, a)
+    assert "bullet" in engines
     assert np.asarray(res["map"]["ratio"]).shape == (2, 2)
     assert main(["rotation", "--out", str(tmp_path), "--quick", "--scene", str(tmp_path / "none.toml")]) == 2
 

@@ -16,32 +16,44 @@ from ..stats import DEFINITIONS, PAPER_DEFINITION
 from . import nonneg_int, positive_int
 
 
-def _prepare(args: argparse.Namespace) -> tuple[Path, Path, R.RunPlan]:
-    """Every input checked (scene, workers, engines) before the output folder is made."""
+def _prepare(args: argparse.Namespace) -> tuple[Path, Path, R.RunPlan, tuple[str, ...]]:
+    """Every input checked (scene, workers, engines) before the output folder is made; the
+    notes say which default engine was left out and why (its optional extra missing)."""
     scene = Path(args.scene)
     R.load_particles(scene)                       # bad scene: InputError before anything is written
     if args.workers < 1:
         raise InputError(f"--workers must be >= 1, got {args.workers}")
-    engines = tuple(dict.fromkeys(s.strip() for s in args.backends.split(",") if s.strip()))
-    if not engines or "reference" in engines:
-        raise InputError(f"--backends names the engines compared with the reference, got {args.backends!r}")
-    for e in engines:
-        backends.get(e)                           # unknown, or its optional extra missing: one line
+    notes: tuple[str, ...] = ()
+    if args.backends is None:
+        engines, notes = R.default_engines()      # PyBullet, and MuJoCo when its extra is installed
+    else:
+        engines = tuple(dict.fromkeys(s.strip() for s in args.backends.split(",") if s.strip()))
+        if not engines or "reference" in engines:
+            raise InputError(f"--backends names the engines compared with the reference, got {args.backends!r}")
+        for e in engines:
+            backends.get(e)                       # unknown, or its optional extra missing: one line
     plan = replace(R.PLANS.pick(args.quick), engines=engines)
-    return scene, prepare_out_dir(args.out), plan
+    return scene, prepare_out_dir(args.out), plan, notes
+
+
+def _print_notes(notes) -> None:
+    for n in notes:
+        print(f"note: {n}", file=sys.stderr)
 
 
 def run_reproduce(args: argparse.Namespace) -> int:
     t0 = time.perf_counter()
-    scene, out, plan = _prepare(args)
+    scene, out, plan, notes = _prepare(args)
+    _print_notes(notes)
     study = R.run_study(scene, quick=args.quick, workers=args.workers, seed=args.seed, fidelity=False,
                         sections=False, out_dir=out, plan=plan, definition=args.definition)
+    study.notes = list(notes)
     t1 = time.perf_counter()
     paths = R.write_figures(study, out)
     study.walls["figures_s"] = time.perf_counter() - t1
     study.walls["total_s"] = time.perf_counter() - t0
     write_json(out / "numbers.json", {"scene_file": str(scene), "quick": args.quick,
-                                      "backends": list(study.backends),
+                                      "backends": list(study.backends), "notes": study.notes,
                                       "resolution": asdict(study.resolution), "definition": study.definition,
                                       "reported": study.reported,
                                       "reported_by_definition": study.reported_by_definition,
@@ -56,9 +68,11 @@ def run_reproduce(args: argparse.Namespace) -> int:
 
 def run_validate(args: argparse.Namespace) -> int:
     t0 = time.perf_counter()
-    scene, out, plan = _prepare(args)
+    scene, out, plan, notes = _prepare(args)
+    _print_notes(notes)
     study = R.run_study(scene, quick=args.quick, workers=args.workers, seed=args.seed, fidelity=True,
                         sections=not args.no_sections, out_dir=out, plan=plan, definition=args.definition)
+    study.notes = list(notes)
     t1 = time.perf_counter()
     figs = R.write_figures(study, out)
     study.walls["figures_s"] = time.perf_counter() - t1
@@ -83,8 +97,9 @@ def _common(p: argparse.ArgumentParser) -> None:
     p.add_argument("--quick", action="store_true", help="small samples (smoke tests and CI; not for conclusions)")
     p.add_argument("--workers", type=positive_int, default=2, help="worker processes (default 2; 1 = in-process)")
     p.add_argument("--seed", type=nonneg_int, default=0, help="base seed (reference; engines seed+1, pilot seed+2)")
-    p.add_argument("--backends", default="bullet",
-                   help="comma-separated engines compared with the exact reference (default: bullet)")
+    p.add_argument("--backends", default=None,
+                   help="comma-separated engines compared with the exact reference (default: bullet,mujoco; "
+                        "mujoco only when its optional extra is installed, with a note otherwise)")
     p.add_argument("--definition", choices=DEFINITIONS, default=PAPER_DEFINITION,
                    help=f"what counts as a bounce (default {PAPER_DEFINITION}, the one models/paper.toml was "
                         "fitted under; the Python functions default to flight): one visible flight (flight) "

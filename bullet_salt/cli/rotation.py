@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import argparse
+import sys
 from pathlib import Path
 
 from ..io import default_scene, prepare_out_dir
@@ -19,15 +20,19 @@ def run(args: argparse.Namespace) -> int:
     s = rotation.summary(result)
     for p, r in s["transport_ratio"].items():
         print(f"particle {p}: transport velocity rotating/mass point = {r['ratio']:.3f} ± {r['sem']:.3f}")
-    for p, r in s["bullet_transport_ratio"].items():
-        print(f"particle {p} (PyBullet): transport velocity rotating/mass point = {r['ratio']:.3f} ± {r['sem']:.3f}")
+    for e in s["engines"]:
+        name = rotation.ENGINE_LABELS.get(e, e)
+        for p, r in s[f"{e}_transport_ratio"].items():
+            print(f"particle {p} ({name}): transport velocity rotating/mass point = {r['ratio']:.3f} ± {r['sem']:.3f}")
+    for n in s["notes"]:
+        print(f"note: {n}", file=sys.stderr)
     print(f"map ratio range {s['map_ratio_min']:.2f} .. {s['map_ratio_max']:.2f}; wrote {paths['md']}")
     return 0
 
 
 def add_parser(subparsers) -> None:
     """Register ``bullet-salt rotation --out DIR [--scene FILE] [--quick]``."""
-    p = subparsers.add_parser("rotation", help="rotating sphere vs mass point: statistics, map, conclusions")
+    p = subparsers.add_parser("rotation", help="rotating sphere vs mass point: reference, PyBullet and MuJoCo (if installed); statistics, map, conclusions")
     p.add_argument("--out", required=True, help="output folder")
     p.add_argument("--scene", default=None, help="scene TOML with particles A, B, C (default: paper)")
     p.add_argument("--quick", action="store_true", help="small run (about a tenth of the events)")

@@ -21,14 +21,14 @@ from __future__ import annotations
 from .compare import fig7_data, ks_distances, ks_table, reported_numbers
 from .figures import FIGURES, build_figures, write_figures
 from .paper import FIG7_VS, PAPER, QUANTITIES, REPORTED, Reported
-from .plan import PLANS, FidelityGrid, RunPlan
+from .plan import DEFAULT_ENGINES, PLANS, FidelityGrid, RunPlan, default_engines
 from .sections import SECTIONS, Section, build_html, inline_images, section_providers
 from .study import Study, load_particles, run_study
 from .summary import headline_lines, summary, versions
 from .tasks import Analysis, analyze_table, events_per_sample, truncate_to_bounces
 
-__all__ = ["Analysis", "FIG7_VS", "FIGURES", "FidelityGrid", "PAPER", "PLANS", "QUANTITIES", "REPORTED",
-           "Reported", "RunPlan", "SECTIONS", "Section", "Study", "analyze_table", "build_figures",
+__all__ = ["Analysis", "DEFAULT_ENGINES", "FIG7_VS", "FIGURES", "FidelityGrid", "PAPER", "PLANS", "QUANTITIES", "REPORTED",
+           "Reported", "RunPlan", "SECTIONS", "Section", "Study", "analyze_table", "build_figures", "default_engines",
            "build_html", "events_per_sample", "fig7_data", "headline_lines", "inline_images", "ks_distances",
            "ks_table", "load_particles", "reported_numbers", "run_study", "section_providers", "summary",
            "truncate_to_bounces", "versions", "write_figures"]

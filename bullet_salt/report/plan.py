@@ -4,7 +4,30 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Any, Mapping
 
+from ..errors import InputError
 from ..studies.plans import QuickFull
+
+#: the engines ``validate`` / ``reproduce`` compare with the reference by default, in column
+#: order; an engine whose optional extra is missing is left out with a note (:func:`default_engines`)
+DEFAULT_ENGINES = ("bullet", "mujoco")
+#: every engine's options in the study: fixed stepping at dt = 1e-5 s (both engines' default and
+#: the dt of the single-impact targets, so the columns compare the engines at equal settings)
+ENGINE_OPTIONS = {"bullet": {"dt": 1e-5}, "mujoco": {"dt": 1e-5}}
+
+
+def default_engines() -> tuple[tuple[str, ...], tuple[str, ...]]:
+    """(engines, notes): :data:`DEFAULT_ENGINES` that can run here, and for each one left out a
+    note naming why (its optional extra, e.g. ``pip install 'bullet-salt[mujoco]'``)."""
+    from .. import backends
+    engines, notes = [], []
+    for e in DEFAULT_ENGINES:
+        try:
+            backends.get(e)
+        except InputError as exc:
+            notes.append(f"no {e} column: {exc}")
+            continue
+        engines.append(e)
+    return tuple(engines), tuple(notes)
 
 
 @dataclass(frozen=True)
@@ -48,7 +71,7 @@ class RunPlan:
     recurrence_events: int = 20000
     engines: tuple[str, ...] = ("bullet",)
     engine_options: Mapping[str, Mapping[str, Any]] = field(
-        default_factory=lambda: {"bullet": {"dt": 1e-5}})
+        default_factory=lambda: {k: dict(v) for k, v in ENGINE_OPTIONS.items()})
 
     def options(self, engine: str) -> dict[str, Any]:
         """The options an engine runs with (its defaults where the plan names none)."""

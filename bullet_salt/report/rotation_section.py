@@ -21,19 +21,23 @@ def report_section(scene_path, quick: bool, out_dir):
     concl = "".join(f"<tr><td>{esc(c['claim'])}</td><td>{c['mass_point']}</td><td>{c['rotating']}</td>"
                     f"<td><b>{c['survives_rotation']}</b></td><td>{esc(c['mass_point_evidence'])}; "
                     f"{esc(c['rotating_evidence'])}</td></tr>" for c in result["conclusions"])
-    bul = result["bullet"]
-    agree = "".join(f"<tr><td>{a['particle']}</td><td>{a['reference_ratio']['ratio']:.3f} ± "
-                    f"{a['reference_ratio']['sem']:.3f}</td><td>{a['bullet_ratio']['ratio']:.3f} ± "
-                    f"{a['bullet_ratio']['sem']:.3f}</td><td>{a['z']:+.1f}</td></tr>" for a in bul["agreement"])
+    engines = [result[e] for e in result.get("engines", ["bullet"])]
+    names = ", ".join(f"{b['label']} (dt = {b['sizes']['dt']:g} s, {b['sizes']['n_particles']} particles × "
+                      f"{b['sizes']['t_sim']:g} s per model)" for b in engines)
+    agree = "".join(f"<tr><td>{a['particle']}</td><td>{esc(b['label'])}</td><td>{a['reference_ratio']['ratio']:.3f} ± "
+                    f"{a['reference_ratio']['sem']:.3f}</td><td>{a['engine_ratio']['ratio']:.3f} ± "
+                    f"{a['engine_ratio']['sem']:.3f}</td><td>{a['z']:+.1f}</td></tr>"
+                    for b in engines for a in b["agreement"])
+    notes = "".join(f"<p class='bad'>Note: {esc(n)}</p>" for n in result.get("notes", []))
     frag = (f"<p>Exact reference, rotating solid sphere (I = 0.4 m r²) vs mass point; the same in "
-            f"PyBullet (dt = {bul['sizes']['dt']:g} s, {bul['sizes']['n_particles']} particles × "
-            f"{bul['sizes']['t_sim']:g} s per model).</p>"
+            f"{esc(names)}.</p>{notes}"
             f"<table><tr><th>particle</th><th>quantity</th><th>mass point</th><th>rotating</th></tr>{rows}</table>"
             f"<h4>The paper's conclusions with rotation</h4><table><tr><th>claim</th><th>mass point</th>"
             f"<th>rotating</th><th>survives</th><th>evidence</th></tr>{concl}</table>"
-            f"<h4>Transport ratio rotating / mass point in both backends</h4><table><tr><th>particle</th>"
-            f"<th>reference</th><th>PyBullet</th><th>difference / s.e.</th></tr>{agree}</table>"
+            f"<h4>Transport ratio rotating / mass point in the reference and each engine</h4><table><tr>"
+            f"<th>particle</th><th>engine</th><th>reference</th><th>engine</th><th>difference / s.e.</th></tr>"
+            f"{agree}</table>"
             f"<img src='{paths['comparison'].name}' alt='rotation comparison'>"
             f"<img src='{paths['map'].name}' alt='rotation map'>"
-            f"<img src='{paths['backends'].name}' alt='rotation in both backends'>")
+            f"<img src='{paths['backends'].name}' alt='rotation in every backend'>")
     return Section(id="", title="Rotation vs the mass-point assumption", html=frag, summary=R.summary(result))

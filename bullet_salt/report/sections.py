@@ -447,8 +447,9 @@ def build_html(study: Study, summ: Mapping[str, Any], figs: Mapping[str, Any], o
     content = "".join(f"<section id='{s.id}'><h2>{html.escape(s.title)}</h2>{s.html}</section>" for s in secs)
     mode = "quick (small samples: smoke test only)" if study.quick else "full"
     engines = ", ".join(label(e) for e in study.engines)
+    notes = "".join(f"<p class='bad'>Note: {html.escape(n)}</p>" for n in study.notes)
     return (f"<!DOCTYPE html><html><head><meta charset='utf-8'><title>bullet-salt validation report</title>"
             f"<style>{CSS}</style></head><body><h1>bullet-salt validation report</h1>"
             f"<p>Kobayakawa et al., particle saltation on an obliquely oscillating plate: the mass-point model in the "
             f"exact event-driven reference and in {html.escape(engines)}. Mode: {mode}. Total wall time "
-            f"{summ['wall_times_s'].get('total_s', float('nan')):.1f} s.</p><nav>{nav}</nav>{content}</body></html>")
+            f"{summ['wall_times_s'].get('total_s', float('nan')):.1f} s.</p>{notes}<nav>{nav}</nav>{content}</body></html>")

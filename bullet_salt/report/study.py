@@ -81,6 +81,8 @@ class Study:
     definition: str = "flight"
     #: the paper's numbers against the reference under every definition (compare.reported_by_definition)
     reported_by_definition: list[dict[str, Any]] = field(default_factory=list)
+    #: one line per default engine left out of the study and why (report.plan.default_engines)
+    notes: list[str] = field(default_factory=list)
 
     @property
     def engines(self) -> tuple[str, ...]:

@@ -22,15 +22,21 @@ BACKWARD, DOWN = stat_key("resolved", "backward_fraction"), stat_key("resolved",
 
 
 def versions() -> dict[str, Any]:
-    """Python, numpy, scipy, pandas, matplotlib, numba and pybullet API versions; machine."""
+    """Python, numpy, scipy, pandas, matplotlib, numba, pybullet API and mujoco versions (mujoco
+    None without the optional extra); machine."""
     import matplotlib
     import numba
     import pandas
     import pybullet
     import scipy
+    try:
+        import mujoco
+        mj = mujoco.__version__
+    except ImportError:
+        mj = None
     return {"python": platform.python_version(), "numpy": np.__version__, "scipy": scipy.__version__,
             "pandas": pandas.__version__, "matplotlib": matplotlib.__version__, "numba": numba.__version__,
-            "pybullet_api": pybullet.getAPIVersion(), "platform": platform.platform(),
+            "pybullet_api": pybullet.getAPIVersion(), "mujoco": mj, "platform": platform.platform(),
             "cpu_count": os.cpu_count()}
 
 
@@ -63,7 +69,7 @@ def summary(study: Study) -> dict[str, Any]:
              "recurrence": study.seed + 3}
     return json_clean({
         "scene_file": study.scene_path, "scene_tables": scene_info(study.scene_path),
-        "quick": study.quick, "backends": list(study.backends), "seeds": seeds,
+        "quick": study.quick, "backends": list(study.backends), "notes": list(study.notes), "seeds": seeds,
         "plan": asdict(study.plan), "resolution": asdict(study.resolution),
         "definition": study.definition,
         "pilots": {n: asdict(p) for n, p in study.pilots.items()},
@@ -75,7 +81,7 @@ def summary(study: Study) -> dict[str, Any]:
 
 def headline_lines(study: Study) -> list[str]:
     """A few lines for the terminal: per particle the backward and down shares and the KS verdict."""
-    lines = []
+    lines = [f"note: {n}" for n in study.notes]
     by = {(r["particle"], r["key"]): r for r in study.reported}
     for n in study.particles:
         parts = []

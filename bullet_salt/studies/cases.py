@@ -1,4 +1,5 @@
-"""Hard-case suite: named scenes, each with the physics checks it must pass, for both backends.
+"""Hard-case suite: named scenes, each with the physics checks it must pass, for every backend
+(the exact reference, PyBullet, MuJoCo).
 
 The cases live in ``models/hard_cases.toml`` (bundled: :data:`bullet_salt.io.MODELS`) (one ``[cases.NAME]`` table each: the scene, the
 start, the run length, per-backend options and tolerances, the checks; layout in
@@ -255,13 +256,18 @@ def run_case(case: HardCase, backend: str) -> CaseRun:
 
 #: what a refusal message must name (issue 11): dt, τ, dt/τ, the largest accurate dt, the way out
 REFUSAL_PARTS = ("dt = ", "tau = ", "dt/tau = ", "largest accurate dt", 'stepping="event"')
+#: the same per backend (MuJoCo: dt, τ, the limit on k dt, the largest dt and the way out)
+REFUSAL_PARTS_BY_BACKEND = {"bullet": REFUSAL_PARTS,
+                            "mujoco": ("dt = ", "of the drag time (τ = ", "k dt = ", "use dt <= ",
+                                       "or the reference backend")}
 
 
 def check_refusal(run: CaseRun) -> list[str]:
     """Problems with a run whose plan expects a refusal (empty if it was refused as required)."""
     if run.refusal is None:
         return [f"expected a refusal ({run.plan.expect_refusal}) but the backend ran"]
-    return [f"refusal message lacks {p!r}: {run.refusal}" for p in REFUSAL_PARTS if p not in run.refusal]
+    parts = REFUSAL_PARTS_BY_BACKEND.get(run.backend, ("dt = ",))
+    return [f"refusal message lacks {p!r}: {run.refusal}" for p in parts if p not in run.refusal]
 
 
 def evaluate(run: CaseRun) -> list[CheckResult]:
@@ -358,10 +364,10 @@ def slide_trace(run: CaseRun, times: np.ndarray) -> tuple[np.ndarray, np.ndarray
             vs.append(fin["vx"])
         return np.array(xs), np.array(vs)
     dt = run.plan.options.get("dt", 1e-5)
-    return bullet_slide(run.scene, state["vx"][0], np.asarray(times), dt)
+    return bullet_slide(run.scene, state["vx"][0], np.asarray(times), dt, run.backend)
 
 
-# ---------------------------------------------------------------------------- Bullet probes
+# ---------------------------------------------------------------------------- engine probes
 #
 # The backend's event table says nothing about a sphere between events (sliding, penetration,
 # its true energy), so these probes step a BulletWorld on a still plate themselves, driving the
@@ -393,29 +399,51 @@ def _still_world_steps(scene: Scene, y0: float, vx0: float, n_steps: int, dt: fl
             yield n * dt, x * L, yb * L, vx * V, vy * V, w.touching(0)
 
 
-def bullet_slide(scene: Scene, v0: float, times: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
-    """Bullet (x, vx) at ``times`` [s] of a sphere started on a still plate with vx = v0 [m/s]."""
+def _mujoco_still_steps(scene: Scene, y0: float, vx0: float, n_steps: int, dt: float):
+    """MuJoCo's probe: :func:`bullet_salt.backends.mujoco.still_plate_steps` (the backend's own
+    plate driving, friction correction and penetration recovery), same yields as
+    :func:`_still_world_steps`."""
+    from ..backends.mujoco import still_plate_steps
+    return still_plate_steps(scene, y0, vx0, n_steps, dt)
+
+
+#: the still-plate probe of each time-stepping engine
+PROBES = {"bullet": _still_world_steps, "mujoco": _mujoco_still_steps}
+
+
+def _probe(backend: str):
+    if backend not in PROBES:
+        raise CheckFailed(f"no still-plate probe for backend {backend!r} (probes: {', '.join(PROBES)})")
+    return PROBES[backend]
+
+
+def bullet_slide(scene: Scene, v0: float, times: np.ndarray, dt: float,
+                 backend: str = "bullet") -> tuple[np.ndarray, np.ndarray]:
+    """The engine's (x, vx) at ``times`` [s] of a sphere started on a still plate with
+    vx = v0 [m/s] (``backend``: whose probe, :data:`PROBES`; PyBullet by default)."""
     steps = np.maximum(np.rint(np.asarray(times) / dt).astype(int), 1)
     want = {int(s): i for i, s in enumerate(steps)}
     x = np.empty(len(steps))
     v = np.empty(len(steps))
-    for n, (_, xs, _, vx, _, _) in enumerate(_still_world_steps(scene, 0.0, v0, int(steps.max()), dt), 1):
+    for n, (_, xs, _, vx, _, _) in enumerate(_probe(backend)(scene, 0.0, v0, int(steps.max()), dt), 1):
         if n in want:
             x[want[n]], v[want[n]] = xs, vx
     return x, v
 
 
-def bullet_still_bounces(scene: Scene, h0: float, n_bounces: int, dt: float) -> dict[str, Any]:
-    """Drop a sphere from rest at height h0 [m] on a still plate and measure Bullet's own state.
+def bullet_still_bounces(scene: Scene, h0: float, n_bounces: int, dt: float,
+                         backend: str = "bullet") -> dict[str, Any]:
+    """Drop a sphere from rest at height h0 [m] on a still plate and measure the engine's own
+    state (``backend``: whose probe, :data:`PROBES`; PyBullet by default).
 
     Returns ``energy``: specific energy g y + v²/2 [J/kg] of each flight after a bounce (exact
-    invariant of Bullet's drag-free flight, read one step after the contact ends), and
+    invariant of the engine's drag-free flight, read one step after the contact ends), and
     ``max_penetration``: the deepest sphere bottom below the plate top at a step [m]."""
     g = scene.gravity
     t_bounce = 2.0 * math.sqrt(2.0 * h0 / g)
     n_steps = int((n_bounces + 1.5) * t_bounce / dt)
     energy, pen, was = [], 0.0, False
-    for _, _, y, vx, vy, touching in _still_world_steps(scene, h0, 0.0, n_steps, dt):
+    for _, _, y, vx, vy, touching in _probe(backend)(scene, h0, 0.0, n_steps, dt):
         pen = max(pen, -y)
         if was and not touching:
             energy.append(g * y + 0.5 * (vx * vx + vy * vy))
@@ -648,9 +676,9 @@ def _energy_conserved(run: CaseRun, tol: float | None):
         return _max(gain), tol, (f"largest energy gain per bounce / E0 over {len(e)} bounces "
                                  f"(table); drift after the last {e[-1] / e0 - 1:.3g}")
     dt = run.plan.options.get("dt", 1e-5)
-    pr = bullet_still_bounces(sc, h0, run.plan.n_bounces, dt)
+    pr = bullet_still_bounces(sc, h0, run.plan.n_bounces, dt, run.backend)
     gain = np.diff(np.r_[e0, pr["energy"]]) / e0
-    return _max(gain), tol, (f"largest energy gain per bounce / E0 of Bullet's state over "
+    return _max(gain), tol, (f"largest energy gain per bounce / E0 of {run.backend}'s state over "
                              f"{len(pr['energy'])} bounces; mean change per bounce {np.mean(gain):.3g}, "
                              f"total {pr['energy'][-1] / e0 - 1:.3g}; max penetration "
                              f"{pr['max_penetration']:.3g} m = {pr['max_penetration'] / sc.particle.diameter:.3g} D")

@@ -7,8 +7,10 @@ comes with its sampling noise (spread over 200-event blocks, :func:`stats.sampli
 transport velocity: standard error over independent particles). A map of the transport
 velocity ratio rotating / mass point over restitution e × friction μ shows where the
 assumption breaks, and the paper's conclusions are re-tested with and without rotation.
-The same two models also run in PyBullet (fewer, shorter trajectories started on the
-reference's attractor; :data:`BULLET_SIZES`), with the same statistics and noise.
+The same two models also run in each engine of :data:`ENGINES` that is installed (PyBullet,
+and MuJoCo with its optional extra: fewer, shorter trajectories started on the reference's
+attractor, the plan's ``bullet_*`` sizes, fixed stepping at :data:`BULLET_DT`), with the same
+statistics and noise: a three-way comparison of the rotation effect.
 """
 from __future__ import annotations
 
@@ -21,6 +23,8 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from ..backends import get as get_backend
+from ..errors import InputError
 from ..params import Scene, load_scene
 from ..simulate import simulate
 from ..stats import Resolution, sampling_spread, spread_of
@@ -51,7 +55,7 @@ class RotationPlan:
 
     Reference: ``n_particles`` independent seeds × ``n_events`` recorded events per model and
     particle; the transport-ratio map over ``e`` × ``mu`` (particle A) with ``map_particles``
-    × ``map_events`` per cell. PyBullet (fixed stepping, dt = ``BULLET_DT``):
+    × ``map_events`` per cell. Each engine (PyBullet, MuJoCo; fixed stepping, dt = ``BULLET_DT``):
     ``bullet_particles`` × ``bullet_t_sim`` simulated seconds [s] per model, started from
     reference states after ``BULLET_SETTLE`` s, block statistics over ``bullet_block``-event
     blocks (shorter runs than the reference's).
@@ -75,7 +79,12 @@ PLANS = QuickFull(
     quick=RotationPlan(n_particles=6, n_events=600, map_particles=4, map_events=400,
                        e=(0.2, 0.5, 0.9), mu=(0.05, 0.2, 0.8),
                        bullet_particles=3, bullet_t_sim=2.0, bullet_block=20))
-#: PyBullet runs: time step [s], reference settling time of the starts [s], events dropped
+#: the engines compared with the reference, in column order (an engine whose optional extra is
+#: missing is left out: :func:`available_engines`)
+ENGINES = ("bullet", "mujoco")
+#: display names
+ENGINE_LABELS = {"bullet": "PyBullet", "mujoco": "MuJoCo"}
+#: engine runs: time step [s], reference settling time of the starts [s], events dropped
 BULLET_DT = 1e-5
 BULLET_SETTLE = 1.0
 BULLET_SKIP = 5
@@ -140,13 +149,27 @@ def settled_starts(scene: Scene, rotating: bool, n: int, settle: float = BULLET_
     return fidelity_settled_starts(scene, n, settle, seed, **model_options(rotating))
 
 
-def run_bullet(scene: Scene, rotating: bool, n_particles: int, t_sim: float, seed: int = 0
-               ) -> pd.DataFrame:
-    """PyBullet run of the mass point or the rotating solid sphere for ``t_sim`` [s] from
-    :func:`settled_starts` (the first ``BULLET_SKIP`` events dropped)."""
+def available_engines() -> tuple[tuple[str, ...], tuple[str, ...]]:
+    """(engines of :data:`ENGINES` that can run here, one note per engine left out naming why)."""
+    engines, notes = [], []
+    for e in ENGINES:
+        try:
+            get_backend(e)
+        except InputError as exc:
+            notes.append(f"no {e} runs: {exc}")
+            continue
+        engines.append(e)
+    return tuple(engines), tuple(notes)
+
+
+def run_bullet(scene: Scene, rotating: bool, n_particles: int, t_sim: float, seed: int = 0,
+               backend: str = "bullet") -> pd.DataFrame:
+    """Engine run (PyBullet by default; any time-stepping engine with rotation, e.g.
+    ``backend="mujoco"``) of the mass point or the rotating solid sphere for ``t_sim`` [s] from
+    :func:`settled_starts` (the first ``BULLET_SKIP`` events dropped), dt = :data:`BULLET_DT`."""
     st = settled_starts(scene, rotating, n_particles, seed=seed)
     t0 = float(st["t"].max())
-    return simulate(scene, backend="bullet", initial_state=st, t_end=t0 + t_sim, n_bounces=10 ** 7,
+    return simulate(scene, backend=backend, initial_state=st, t_end=t0 + t_sim, n_bounces=10 ** 7,
                     skip=BULLET_SKIP, dt=BULLET_DT, **model_options(rotating))
 
 
@@ -170,25 +193,41 @@ def compare_particles(scenes: dict[str, Scene], n_particles: int, n_events: int,
 
 
 def compare_bullet(scenes: dict[str, Scene], n_particles: int, t_sim: float, block: int,
-                   resolution: Resolution = Resolution()) -> dict[str, Any]:
-    """Mass point vs rotating sphere in PyBullet for every scene (``block``-event blocks)."""
-    return compare_models(scenes, lambda sc, rot: run_bullet(sc, rot, n_particles, t_sim), resolution,
-                          block)
+                   resolution: Resolution = Resolution(), backend: str = "bullet") -> dict[str, Any]:
+    """Mass point vs rotating sphere in an engine (PyBullet by default) for every scene
+    (``block``-event blocks)."""
+    return compare_models(scenes, lambda sc, rot: run_bullet(sc, rot, n_particles, t_sim, backend=backend),
+                          resolution, block)
 
 
-def backend_agreement(ref: dict[str, Any], bul: dict[str, Any]) -> list[dict[str, Any]]:
-    """Per particle: the rotating/mass-point transport ratio in both backends, their
-    difference in combined standard errors, and the backward-bounce ratios of both models."""
+def backend_agreement(ref: dict[str, Any], bul: dict[str, Any], engine: str = "bullet") -> list[dict[str, Any]]:
+    """Per particle: the rotating/mass-point transport ratio in the reference and the engine
+    (``<engine>_ratio``, also as ``engine_ratio``), their difference in combined standard
+    errors, and the backward-bounce ratios of both models in both."""
     rows = []
     for p in ref:
         a, b = ref[p]["transport_ratio"], bul[p]["transport_ratio"]
         d = b["ratio"] - a["ratio"]
         s = math.hypot(a["sem"], b["sem"])
         back = {f"{be}_{m}": r[p][m]["stats"][BACKWARD]["mean"]
-                for be, r in (("reference", ref), ("bullet", bul)) for m in ("mass_point", "rotating")}
-        rows.append({"particle": p, "reference_ratio": a, "bullet_ratio": b, "difference": d,
-                     "z": d / s if s > 0 else math.nan, **back})
+                for be, r in (("reference", ref), (engine, bul)) for m in ("mass_point", "rotating")}
+        rows.append({"particle": p, "engine": engine, "reference_ratio": a, f"{engine}_ratio": b,
+                     "engine_ratio": b, "difference": d, "z": d / s if s > 0 else math.nan, **back})
     return rows
+
+
+def engine_study(res: dict[str, Any], scenes: dict[str, Scene], plan: RotationPlan, engine: str) -> dict[str, Any]:
+    """One engine's part of the study: both models, the paper's conclusions, the agreement of
+    the rotation effect with the reference's (``res``), the sizes and the wall time."""
+    t_wall = time.perf_counter()
+    bul = compare_bullet(scenes, plan.bullet_particles, plan.bullet_t_sim, plan.bullet_block, backend=engine)
+    return {"engine": engine, "label": ENGINE_LABELS.get(engine, engine), "particles": bul,
+            "conclusions": conclusion_table(paper_conclusions(bul)),
+            "agreement": backend_agreement(res, bul, engine),
+            "sizes": {"n_particles": plan.bullet_particles, "t_sim": plan.bullet_t_sim,
+                      "block": plan.bullet_block, "dt": BULLET_DT, "settle_s": BULLET_SETTLE,
+                      "skip": BULLET_SKIP},
+            "wall_time_s": time.perf_counter() - t_wall}
 
 
 def ratio_map(scene: Scene, e_values, mu_values, n_particles: int, n_events: int) -> dict[str, Any]:
@@ -265,28 +304,30 @@ def conclusion_table(claims: list[dict[str, Any]]) -> list[dict[str, Any]]:
 
 # ------------------------------------------------------------------------------ study + output
 
-def study(scene_path: str | Path, quick: bool = False, plan: RotationPlan | None = None) -> dict[str, Any]:
+def study(scene_path: str | Path, quick: bool = False, plan: RotationPlan | None = None,
+          engines: tuple[str, ...] | None = None) -> dict[str, Any]:
     """Run the whole study (particles A, B, C of ``scene_path``, map on particle A) with
-    ``plan`` (default: :data:`PLANS` ``.pick(quick)``)."""
+    ``plan`` (default: :data:`PLANS` ``.pick(quick)``) and each of ``engines`` (default: the
+    installed ones of :data:`ENGINES`; ``notes`` says which were left out). The result has one
+    entry per engine under its backend name (``result["bullet"]``, ``result["mujoco"]``)."""
     plan = plan or PLANS.pick(quick)
+    notes: tuple[str, ...] = ()
+    if engines is None:
+        engines, notes = available_engines()
     scenes = {p: load_scene(scene_path, p) for p in "ABC"}
     res = compare_particles(scenes, plan.n_particles, plan.n_events)
     claims = paper_conclusions(res)
     cmap = ratio_map(scenes["A"], plan.e, plan.mu, plan.map_particles, plan.map_events)
-    t_wall = time.perf_counter()
-    bul = compare_bullet(scenes, plan.bullet_particles, plan.bullet_t_sim, plan.bullet_block)
-    bullet = {"particles": bul, "conclusions": conclusion_table(paper_conclusions(bul)),
-              "agreement": backend_agreement(res, bul),
-              "sizes": {"n_particles": plan.bullet_particles, "t_sim": plan.bullet_t_sim,
-                        "block": plan.bullet_block, "dt": BULLET_DT, "settle_s": BULLET_SETTLE,
-                        "skip": BULLET_SKIP},
-              "wall_time_s": time.perf_counter() - t_wall}
     sizes = {"n_particles": plan.n_particles, "n_events": plan.n_events, "map_particles": plan.map_particles,
              "map_events": plan.map_events, "e": list(plan.e), "mu": list(plan.mu)}
-    return {"scene": str(scene_path), "quick": quick, "inertia_factor": SOLID_SPHERE,
-            "sizes": sizes,
-            "block_events": BLOCK, "particles": res, "conclusions": conclusion_table(claims),
-            "map": cmap, "map_particle": "A", "backends": ["reference", "bullet"], "bullet": bullet}
+    out = {"scene": str(scene_path), "quick": quick, "inertia_factor": SOLID_SPHERE,
+           "sizes": sizes,
+           "block_events": BLOCK, "particles": res, "conclusions": conclusion_table(claims),
+           "map": cmap, "map_particle": "A", "backends": ["reference", *engines], "engines": list(engines),
+           "notes": list(notes)}
+    for e in engines:
+        out[e] = engine_study(res, scenes, plan, e)
+    return out
 
 
 def figure_comparison(res: dict[str, Any], path: Path) -> None:
@@ -328,18 +369,21 @@ def _ratios(r: dict[str, Any], keys: list[str]) -> tuple[list[float], list[float
     return vals, errs
 
 
-def figure_backends(ref: dict[str, Any], bul: dict[str, Any], path: Path) -> None:
-    """Rotating / mass-point ratios per particle: exact reference next to PyBullet, ±1 s.e."""
+def figure_backends(ref: dict[str, Any], engines: dict[str, dict[str, Any]], path: Path) -> None:
+    """Rotating / mass-point ratios per particle: exact reference next to each engine
+    (``engines``: display name -> that engine's per-particle results), ±1 s.e."""
     from ..io import pyplot
     plt = pyplot()
     keys, labels = _ratio_keys()
     fig, axes = plt.subplots(1, len(ref), figsize=(4 * len(ref), 4), sharey=True, squeeze=False)
     x = np.arange(len(keys))
+    series = [("reference", ref, "")] + [(n, r, h) for (n, r), h in zip(engines.items(), ("//", "..", "xx"))]
+    width = 0.8 / len(series)
     for ax, p in zip(axes[0], ref):
-        for off, name, res, hatch in ((-0.2, "reference", ref, ""), (0.2, "PyBullet", bul, "//")):
+        for j, (name, res, hatch) in enumerate(series):
             vals, errs = _ratios(res[p], keys)
-            ax.bar(x + off, vals, 0.4, yerr=errs, capsize=2, label=name, hatch=hatch,
-                   color="C0" if not hatch else "C1")
+            ax.bar(x + (j - (len(series) - 1) / 2) * width, vals, width, yerr=errs, capsize=2, label=name,
+                   hatch=hatch, color=f"C{j}")
         ax.axhline(1.0, color="k", lw=0.8)
         ax.set_xticks(x, labels, rotation=35, ha="right", fontsize=7)
         ax.set_title(f"particle {p}")
@@ -393,7 +437,7 @@ def markdown(result: dict[str, Any]) -> str:
              f"Exact reference, scene `{result['scene']}`, rotating solid sphere c = {result['inertia_factor']}; "
              f"{result['sizes']['n_particles']} particles × {result['sizes']['n_events']} events per case; "
              f"noise = standard error (transport: over particles; others: over {result['block_events']}-event blocks). "
-             f"PyBullet: see the last sections.", "",
+             f"Engines (PyBullet, MuJoCo): see the last sections.", "",
              "| particle | quantity | mass point | rotating sphere |", "|---|---|---|---|"]
     lines += [f"| {' | '.join(r)} |" for r in summary_rows(result["particles"])]
     lines += ["", "## The paper's conclusions with rotation", "",
@@ -409,29 +453,33 @@ def markdown(result: dict[str, Any]) -> str:
     for i, e in enumerate(m["e"]):
         lines.append(f"| {e:g} | " + " | ".join(f"{m['ratio'][i][j]:.2f} ± {m['ratio_sem'][i][j]:.2f}"
                                                for j in range(len(m["mu"]))) + " |")
-    lines += bullet_markdown(result["bullet"])
+    for e in result.get("engines", ["bullet"]):
+        lines += bullet_markdown(result[e])
+    lines += [f"Note: {n}" for n in result.get("notes", [])]
     lines += ["", "Figures: rotation_comparison.png, rotation_map.png, rotation_backends.png.", ""]
     return "\n".join(lines)
 
 
 def bullet_markdown(bullet: dict[str, Any]) -> list[str]:
-    """The PyBullet part of rotation.md: statistics, agreement with the reference, conclusions."""
+    """One engine's part of rotation.md (PyBullet, MuJoCo): statistics, agreement with the
+    reference, conclusions."""
     z = bullet["sizes"]
-    lines = ["", f"## PyBullet (fixed stepping, dt = {z['dt']:g} s; {z['n_particles']} particles × "
+    name, engine = bullet.get("label", "PyBullet"), bullet.get("engine", "bullet")
+    lines = ["", f"## {name} (fixed stepping, dt = {z['dt']:g} s; {z['n_particles']} particles × "
                  f"{z['t_sim']:g} s per model from reference states after {z['settle_s']:g} s; noise over "
                  f"{z['block']}-event blocks; {bullet['wall_time_s']:.0f} s wall)", "",
              "| particle | quantity | mass point | rotating sphere |", "|---|---|---|---|"]
     lines += [f"| {' | '.join(r)} |" for r in summary_rows(bullet["particles"])]
-    lines += ["", "### Rotation effect in both backends", "",
-              "| particle | transport ratio reference | transport ratio PyBullet | difference / s.e. | "
-              "backward ratio mass point (ref; Bullet) | backward ratio rotating (ref; Bullet) |",
+    lines += ["", f"### Rotation effect in the reference and {name}", "",
+              f"| particle | transport ratio reference | transport ratio {name} | difference / s.e. | "
+              f"backward ratio mass point (ref; {name}) | backward ratio rotating (ref; {name}) |",
               "|---|---|---|---|---|---|"]
     for a in bullet["agreement"]:
         lines.append(f"| {a['particle']} | {a['reference_ratio']['ratio']:.3f} ± {a['reference_ratio']['sem']:.3f} | "
-                     f"{a['bullet_ratio']['ratio']:.3f} ± {a['bullet_ratio']['sem']:.3f} | {a['z']:+.1f} | "
-                     f"{a['reference_mass_point']:.3f}; {a['bullet_mass_point']:.3f} | "
-                     f"{a['reference_rotating']:.3f}; {a['bullet_rotating']:.3f} |")
-    lines += ["", "### The paper's conclusions with rotation, in PyBullet", "",
+                     f"{a['engine_ratio']['ratio']:.3f} ± {a['engine_ratio']['sem']:.3f} | {a['z']:+.1f} | "
+                     f"{a['reference_mass_point']:.3f}; {a[engine + '_mass_point']:.3f} | "
+                     f"{a['reference_rotating']:.3f}; {a[engine + '_rotating']:.3f} |")
+    lines += ["", f"### The paper's conclusions with rotation, in {name}", "",
               "| claim | mass point | rotating | survives |", "|---|---|---|---|"]
     lines += [f"| {c['claim']} | {c['mass_point']} | {c['rotating']} | {c['survives_rotation']} |"
               for c in bullet["conclusions"]]
@@ -448,7 +496,8 @@ def write_outputs(result: dict[str, Any], out_dir: Path) -> dict[str, Path]:
     atomic_write(paths["md"], lambda p: p.write_text(markdown(result)))
     atomic_write(paths["comparison"], lambda p: figure_comparison(result["particles"], p))
     atomic_write(paths["map"], lambda p: figure_map(result["map"], p))
-    atomic_write(paths["backends"], lambda p: figure_backends(result["particles"], result["bullet"]["particles"], p))
+    engines = {result[e].get("label", e): result[e]["particles"] for e in result.get("engines", ["bullet"])}
+    atomic_write(paths["backends"], lambda p: figure_backends(result["particles"], engines, p))
     return paths
 
 
@@ -458,6 +507,8 @@ def summary(result: dict[str, Any]) -> dict[str, Any]:
     return {"transport_ratio": {p: v["transport_ratio"] for p, v in result["particles"].items()},
             "conclusions_survive": {c["claim"]: c["survives_rotation"] for c in result["conclusions"]},
             "map_ratio_min": float(np.nanmin(r)), "map_ratio_max": float(np.nanmax(r)),
-            "bullet_transport_ratio": {p: v["transport_ratio"] for p, v in result["bullet"]["particles"].items()},
-            "bullet_conclusions_survive": {c["claim"]: c["survives_rotation"]
-                                           for c in result["bullet"]["conclusions"]}}
+            "engines": list(result.get("engines", ["bullet"])), "notes": list(result.get("notes", [])),
+            **{f"{e}_transport_ratio": {p: v["transport_ratio"] for p, v in result[e]["particles"].items()}
+               for e in result.get("engines", ["bullet"])},
+            **{f"{e}_conclusions_survive": {c["claim"]: c["survives_rotation"] for c in result[e]["conclusions"]}
+               for e in result.get("engines", ["bullet"])}}
