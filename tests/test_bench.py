@@ -8,6 +8,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
+from bullet_salt.studies import bench
 from bullet_salt.studies.bench import Setting, choose_default, ks_distances, pareto_front
 from bullet_salt.cli import main
 
@@ -66,6 +67,21 @@ def test_setting_labels_and_options():
     o = s.options()
     assert o["stepping"] == "event" and o["dt"] == 1e-5 and o["settings"].solver_iterations == 3
     assert Setting(backend="reference").options() == {}
+    m = Setting(backend="mujoco", dt=1e-5, friction_correction=False)
+    assert m.label == "mujoco dt=1e-05 uncorrected"
+    assert m.options() == {"dt": 1e-5, "drag_coupling": "exact", "friction_correction": False}
+
+
+def test_refused_setting_is_a_row_that_names_the_limit():
+    """MuJoCo refuses particle B at dt = 1e-4 (k dt = 3e-3 > max_kdt = 2e-3): the bench records
+    the refusal instead of failing or plotting a number the engine cannot produce."""
+    pytest.importorskip("mujoco", reason="the MuJoCo backend needs the extra: pip install 'bullet-salt[mujoco]'")
+    t, meta = bench.run_bench(["B"], quick=True, grid=[Setting(backend="mujoco", dt=1e-4),
+                                                       Setting(backend="reference")])
+    row = t[t.backend == "mujoco"].iloc[0]
+    assert "max_kdt" in row.refused or "drag time" in row.refused
+    assert "use dt <=" in row.refused and math.isnan(row.cost_1_s) and not row.front_1
+    assert "refused" in bench.markdown_table(t)
 
 
 def test_bench_quick_writes_csv_plot_json(tmp_path, capsys):
@@ -74,8 +90,9 @@ def test_bench_quick_writes_csv_plot_json(tmp_path, capsys):
     err = capsys.readouterr().err
     assert "bench A" in err                      # progress on stderr
     t = pd.read_csv(out / "bench.csv")
+    mj = "mujoco" in bench.available_engines()
     assert set(t.label) == {"fixed dt=0.0001 it=10", "fixed dt=3e-05 it=10",
-                            "event dt=0.0001 it=10", "reference"}
+                            "event dt=0.0001 it=10", "reference"} | ({"mujoco dt=0.0001"} if mj else set())
     num = ["cost_1_s", "cost_batch_s", "err_median", "err_max", "ks_max", "n_resolved"]
     assert np.isfinite(t[num].to_numpy(dtype=float)).all()
     assert (t[["cost_1_s", "cost_batch_s"]] > 0).all().all()
@@ -84,9 +101,13 @@ def test_bench_quick_writes_csv_plot_json(tmp_path, capsys):
     assert ref.err_max < 1e-12
     fixed = t[t.stepping == "fixed"]
     assert (fixed.err_max > 1e-3).all()
-    # front flags consistent with the pure function
-    b = t[t.backend == "bullet"]
+    # front flags consistent with the pure function, one front over both engines
+    b = t[t.backend != "reference"]
     assert b.front_1.tolist() == pareto_front(b.cost_1_s, b.err_max).tolist()
+    if mj:   # MuJoCo at dt = 1e-4 sits at PyBullet's fixed-step floor at the same dt (same error model)
+        m = t[t.label == "mujoco dt=0.0001"].iloc[0]
+        p = t[t.label == "fixed dt=0.0001 it=10"].iloc[0]
+        assert pd.isna(m.refused) and 0.5 < m.err_max / p.err_max < 2.0, (m.err_max, p.err_max)
     doc = json.loads((out / "bench.json").read_text())
     assert len(doc["loadavg_start"]) == 3 and len(doc["rows"]) == len(t)
     assert doc["default"]["rule"].startswith("cheapest setting")

@@ -1,4 +1,4 @@
-"""``bullet-salt bench``: PyBullet speed against error (:mod:`bullet_salt.studies.bench`)."""
+"""``bullet-salt bench``: PyBullet and MuJoCo speed against error (:mod:`bullet_salt.studies.bench`)."""
 from __future__ import annotations
 
 import argparse
@@ -41,7 +41,7 @@ def run(args: argparse.Namespace) -> int:
 
 def add_parser(subparsers) -> None:
     """Register ``bullet-salt bench``."""
-    p = subparsers.add_parser("bench", help="PyBullet speed against error (CSV, Pareto plot)",
+    p = subparsers.add_parser("bench", help="PyBullet and MuJoCo (if installed) speed against error (CSV, Pareto plot)",
                               description=bench.__doc__.splitlines()[0])
     p.add_argument("--out", required=True, help="output folder")
     p.add_argument("--quick", action="store_true", help="tiny sweep for tests (< 60 s)")

@@ -1,7 +1,9 @@
-"""Speed against error of the PyBullet backend (``bullet-salt bench``).
+"""Speed against error of the time-stepping engines (``bullet-salt bench``): PyBullet and, with
+its optional extra, MuJoCo, on the same Pareto plot.
 
-For each particle and each setting (stepping mode, time step, solver iterations, plate
-velocity lag, drag coupling) one run measures, in the same process:
+For each particle and each setting (backend; PyBullet: stepping mode, time step, solver
+iterations, plate velocity lag, drag coupling; MuJoCo: time step, friction correction) one run
+measures, in the same process:
 
 - cost: wall time per simulated sphere-second [s/s], for 1 sphere and for a batch, each the
   median of repeats (whole ``simulate`` call, world construction included);
@@ -13,8 +15,12 @@ velocity lag, drag coupling) one run measures, in the same process:
   ``settle`` seconds), so no transient has to be simulated. The reference run with the same
   starts and duration gives the reference-vs-reference KS at the same sample size (its row).
 
-The exact reference is measured the same way (its cost is the floor of the plot). Pure helpers:
-:func:`pareto_front`, :func:`choose_default`.
+The exact reference is measured the same way (its cost is the floor of the plot). A setting
+the engine refuses before the run (:class:`bullet_salt.errors.RefusedSetting`, e.g. MuJoCo
+with k dt above ``max_kdt``) is a row with NaN costs and errors and the message in ``refused``.
+The non-dominated front is taken over both engines' settings; the default rule
+(:func:`choose_default`) picks among PyBullet's. Pure helpers: :func:`pareto_front`,
+:func:`choose_default`.
 """
 from __future__ import annotations
 
@@ -30,7 +36,7 @@ from typing import Any, Callable, Sequence
 import numpy as np
 import pandas as pd
 
-from ..errors import InputError
+from ..errors import InputError, RefusedSetting
 from ..params import Scene, load_scene
 from .fidelity import settled_starts
 from .plans import QuickFull
@@ -41,24 +47,34 @@ KS_QUANTITIES = ("height", "distance", "rebound_vx", "incident_vy", "mean_vx")
 #: reference-vs-reference max KS at the same sample size, for every particle; cheapest wins
 MAX_ERROR = 0.01
 KS_FACTOR = 2.0
-#: the issue's MuJoCo figure (quoted, not measured here): s per sphere-second, max |Δv|/(Aω)
-MUJOCO_QUOTED = (0.030, 0.018)
+#: the time-stepping engines on the plot (MuJoCo only when its optional extra is installed)
+ENGINES = ("bullet", "mujoco")
 
 
 @dataclass(frozen=True)
 class Setting:
-    """One point of the sweep: a backend and its options."""
+    """One point of the sweep: a backend and its options (``solver_iterations`` and
+    ``plate_velocity_lag`` are PyBullet's; ``friction_correction`` is MuJoCo's, whose only
+    stepping is fixed)."""
     backend: str = "bullet"
     stepping: str = "fixed"
     dt: float = 1e-5
     solver_iterations: int = 10
     plate_velocity_lag: float = 0.5
     drag_coupling: str = "exact"
+    friction_correction: bool = True
 
     @property
     def label(self) -> str:
         if self.backend == "reference":
             return "reference"
+        if self.backend == "mujoco":
+            s = f"mujoco dt={self.dt:g}"
+            if not self.friction_correction:
+                s += " uncorrected"
+            if self.drag_coupling != "exact":
+                s += f" drag={self.drag_coupling}"
+            return s
         s = f"{self.stepping} dt={self.dt:g} it={self.solver_iterations}"
         if self.plate_velocity_lag != 0.5:
             s += f" lag={self.plate_velocity_lag:g}"
@@ -70,6 +86,9 @@ class Setting:
         """Keyword options of :func:`bullet_salt.simulate` for this setting."""
         if self.backend == "reference":
             return {}
+        if self.backend == "mujoco":
+            return {"dt": self.dt, "drag_coupling": self.drag_coupling,
+                    "friction_correction": self.friction_correction}
         from ..backends.bullet import BulletSettings
         st = BulletSettings(solver_iterations=self.solver_iterations,
                             plate_velocity_lag=self.plate_velocity_lag)
@@ -108,17 +127,39 @@ QUICK_PLAN = Plan(settle=0.3, t_single=0.03, t_single_event=0.2, repeats=2, batc
 PLANS = QuickFull(full=FULL_PLAN, quick=QUICK_PLAN)
 
 
-def default_grid(quick: bool = False) -> list[Setting]:
-    """The settings swept: fixed dt 1e-4..1e-6, solver iterations, plate lag and drag coupling
-    at 1e-5, event stepping at 1e-4..1e-6; the reference last."""
+def available_engines() -> tuple[str, ...]:
+    """The engines of :data:`ENGINES` that can run here (MuJoCo needs its optional extra)."""
+    from ..backends import get
+    out = []
+    for e in ENGINES:
+        try:
+            get(e)
+        except InputError:
+            continue
+        out.append(e)
+    return tuple(out)
+
+
+def default_grid(quick: bool = False, engines: Sequence[str] | None = None) -> list[Setting]:
+    """The settings swept. PyBullet: fixed dt 1e-4..1e-6, solver iterations, plate lag and
+    drag coupling at 1e-5, event stepping at 1e-4..1e-6. MuJoCo (if in ``engines``, default
+    :func:`available_engines`): dt 1e-4..1e-6 and the uncorrected cone at 1e-5. The reference
+    last."""
+    engines = available_engines() if engines is None else tuple(engines)
+    mj = "mujoco" in engines
     if quick:
-        return [Setting(dt=1e-4), Setting(dt=3e-5), Setting(stepping="event", dt=1e-4),
-                Setting(backend="reference")]
+        g = [Setting(dt=1e-4), Setting(dt=3e-5), Setting(stepping="event", dt=1e-4)]
+        if mj:
+            g += [Setting(backend="mujoco", dt=1e-4)]
+        return g + [Setting(backend="reference")]
     g = [Setting(dt=dt) for dt in (1e-4, 3e-5, 1e-5, 3e-6, 1e-6)]
     g += [Setting(dt=1e-5, solver_iterations=1), Setting(dt=1e-5, solver_iterations=3),
           Setting(dt=1e-5, plate_velocity_lag=0.0), Setting(dt=1e-5, drag_coupling="force")]
     g += [Setting(stepping="event", dt=dt) for dt in (1e-4, 1e-5, 1e-6)]
     g += [Setting(stepping="event", dt=1e-4, solver_iterations=1)]
+    if mj:
+        g += [Setting(backend="mujoco", dt=dt) for dt in (1e-4, 3e-5, 1e-5, 3e-6, 1e-6)]
+        g += [Setting(backend="mujoco", dt=1e-5, friction_correction=False)]
     return g + [Setting(backend="reference")]
 
 
@@ -233,7 +274,7 @@ def measure(scene: Scene, setting: Setting, plan: Plan, particle: str, starts: p
         return simulate(scene, backend=setting.backend, n_particles=len(st), initial_state=st,
                         t_end=t0 + t_sim, n_bounces=nb, skip=skip, **opts)
 
-    fixed = setting.backend == "bullet" and setting.stepping == "fixed"
+    fixed = setting.backend != "reference" and setting.stepping == "fixed"
     t1 = plan.t_single if fixed else plan.t_single_event
     run(starts.iloc[[0]], 0.05 * t1, 0)          # warm-up (JIT loading, caches), not timed
     runs1 = [_timed(lambda: run(starts.iloc[[0]], t1, 0)) for _ in range(plan.repeats)]
@@ -286,6 +327,10 @@ def run_bench(particles: Sequence[str], quick: bool = False, scene_path: str | P
     rows = []
     # warm the reference JIT outside every timing
     simulate(load_scene(path, particles[0]), backend="reference", n_bounces=5, seed=0)
+    from ..backends import get as get_backend
+    for st in grid:
+        if st.backend != "reference":   # a bad setting fails now (exit 2), not an hour in
+            get_backend(st.backend).check_options(st.options())
     for pname in particles:
         scene = load_scene(path, pname)
         n = plan.repeats * plan.batch
@@ -298,18 +343,24 @@ def run_bench(particles: Sequence[str], quick: bool = False, scene_path: str | P
         progress(f"bench {pname}: {len(reference)} reference events, load {os.getloadavg()[0]:.2f}")
         for st in grid:
             t0 = time.perf_counter()
-            row = measure(scene, st, plan, pname, starts, reference)
-            rows.append(row)
+            try:
+                row = measure(scene, st, plan, pname, starts, reference)
+            except RefusedSetting as exc:   # the engine cannot run it accurately: a row that says so
+                rows.append({"particle": pname, "label": st.label, **asdict(st), "refused": str(exc)})
+                progress(f"bench {pname} {st.label}: refused: {exc}")
+                continue
+            rows.append({**row, "refused": ""})
             progress(f"bench {pname} {st.label}: cost {row['cost_1_s'] * 1e3:.3g} ms/sphere-s "
                      f"(batch {row['cost_batch_s'] * 1e3:.3g}), max |dv| {row['err_max']:.2g} Aw, "
                      f"KS max {row['ks_max']:.3f} (n={row['n_resolved']}) "
                      f"[{time.perf_counter() - t0:.1f} s]")
     table = pd.DataFrame(rows)
+    table["refused"] = table["refused"].fillna("")
     table["front_1"] = False
     table["front_batch"] = False
     for pname, idx in table.groupby("particle").groups.items():
         sub = table.loc[idx]
-        b = (sub.backend == "bullet").to_numpy()
+        b = (sub.backend != "reference").to_numpy()     # one front over both engines
         for col, flag in (("cost_1_s", "front_1"), ("cost_batch_s", "front_batch")):
             f = np.zeros(len(sub), dtype=bool)
             f[b] = pareto_front(sub[col].to_numpy()[b], sub["err_max"].to_numpy()[b])
@@ -324,26 +375,29 @@ def run_bench(particles: Sequence[str], quick: bool = False, scene_path: str | P
 
 def plot_pareto(table: pd.DataFrame, path: Path, default_label: str | None = None) -> None:
     """Three rows of panels per particle: max single-impact error against 1-sphere cost and
-    against batch cost, and max KS distance against batch cost (log-log); the front is joined,
-    the exact reference's cost is the dashed line, the issue's MuJoCo figure a grey star."""
+    against batch cost, and max KS distance against batch cost (log-log); PyBullet's fixed and
+    event stepping and MuJoCo's settings on the same axes, the front over both engines joined,
+    the exact reference's cost the dashed line (refused settings are not drawn)."""
     from ..io import pyplot
     plt = pyplot()
     parts = sorted(table.particle.unique())
     fig, axes = plt.subplots(3, len(parts), figsize=(5.2 * len(parts), 12), squeeze=False)
-    styles = {"fixed": ("o", "C0"), "event": ("s", "C3")}
+    styles = {("bullet", "fixed"): ("o", "C0", "PyBullet fixed stepping"),
+              ("bullet", "event"): ("s", "C3", "PyBullet event stepping"),
+              ("mujoco", "fixed"): ("^", "C2", "MuJoCo")}
     panels = (("cost_1_s", "err_max", "front_1", "max single-impact |Δv| / Aω"),
               ("cost_batch_s", "err_max", "front_batch", "max single-impact |Δv| / Aω"),
               ("cost_batch_s", "ks_max", None, "max KS distance to reference"))
     for j, pn in enumerate(parts):
         sub = table[table.particle == pn]
         refrow = sub[sub.backend == "reference"].iloc[0]
-        bul = sub[sub.backend == "bullet"]
+        bul = sub[(sub.backend != "reference") & sub.cost_1_s.notna()]
         for i, (xc, yc, fc, ylab) in enumerate(panels):
             ax = axes[i][j]
-            for mode, (mk, col) in styles.items():
-                s = bul[bul.stepping == mode]
-                ax.scatter(s[xc], s[yc].clip(lower=1e-12), marker=mk, c=col, label=f"{mode} stepping",
-                           zorder=3)
+            for (be, mode), (mk, col, name) in styles.items():
+                s = bul[(bul.backend == be) & (bul.stepping == mode)]
+                if len(s):
+                    ax.scatter(s[xc], s[yc].clip(lower=1e-12), marker=mk, c=col, label=name, zorder=3)
             for _, r in bul.iterrows():
                 lab = r.label.replace(" it=10", "")
                 ax.annotate(lab, (r[xc], max(r[yc], 1e-12)), fontsize=6, xytext=(3, 3),
@@ -353,7 +407,6 @@ def plot_pareto(table: pd.DataFrame, path: Path, default_label: str | None = Non
                 ax.plot(fr[xc], fr[yc].clip(lower=1e-12), "k-", lw=0.8, label="non-dominated", zorder=2)
                 ax.scatter(fr[xc], fr[yc].clip(lower=1e-12), s=90, facecolors="none",
                            edgecolors="k", zorder=4)
-                ax.plot(*MUJOCO_QUOTED, "*", c="0.5", ms=11, label="MuJoCo (issue figure)")
             else:
                 ax.axhline(refrow.ks_max, color="g", ls=":", label="reference vs reference KS")
             ax.axvline(refrow[xc], color="g", ls="--", label="exact reference cost")
@@ -394,6 +447,9 @@ def markdown_table(table: pd.DataFrame) -> str:
     for r in table.itertuples(index=False):
         front = "" if r.backend == "reference" else (("1" if r.front_1 else "-") + " / " +
                                                      ("b" if r.front_batch else "-"))
+        if getattr(r, "refused", ""):
+            lines.append(f"| {r.particle} | {r.label} | refused | | | | | | {r.refused} |")
+            continue
         lines.append(f"| {r.particle} | {r.label} | {r.cost_1_s * 1e3:.3g} | {r.cost_batch_s * 1e3:.3g} "
                      f"| {r.err_median:.2g} | {r.err_max:.2g} | {r.ks_max:.3f} | {r.n_resolved} "
                      f"| {front} |")
