@@ -388,3 +388,47 @@ skip = 20
     bad = sweep_file(tmp_path, 'definition = "camera"\n' + body, "bad.toml")
     with pytest.raises(ValueError, match="definition"):
         read_sweep(bad)
+
+
+# --- MuJoCo --------------------------------------------------------------------------------------
+
+MUJOCO = """backends = ["reference", "bullet", "mujoco"]
+seeds = [0]
+n_bounces = 8
+n_particles = 2
+skip = 0
+[options.bullet]
+dt = 1e-5
+[options.mujoco]
+dt = 1e-5
+[vary]
+"particle.diameter" = [500e-6, 10e-6]
+"""
+
+
+def test_mujoco_sweep_runs_and_refuses_what_it_cannot_run(tmp_path):
+    """backend = "mujoco" in a sweep: its tasks run like PyBullet's (same summary columns, the
+    table's solver is MuJoCo's, the first impact equals PyBullet's within the fixed-step bound),
+    and the 10 µm particle at dt = 1e-5 (k dt = 0.013 > max_kdt = 2e-3) is a failed task whose
+    error names the limit, while the other tasks finish."""
+    pytest.importorskip("mujoco", reason="the MuJoCo backend needs the extra: pip install 'bullet-salt[mujoco]'")
+    out = tmp_path / "out"
+    res = run_sweep(sweep_file(tmp_path, MUJOCO), out, workers=0, progress=False)
+    manifest = json.loads((out / "manifest.json").read_text())
+    by = {(t["backend"], t["points"]["main"]["particle.diameter"]): t for t in manifest["tasks"]}
+    assert res["n_ran"] == 6
+    big = by[("mujoco", 500e-6)]
+    assert big["status"] == "done", big
+    small = by[("mujoco", 10e-6)]
+    assert small["status"] == "failed" and "RefusedSetting" in small["error"] and "use dt <=" in small["error"]
+    assert by[("bullet", 10e-6)]["status"] == "done"     # PyBullet's own rule runs 10 µm at 1e-5
+    df = read_table(task_file(out, big["id"]))
+    assert df.attrs["solver"]["name"] == "mujoco" and len(df) == 8 * 2
+    bul = read_table(task_file(out, by[("bullet", 500e-6)]["id"]))
+    a, b = df[df.particle == 0].iloc[0], bul[bul.particle == 0].iloc[0]   # same seed: same drop
+    aw = 35e-6 * 2 * math.pi * 280
+    assert abs(a.t - b.t) < 2e-5 and abs(a.vy_out - b.vy_out) < 0.02 * aw
+    summary = pd.read_csv(out / "summary.csv")
+    assert set(summary["backend"]) == {"reference", "bullet", "mujoco"}
+    maps = pd.read_csv(out / "maps.csv")
+    assert "mujoco" in set(maps["backend"])
