@@ -1,4 +1,4 @@
-"""The hard-case suite (models/hard_cases.toml) on both backends, and the checks' own teeth:
+"""The hard-case suite (models/hard_cases.toml) on every backend (reference, PyBullet, MuJoCo), and the checks' own teeth:
 each check must fail on a table that breaks the physics it guards."""
 from __future__ import annotations
 

@@ -139,20 +139,38 @@ def test_summary_json_keys_and_finite_numbers(quick_run):
         assert r["reference"]["n"] >= 2 and r["bullet"]["n"] >= 2
         if r["key"] in ("resolved.backward_fraction", "resolved.incident_vy.median", "fig7_threshold"):
             assert r["reference"]["mean"] is not None and r["bullet"]["mean"] is not None
-    assert len(summ["ks"]) == 3 * len(report.QUANTITIES)
+    engines, notes = report.default_engines()      # PyBullet, and MuJoCo with its extra
+    assert summ["backends"] == ["reference", *engines] and summ["notes"] == list(notes)
+    assert len(summ["ks"]) == 3 * len(report.QUANTITIES) * len(engines)
     for r in summ["ks"]:
-        assert 0 <= r["ks_bullet_reference"] <= 1 and 0 <= r["noise_q95"] <= 1
-    assert summ["backends"] == ["reference", "bullet"]
-    for p in "ABC":
-        f = summ["particles"][p]["bullet"]["fidelity"]["summary"]
-        assert f["n_cases"] == 4 and f["max_dvy"] < 0.05     # docs/bullet.md: max 0.016 Aω at dt = 1e-5
-        assert summ["particles"][p]["bullet"]["attrs"]["solver"]["settings"]
+        b = r["backend"]
+        assert 0 <= r[f"ks_{b}_reference"] <= 1 and 0 <= r["noise_q95"] <= 1
+    for e in engines:
+        for r in summ["reported"]:
+            assert r[e]["n"] >= 2 and math.isfinite(r[f"z_{e}_reference"])
+        for p in "ABC":
+            part = summ["particles"][p][e]
+            f = part["fidelity"]["summary"]
+            # docs/bullet.md, docs/mujoco.md: max 0.016 Aω at dt = 1e-5 in both engines
+            assert f["n_cases"] == 4 and f["max_dvy"] < 0.05
+            assert part["attrs"]["solver"]["settings"] and part["attrs"]["solver"]["dt"] == 1e-5
+            assert set(part["attrs"]["plausibility"]) == {"rebound_above_restitution", "non_finite", "below_plate"}
+            assert part["attractors"]["n_samples"] >= 2
+    page = (quick_run / "report.html").read_text(encoding="utf-8")
+    if "mujoco" in engines:   # three columns: paper vs reference vs PyBullet vs MuJoCo
+        assert summ["versions"]["mujoco"]
+        assert "<th>reference</th><th>PyBullet</th><th>MuJoCo</th><th>z PyBullet</th><th>z MuJoCo</th>" in page
+        for p in "ABC":   # the engines' single impacts agree with each other (same error model)
+            fb = summ["particles"][p]["bullet"]["fidelity"]["summary"]
+            fm = summ["particles"][p]["mujoco"]["fidelity"]["summary"]
+            assert abs(fb["max_dvy"] - fm["max_dvy"]) < 2e-3, (p, fb, fm)
     assert summ["versions"]["pybullet_api"] and summ["wall_times_s"]["total_s"] > 0
     # recurrence section: paper C's samples all sit on its robust 13-cycle orbit
     rc = summ["particles"]["C"]["recurrence"]
     n_c = summ["particles"]["C"]["reference"]["attrs"]["n_particles"]
     assert rc["reference"]["periods"][0] == [13, 13, n_c] and rc["reference"]["n_robust"] == n_c
     assert rc["long_reference_run"]["n_robust"] == 1 and rc["bullet"]["n_fragile"] == 0
+    assert all(e in rc for e in engines)
     assert summ["scene_tables"]["particles"]["A"]["provenance"]
     # the bounce definition is recorded, and the paper's numbers are shown under both definitions
     assert summ["definition"] == stats.PAPER_DEFINITION
