@@ -133,6 +133,11 @@ def run_study(scene_path: str | Path, quick: bool = False, workers: int = 2, see
     walls["pilot_s"] = time.perf_counter() - t0
     nb, ng = plan.engine_particles, plan.ref_groups
     tasks: list[tuple[str, Any]] = []
+    # the longest tasks first: the optional sections (the rotation study runs the reference and
+    # every engine in one task), then the engines' samples
+    prov = section_providers() if sections else []
+    for mod in prov:
+        tasks.append((f"section {mod}", SectionTask(mod, str(scene_path), quick, str(out_dir))))
     order = sorted(scenes, key=lambda n: -pilots[n].t_end_s)
     for engine in plan.engines:
         for name in order:
@@ -140,9 +145,6 @@ def run_study(scene_path: str | Path, quick: bool = False, workers: int = 2, see
             tasks.append((f"{engine} {name}", SimulationTask(
                 scenes[name].to_dict(), engine, nb, p.n_events, plan.skip, p.t_end_s, seed + 1, res,
                 nb, nb, plan.options(engine), plan.target_bounces, definition)))
-    prov = section_providers() if sections else []
-    for mod in prov:
-        tasks.append((f"section {mod}", SectionTask(mod, str(scene_path), quick, str(out_dir))))
     for name in order:
         p = pilots[name]
         tasks.append((f"{REFERENCE} {name}", SimulationTask(
