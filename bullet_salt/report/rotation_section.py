@@ -30,7 +30,9 @@ def report_section(scene_path, quick: bool, out_dir):
                     for b in engines for a in b["agreement"])
     notes = "".join(f"<p class='bad'>Note: {esc(n)}</p>" for n in result.get("notes", []))
     frag = (f"<p>Exact reference, rotating solid sphere (I = 0.4 m r²) vs mass point; the same in "
-            f"{esc(names)}.</p>{notes}"
+            f"{esc(names)}. Its statistics use the <b>flight</b> bounce definition (one visible "
+            f"flight per bounce, <code>bullet-salt rotation</code>'s own), whatever this report's "
+            f"definition: the study compares two models with each other, not with the paper.</p>{notes}"
             f"<table><tr><th>particle</th><th>quantity</th><th>mass point</th><th>rotating</th></tr>{rows}</table>"
             f"<h4>The paper's conclusions with rotation</h4><table><tr><th>claim</th><th>mass point</th>"
             f"<th>rotating</th><th>survives</th><th>evidence</th></tr>{concl}</table>"
