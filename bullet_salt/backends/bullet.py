@@ -80,7 +80,8 @@ from ..physics import (SN_A, SN_B, SPIN_CONVENTION, gravity_components, release_
 from .base import (ROTATION_OPTIONS, Backend, Capabilities, Option, check_choice, check_flag,
                    check_reynolds_range, inertia_of, initial_spins)
 from .contact import next_contact, params_vector
-from .stepping import Units, gap_root, grid_start, impact_error_bound, rows_to_si
+from .stepping import (Units, check_max_steps, gap_root, grid_start, impact_error_bound, rows_to_si,
+                       settings_check)
 
 #: Default physical time step [s]: the rebound-error targets (median |Δvy| <= 0.005 Aω,
 #: max <= 0.02 Aω) are met at 1e-5 s for the paper's plate (see docs/bullet.md).
@@ -709,14 +710,8 @@ class RestitutionScatter:
         self.world.set_restitution(sphere, e_i)
 
 
-def _check_settings(v: Any) -> BulletSettings | None:
-    if v is None or isinstance(v, BulletSettings):
-        return v
-    raise InputError(f"settings must be a BulletSettings, got {type(v).__name__}")
-
-
-def _check_max_steps(v: Any) -> int | None:
-    return None if v is None else errors.integer("max_steps", v, 1)
+_check_settings = settings_check(BulletSettings)
+_check_max_steps = check_max_steps
 
 
 class BulletBackend(Backend):

@@ -101,7 +101,8 @@ from ..params import Scene, max_restitution
 from ..physics import SPIN_CONVENTION, flight, flight_velocity, rotation_rates
 from .base import (ROTATION_OPTIONS, Backend, Capabilities, Option, check_choice, check_flag,
                    inertia_of, initial_spins, refuse_departures)
-from .stepping import Units, gap_root, grid_start, impact_error_bound, rows_to_si
+from .stepping import (Units, check_max_steps, gap_root, grid_start, impact_error_bound, rows_to_si,
+                       settings_check)
 
 #: Default physical time step [s]: the single-impact targets (median |Δv| <= 0.005 Aω, max <=
 #: 0.02 Aω) are met at 1e-5 s for the paper's particles (docs/mujoco.md).
@@ -445,14 +446,8 @@ def rebound_tolerance(scene: Scene, dt: float, settings: MujocoSettings) -> floa
             + (1.0 + max_restitution(scene)) * min(k * dt, settings.max_kdt) * scale)
 
 
-def _check_settings(v: Any) -> MujocoSettings | None:
-    if v is None or isinstance(v, MujocoSettings):
-        return v
-    raise InputError(f"settings must be a MujocoSettings, got {type(v).__name__}")
-
-
-def _check_max_steps(v: Any) -> int | None:
-    return None if v is None else errors.integer("max_steps", v, 1)
+_check_settings = settings_check(MujocoSettings)
+_check_max_steps = check_max_steps
 
 
 class MujocoBackend(Backend):

@@ -24,10 +24,11 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Any, Sequence
+from typing import Any, Callable, Sequence
 
 import numpy as np
 
+from .. import errors
 from ..errors import InputError
 from ..params import Scene, max_restitution
 
@@ -196,3 +197,20 @@ def impact_error_bound(scene: Scene, dt: float) -> float:
     grav = g * em / k if k > 0.0 else g * 0.5 * dt
     bn = (1.0 + e) * (p.ay * w * shift + grav)
     return max(bn, q.friction * bn, p.ax * w * shift)
+
+
+# --- option checks both engines declare --------------------------------------------------------
+
+def settings_check(cls: type) -> Callable[[Any], Any]:
+    """The check of a ``settings`` option: None (the defaults) or an instance of the frozen
+    settings record ``cls``; anything else is an InputError naming the record."""
+    def check(v: Any):
+        if v is None or isinstance(v, cls):
+            return v
+        raise InputError(f"settings must be a {cls.__name__}, got {type(v).__name__}")
+    return check
+
+
+def check_max_steps(v: Any) -> int | None:
+    """The check of a ``max_steps`` option: None (the backend's default cap) or an integer >= 1."""
+    return None if v is None else errors.integer("max_steps", v, 1)
