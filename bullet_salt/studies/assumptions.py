@@ -32,8 +32,9 @@ from ..simulate import simulate
 from ..stats import Resolution, recurrence
 from .fidelity import settled_starts
 from .plans import QuickFull
+from .plots import ratio_bars
 from .rotation import (BLOCK, BULLET_DT, BULLET_SETTLE, BULLET_SKIP, STATS, case_summary, mean_sem,
-                       ratio_with_error, transport_velocities)
+                       ratio_keys, ratio_with_error, transport_velocities)
 
 #: the two drag laws compared (scene replacements)
 LAWS = {"stokes": {"fluid.drag_law": "stokes"}, "schiller-naumann": {"fluid.drag_law": "schiller-naumann"}}
@@ -308,29 +309,16 @@ def markdown(result: dict[str, Any]) -> str:
 def figure_drag(result: dict[str, Any], path: Path) -> None:
     """Bars: Schiller-Naumann / Stokes ratio of each quantity per particle, reference next to
     PyBullet, ±1 standard error."""
-    from ..io import pyplot
-    plt = pyplot()
-    keys = ["transport_velocity", *STATS]
-    labels = ["transport velocity"] + [STATS[k][0].split(" N_")[0] for k in STATS]
-    parts = list(result["reference"])
-    fig, axes = plt.subplots(1, len(parts), figsize=(4 * len(parts), 4), sharey=True, squeeze=False)
-    x = np.arange(len(keys))
-    for ax, p in zip(axes[0], parts):
-        for off, name, eff, hatch in ((-0.2, "reference", result["effects"], ""),
-                                      (0.2, "PyBullet", result["bullet_effects"], "//")):
+    keys, labels = ratio_keys()
+
+    def ratios(eff):
+        def of(p):
             rows = {e["quantity"]: e for e in eff if e["particle"] == p}
-            vals = [rows[k]["ratio"]["ratio"] for k in keys]
-            errs = [rows[k]["ratio"]["sem"] for k in keys]
-            ax.bar(x + off, vals, 0.4, yerr=errs, capsize=2, label=name, hatch=hatch,
-                   color="C0" if not hatch else "C1")
-        ax.axhline(1.0, color="k", lw=0.8)
-        ax.set_xticks(x, labels, rotation=35, ha="right", fontsize=7)
-        ax.set_title(f"particle {p}")
-    axes[0][0].set_ylabel("Schiller-Naumann / Stokes")
-    axes[0][0].legend(fontsize=8)
-    fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
+            return [rows[k]["ratio"]["ratio"] for k in keys], [rows[k]["ratio"]["sem"] for k in keys]
+        return of
+    ratio_bars(path, list(result["reference"]), labels,
+               [("reference", "", ratios(result["effects"])), ("PyBullet", "//", ratios(result["bullet_effects"]))],
+               "Schiller-Naumann / Stokes")
 
 
 def figure_map(cmap: dict[str, Any], path: Path) -> None:

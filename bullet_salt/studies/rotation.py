@@ -31,6 +31,7 @@ from ..stats import Resolution, sampling_spread, spread_of
 from ..stats import key as stat_key
 from .fidelity import settled_starts as fidelity_settled_starts
 from .plans import QuickFull
+from .plots import ratio_bars
 
 SOLID_SPHERE = 0.4
 #: statistics compared (sampling-spread keys, checked by stats.key) and their labels / SI units
@@ -334,7 +335,7 @@ def figure_comparison(res: dict[str, Any], path: Path) -> None:
     """Bars: rotating / mass-point ratio of each statistic per particle, ±1 standard error."""
     from ..io import pyplot
     plt = pyplot()
-    keys, labels = _ratio_keys()
+    keys, labels = ratio_keys()
     fig, ax = plt.subplots(figsize=(9, 4))
     width = 0.8 / len(res)
     for j, (name, r) in enumerate(res.items()):
@@ -351,7 +352,7 @@ def figure_comparison(res: dict[str, Any], path: Path) -> None:
     plt.close(fig)
 
 
-def _ratio_keys() -> tuple[list[str], list[str]]:
+def ratio_keys() -> tuple[list[str], list[str]]:
     """Compared quantities (transport velocity + :data:`STATS`) and their short labels."""
     return (["transport_velocity"] + list(STATS),
             ["transport velocity"] + [STATS[k][0].split(" N_")[0] for k in STATS])
@@ -372,26 +373,10 @@ def _ratios(r: dict[str, Any], keys: list[str]) -> tuple[list[float], list[float
 def figure_backends(ref: dict[str, Any], engines: dict[str, dict[str, Any]], path: Path) -> None:
     """Rotating / mass-point ratios per particle: exact reference next to each engine
     (``engines``: display name -> that engine's per-particle results), ±1 s.e."""
-    from ..io import pyplot
-    plt = pyplot()
-    keys, labels = _ratio_keys()
-    fig, axes = plt.subplots(1, len(ref), figsize=(4 * len(ref), 4), sharey=True, squeeze=False)
-    x = np.arange(len(keys))
-    series = [("reference", ref, "")] + [(n, r, h) for (n, r), h in zip(engines.items(), ("//", "..", "xx"))]
-    width = 0.8 / len(series)
-    for ax, p in zip(axes[0], ref):
-        for j, (name, res, hatch) in enumerate(series):
-            vals, errs = _ratios(res[p], keys)
-            ax.bar(x + (j - (len(series) - 1) / 2) * width, vals, width, yerr=errs, capsize=2, label=name,
-                   hatch=hatch, color=f"C{j}")
-        ax.axhline(1.0, color="k", lw=0.8)
-        ax.set_xticks(x, labels, rotation=35, ha="right", fontsize=7)
-        ax.set_title(f"particle {p}")
-    axes[0][0].set_ylabel("rotating sphere / mass point")
-    axes[0][0].legend(fontsize=8)
-    fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
+    keys, labels = ratio_keys()
+    runs = [("reference", ref, "")] + [(n, r, h) for (n, r), h in zip(engines.items(), ("//", "..", "xx"))]
+    series = [(name, hatch, lambda p, res=res: _ratios(res[p], keys)) for name, res, hatch in runs]
+    ratio_bars(path, list(ref), labels, series, "rotating sphere / mass point")
 
 
 def figure_map(cmap: dict[str, Any], path: Path) -> None:
