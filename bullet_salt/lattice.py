@@ -23,6 +23,7 @@ m, s, m/s, rad) all lie in the window.
 from __future__ import annotations
 
 import math
+import struct
 from typing import Sequence
 
 import numpy as np
@@ -141,6 +142,19 @@ def bucket_of(values) -> np.ndarray:
     return out.astype(np.int64)
 
 
+def bucket_of_value(v: float) -> int:
+    """:func:`bucket_of` of one finite float (pure Python: ~1 µs against ~25 µs through numpy;
+    the streaming read-out calls it twice per quantity)."""
+    (b,) = struct.unpack("<q", struct.pack("<d", v))
+    e = (b >> 52) & 0x7FF
+    if e < E_FIRST:
+        return ZERO_BUCKET
+    if e >= E_FIRST + (EXP_MAX - EXP_MIN):
+        return HUGE_BUCKET if b >= 0 else 0
+    fine = ((e - E_FIRST) << MANTISSA_BITS) | ((b >> (52 - MANTISSA_BITS)) & ((1 << MANTISSA_BITS) - 1))
+    return ZERO_BUCKET + 1 + fine if b >= 0 else ZERO_BUCKET - 1 - fine
+
+
 def histogram(values) -> np.ndarray:
     """Counts per bucket (int64 ``[N_BUCKETS]``) of finite float64 ``values``."""
     return np.bincount(bucket_of(values), minlength=N_BUCKETS).astype(np.int64)
@@ -175,7 +189,7 @@ def quantile_from_histogram(hist: np.ndarray, n: int, vmin: float, vmax: float,
     value). Returns (quantiles, rank error bound): the largest share of the n values held by a
     bucket that was read, i.e. the exact quantile's rank is within that of the estimate's.
     """
-    first, end = (int(b) for b in bucket_of(np.array([vmin, vmax])))
+    first, end = bucket_of_value(vmin), bucket_of_value(vmax)
     used = hist[first - offset:end - offset + 1]       # the buckets of vmin .. vmax hold every value
     cum = np.cumsum(used)
     rank_err = 0.0

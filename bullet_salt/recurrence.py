@@ -141,11 +141,7 @@ def _scales(table: pd.DataFrame) -> dict[str, float]:
     """Column scales from ``attrs["scene"]`` (else from the table's own plate columns)."""
     sc = table.attrs.get("scene")
     if sc:
-        p = sc["plate"]
-        amp = max(p["ax"], p["ay"])
-        w = 2.0 * math.pi * p["frequency"]
-        r = 0.5 * sc["particle"]["diameter"]
-        period = 1.0 / p["frequency"]
+        return _scene_scales(sc)
     else:  # no record of the run: plate amplitude and speed as the table shows them
         amp = float(np.nanmax(np.abs(table["y"].to_numpy()))) if len(table) else 1.0
         vmax = float(np.nanmax(np.abs(table[["vsx", "vsy"]].to_numpy()))) if len(table) else 1.0
@@ -154,6 +150,17 @@ def _scales(table: pd.DataFrame) -> dict[str, float]:
     amp = amp if amp > 0 else 2.0 * r           # still plate: lengths on the particle's scale
     vel = amp * w if amp * w > 0 else 1.0
     return {"velocity": vel, "length": amp, "time": period, "spin": vel / r, "omega": w}
+
+
+def _scene_scales(sc: dict[str, Any]) -> dict[str, float]:
+    """Column scales from a scene record (``Scene.to_dict()``)."""
+    p = sc["plate"]
+    amp = max(p["ax"], p["ay"])
+    w = 2.0 * math.pi * p["frequency"]
+    r = 0.5 * sc["particle"]["diameter"]
+    amp = amp if amp > 0 else 2.0 * r           # still plate: lengths on the particle's scale
+    vel = amp * w if amp * w > 0 else 1.0
+    return {"velocity": vel, "length": amp, "time": 1.0 / p["frequency"], "spin": vel / r, "omega": w}
 
 
 def _columns(table: pd.DataFrame) -> list[tuple[str, str]]:
@@ -176,36 +183,40 @@ class _Rows:
         self.t = g["t"]
         self.bounce = g["bounce"]
         self.cols = [c for c, _ in cols]
-        mat, atol, circ = [], [], []
+        mat = np.empty((n, len(cols)))
+        atol, circ = [], []
         t_ulp = 16.0 * np.spacing(np.nanmax(np.abs(self.t))) if len(self.t) else 0.0
         x = g["x"]
         x_ulp = 16.0 * np.spacing(np.nanmax(np.abs(x))) if len(x) else 0.0
-        for c, kind in cols:
-            v = g[c][:n]
+        for k, (c, kind) in enumerate(cols):
             s = 2.0 * math.pi if kind == "phase" else scales[kind]
-            mat.append(v / s)
+            np.divide(g[c][:n], s, out=mat[:, k])
             extra = t_ulp if c == "flight_time" else (x_ulp if c == "distance" else 0.0)
             atol.append(extra / s)
             circ.append(kind == "phase")
-        self.mat = np.array(mat).T if n else np.empty((0, len(cols)))
+        self.mat = mat                                  # rows contiguous: row pairs are cheap
         self.extra = np.array(atol)
         self.circular = np.array(circ)
 
-    def diff(self, i: np.ndarray, j: np.ndarray) -> np.ndarray:
-        """|row i - row j| per column in scale units (phase on the circle); NaN pairs give 0."""
-        d = np.abs(self.mat[i] - self.mat[j])
+    def diff(self, i: np.ndarray | slice, j: np.ndarray | slice) -> np.ndarray:
+        """|row i - row j| per column in scale units (phase on the circle); a pair of NaN gives
+        0, one NaN inf. ``i``, ``j``: index arrays or slices of equal length."""
+        a, b = self.mat[i], self.mat[j]
+        d = np.abs(a - b)
         if self.circular.any():
             d[:, self.circular] = np.minimum(d[:, self.circular], 1.0 - d[:, self.circular])
-        both_nan = np.isnan(self.mat[i]) & np.isnan(self.mat[j])
-        d = np.where(both_nan, 0.0, d)
-        return np.where(np.isnan(d), np.inf, d)
+        nan = np.isnan(d)
+        if nan.any():
+            d[nan] = np.inf
+            d[np.isnan(a) & np.isnan(b)] = 0.0
+        return d
 
-    def match(self, i: np.ndarray, j: np.ndarray, tol: float) -> tuple[np.ndarray, np.ndarray]:
+    def match(self, i: np.ndarray | slice, j: np.ndarray | slice, tol: float) -> tuple[np.ndarray, np.ndarray]:
         """(rows equal within tol plus the round-off allowance, their largest difference in scales)."""
         d = self.diff(i, j)
         ok = (self.kind[i] == self.kind[j]) & (self.contact[i] == self.contact[j])
         ok &= (d <= tol + self.extra).all(axis=1)
-        return ok, d.max(axis=1) if d.shape[1] else np.zeros(len(i))
+        return ok, d.max(axis=1) if d.shape[1] else np.zeros(len(d))
 
 
 # --- detection --------------------------------------------------------------------------------
@@ -224,8 +235,7 @@ def _period(rows: _Rows, tol: float, min_repeats: int) -> int | None:
         p = int(last - j)
         if min_repeats * p > n:
             return None
-        i = np.arange(n - min_repeats * p, n - p)
-        if rows.match(i, i + p, tol)[0].all():
+        if rows.match(slice(n - min_repeats * p, n - p), slice(n - (min_repeats - 1) * p, n), tol)[0].all():
             return p
     return None
 
@@ -236,8 +246,7 @@ def _detect(g: dict[str, np.ndarray], scales: dict[str, float], cols, tol: float
     p = _period(rows, tol, min_repeats)
     if p is None:
         return rows, None, None, None
-    i = np.arange(rows.n - p)
-    ok, dev = rows.match(i, i + p, tol)
+    ok, dev = rows.match(slice(0, rows.n - p), slice(p, rows.n), tol)
     bad = np.flatnonzero(~ok)
     onset = int(bad[-1] + 1) if len(bad) else 0
     return rows, p, onset, float(dev[onset:].max()) if rows.n - p > onset else 0.0
@@ -354,6 +363,57 @@ def recurrence(table: pd.DataFrame, tol: float = DEFAULT_TOL,
     Returns the whole table's :class:`Recurrence` with one record per particle in
     ``particles``. Identical periods (same anchor state) are kicked once.
     """
+    kicks = _check_arguments(tol, kicks, kick_tol, min_repeats)
+    cols = _columns(table)
+    bare = table.copy(deep=False)
+    bare.attrs = {}                              # pandas deep-copies attrs on column access
+    bare = bare.sort_values(["particle", "bounce"], kind="stable")
+    need = {"particle", "kind", "contact", "t", "x", "bounce", "phase", "y", "vx_out", "vy_out"} | {c for c, _ in cols}
+    arr = {c: bare[c].to_numpy() for c in need}
+    pid_all = arr["particle"]
+    cuts = np.flatnonzero(np.diff(pid_all)) + 1 if len(pid_all) else np.empty(0, dtype=int)
+    bounds = zip(np.r_[0, cuts], np.r_[cuts, len(pid_all)]) if len(pid_all) else iter(())
+    groups = ((int(pid_all[lo]), {c: v[lo:hi] for c, v in arr.items()}) for lo, hi in bounds)
+    return _search(groups, table.attrs, _scales(table), cols, tol, kicks, kick_tol, min_repeats)
+
+
+def recurrence_of_rows(rows: dict[int, np.ndarray], attrs: dict[str, Any], tol: float = DEFAULT_TOL,
+                       kicks: Sequence[float] = DEFAULT_KICKS, kick_tol: float = DEFAULT_KICK_TOL,
+                       min_repeats: int = DEFAULT_MIN_REPEATS) -> Recurrence:
+    """:func:`recurrence` of the event table that :func:`bullet_salt.events.build_table` would
+    build from raw rows, without building it: ``rows`` {particle id: float64 [m, >= 13] in the
+    reference kernel's layout (:data:`bullet_salt.events.ROW_COLUMNS`), in event order},
+    ``attrs`` the run's record (``scene``, ``backend``, ...). The table columns are derived with
+    build_table's float operations, events are numbered from 0 per particle, and particles keep
+    their ids. A streamed sweep task's tails go through here (a few ms for 20 000 rows instead
+    of ~10 ms through a DataFrame). No spin columns: the rows do not carry them."""
+    kicks = _check_arguments(tol, kicks, kick_tol, min_repeats)
+    from .events import KINDS, ROW_COLUMNS
+    kinds = np.array(KINDS, dtype=object)
+    cols = [(c, "velocity") for c in VELOCITY_COLUMNS] + [(c, "length") for c in LENGTH_COLUMNS]
+    cols += [("flight_time", "time"), ("phase", "phase")]
+
+    def columns(r: np.ndarray) -> dict[str, np.ndarray]:
+        col = {c: r[:, j] for j, c in enumerate(ROW_COLUMNS)}
+        nan = np.full(min(len(r), 1), np.nan)
+        g = {c: col[c] for c in ("t", "phase", "x", "y", *VELOCITY_COLUMNS)}
+        g["kind"] = kinds[col["kind_code"].astype(np.int64)]
+        g["contact"] = col["contact"] > 0.5
+        g["bounce"] = np.arange(len(r))
+        g["flight_time"] = np.concatenate([col["t"][1:] - col["t"][:-1], nan])
+        g["distance"] = np.concatenate([col["x"][1:] - col["x"][:-1], nan])
+        g["height"] = np.concatenate([col["height"][:-1], nan])
+        g["rise"] = g["height"] - g["y"]
+        return g
+
+    groups = ((int(pid), columns(rows[pid])) for pid in sorted(rows) if len(rows[pid]))
+    sc = attrs.get("scene")
+    if not sc:
+        raise InputError("recurrence_of_rows needs attrs['scene'] (the column scales come from it)")
+    return _search(groups, attrs, _scene_scales(sc), cols, tol, kicks, kick_tol, min_repeats)
+
+
+def _check_arguments(tol, kicks, kick_tol, min_repeats) -> tuple[float, ...]:
     if isinstance(tol, bool) or not (isinstance(tol, (int, float)) and 0.0 <= tol < 1.0):
         raise InputError(f"tol must be a number in [0, 1), got {tol!r}")
     if isinstance(kick_tol, bool) or not (isinstance(kick_tol, (int, float)) and kick_tol > 0.0):
@@ -363,29 +423,33 @@ def recurrence(table: pd.DataFrame, tol: float = DEFAULT_TOL,
     kicks = tuple(float(k) for k in kicks)
     if any(not (k > 0.0 and math.isfinite(k)) for k in kicks):
         raise InputError(f"kicks must be finite relative kicks > 0, got {kicks!r}")
-    scales = _scales(table)
-    cols = _columns(table)
-    backend = table.attrs.get("backend")
-    can_kick = backend == "reference" and bool(table.attrs.get("scene"))
-    spread = ((table.attrs.get("scene") or {}).get("particle") or {}).get("restitution_spread", 0.0)
-    bare = table.copy(deep=False)
-    bare.attrs = {}                              # pandas deep-copies attrs on column access
-    bare = bare.sort_values(["particle", "bounce"], kind="stable")
-    need = {"particle", "kind", "contact", "t", "x", "bounce", "phase", "y", "vx_out", "vy_out"} | {c for c, _ in cols}
-    arr = {c: bare[c].to_numpy() for c in need}
-    pid_all = arr["particle"]
-    is_rel = arr["kind"] == "release"
-    # the normal motion never depends on v_x: a release's (phase, v_y) fixes every later flight
-    states = np.stack([arr["phase"][is_rel], arr["vy_out"][is_rel]], axis=1)
-    n_states = int(len(np.unique(states, axis=0))) if len(states) else 0
-    cuts = np.flatnonzero(np.diff(pid_all)) + 1 if len(pid_all) else np.empty(0, dtype=int)
-    bounds = zip(np.r_[0, cuts], np.r_[cuts, len(pid_all)]) if len(pid_all) else iter(())
-    cache: dict[bytes, tuple[KickResult, ...]] = {}
+    return kicks
+
+
+#: kick verdicts of this process, {(scene, re-run options, anchor state, period, kick, kick_tol):
+#: KickResult}: the kicked re-run depends only on these, so a sweep's seeds that settle on the
+#: same orbit are kicked once (at most _KICK_CACHE_MAX entries, oldest dropped first)
+_KICK_CACHE: dict[bytes, KickResult] = {}
+_KICK_CACHE_MAX = 256
+
+
+def _search(groups, attrs: dict[str, Any], scales: dict[str, float], cols, tol: float,
+            kicks: tuple[float, ...], kick_tol: float, min_repeats: int) -> Recurrence:
+    """The per-particle search and kicks of :func:`recurrence`; ``groups``: (particle id,
+    {column: values in event order}) per particle."""
+    import json
+    backend = attrs.get("backend")
+    can_kick = backend == "reference" and bool(attrs.get("scene"))
+    spread = ((attrs.get("scene") or {}).get("particle") or {}).get("restitution_spread", 0.0)
+    run_key = json.dumps([attrs.get("scene"), _rerun_options(attrs) if can_kick else None],
+                         sort_keys=True, default=str).encode()
     per: list[Recurrence] = []
-    for lo, hi in bounds:
-        g = {c: v[lo:hi] for c, v in arr.items()}
-        pid = int(pid_all[lo])
-        n_rel = int(is_rel[lo:hi].sum())
+    states = []
+    for pid, g in groups:
+        is_rel = g["kind"] == "release"
+        # the normal motion never depends on v_x: a release's (phase, v_y) fixes every later flight
+        states.append(np.stack([g["phase"][is_rel], g["vy_out"][is_rel]], axis=1))
+        n_rel = int(is_rel.sum())
         rows, p, onset, mism = _detect(g, scales, cols, tol, min_repeats)
         if p is None:
             per.append(Recurrence(False, None, None, None, particle=pid, n_releases=n_rel,
@@ -405,12 +469,18 @@ def recurrence(table: pd.DataFrame, tol: float = DEFAULT_TOL,
         elif a is None:
             robust, note = None, "not tested: no event of the period starts a free flight"
         else:
-            key = np.array([g[c][a] for c in ("phase", "y", "vx_out", "vy_out")]
-                           + [g[c][a] for c in SPIN_COLUMNS[1:] if c in g] + [p]).tobytes()
-            if key not in cache:
-                cache[key] = tuple(_kick(table.attrs, g, rows, a, p, cycles, k, kick_tol, scales,
-                                         cols) for k in kicks)
-            results = cache[key]
+            key = run_key + np.array([g[c][a] for c in ("phase", "y", "vx_out", "vy_out")]
+                                     + [g[c][a] for c in SPIN_COLUMNS[1:] if c in g]
+                                     + [p, cycles, kick_tol]).tobytes()
+            out = []
+            for k in kicks:
+                kk = key + np.float64(k).tobytes()
+                if kk not in _KICK_CACHE:
+                    if len(_KICK_CACHE) >= _KICK_CACHE_MAX:
+                        del _KICK_CACHE[next(iter(_KICK_CACHE))]
+                    _KICK_CACHE[kk] = _kick(attrs, g, rows, a, p, cycles, k, kick_tol, scales, cols)
+                out.append(_KICK_CACHE[kk])
+            results = tuple(out)
             robust = all(r.same for r in results)
             note = (f"kicked v_y after the {rows.kind[a]} by "
                     f"{', '.join(f'{k:g}' for k in kicks)}: "
@@ -421,6 +491,8 @@ def recurrence(table: pd.DataFrame, tol: float = DEFAULT_TOL,
                               anchor_phase=None if a is None else float(g["phase"][a]),
                               max_mismatch=mism, kicks=results, robust_note=note,
                               n_releases=n_rel, n_periodic=1, n_fragile=int(robust is False)))
+    allstates = np.concatenate(states) if states else np.empty((0, 2))
+    n_states = int(len(np.unique(allstates, axis=0))) if len(allstates) else 0
     return _overall(per, n_states)
 
 

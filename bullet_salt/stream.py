@@ -152,11 +152,10 @@ class PartialStatistics:
                 n, acc, counts = (a[k][0] + a[k][1] for k in ("n", "acc", "counts"))
                 classes = a["hist"]
                 lo, hi = np.minimum(a["vmin"][0], a["vmin"][1]), np.maximum(a["vmax"][0], a["vmax"][1])
-            sub: dict[str, Any] = {}
-            for q, qname in enumerate(QUANTITIES):
-                summary, r = _summary(int(n[q]), lo[q], hi[q], acc[q], classes[:, q])
-                sub[qname] = summary
-                rank_err = max(rank_err, r)
+            qv, err = _quantiles(classes, n, lo, hi)
+            sub: dict[str, Any] = {qname: _summary(int(n[q]), lo[q], hi[q], acc[q], qv[q])
+                                   for q, qname in enumerate(QUANTITIES)}
+            rank_err = max(rank_err, float(err.max()))
             sub.update(_ratios(counts))
             out[name] = sub
         out["quantiles"] = {"method": "fine histogram on the float lattice (bullet_salt.lattice)",
@@ -223,16 +222,26 @@ class PartialStatistics:
         self.__dict__.update(state)
 
 
-def _summary(n: int, vmin: float, vmax: float, acc: np.ndarray, hists: np.ndarray) -> tuple[dict, float]:
-    """One quantity's summary (the fields of stats.summarize) and the rank error reached;
-    ``hists``: its histogram in each class to merge, [classes, N_BUCKETS]."""
+def _quantiles(hists: np.ndarray, n: np.ndarray, vmin: np.ndarray, vmax: np.ndarray
+               ) -> tuple[np.ndarray, np.ndarray]:
+    """(q05, median, q95 of each quantity [quantities, 3], rank error bound of each): the
+    compiled read-out of :func:`bullet_salt.lattice.quantile_from_histogram` (same doubles);
+    ``hists``: [classes to merge, quantities, N_BUCKETS]."""
+    from .backends.readout import quantiles
+    out = np.full((len(n), len(_QS)), math.nan)
+    err = quantiles(hists, np.ascontiguousarray(n, dtype=np.int64), np.ascontiguousarray(vmin, dtype=np.float64),
+                    np.ascontiguousarray(vmax, dtype=np.float64), np.array(_QS), out)
+    return out, err
+
+
+def _summary(n: int, vmin: float, vmax: float, acc: np.ndarray, qv: np.ndarray) -> dict[str, Any]:
+    """One quantity's summary (the fields of stats.summarize) from its count, exact min, max
+    and sum, and its quantiles ``qv`` (q05, median, q95)."""
     if n == 0:
-        return {"n": 0, **{k: math.nan for k in ("min", "q05", "median", "q95", "max", "mean")}}, 0.0
-    first, end = (int(b) for b in L.bucket_of(np.array([vmin, vmax])))
-    hist = hists[:, first:end + 1].sum(axis=0)         # only the buckets of vmin .. vmax are used
-    (q05, med, q95), rank_err = L.quantile_from_histogram(hist, n, float(vmin), float(vmax), _QS, first)
+        return {"n": 0, **{k: math.nan for k in ("min", "q05", "median", "q95", "max", "mean")}}
+    q05, med, q95 = (float(v) for v in qv)
     return {"n": n, "min": float(vmin), "q05": q05, "median": med, "q95": q95, "max": float(vmax),
-            "mean": L.exact_total(acc) / n}, rank_err
+            "mean": L.exact_total(acc) / n}
 
 
 def _ratios(c: np.ndarray) -> dict[str, Any]:

@@ -110,3 +110,30 @@ def test_arguments_are_checked(paper_scenes):
     for kw in ({"tol": -1.0}, {"kicks": (0.0,)}, {"min_repeats": 1}, {"kick_tol": 0.0}):
         with pytest.raises(ValueError):
             recurrence(df, **kw)
+
+
+@pytest.mark.parametrize("scene, changes, n_bounces, n_particles, periodic", [
+    ("C", {}, 400, 2, True),                 # robust period of 13 events
+    ("A", ISSUE_A, 20000, 1, True),          # fragile period (paper A's long run)
+    ("A", ISSUE_A, 1500, 3, False),          # chaotic stretch
+])
+def test_recurrence_of_raw_rows_equals_the_tables(paper_scenes, scene, changes, n_bounces, n_particles,
+                                                  periodic):
+    """A streamed task's flags come from its raw tail rows (recurrence_of_rows): the same
+    records as recurrence() of the tail table, particle by particle, on periodic and chaotic
+    runs; a second call reuses the kick verdicts and gives the same record."""
+    from bullet_salt.recurrence import _KICK_CACHE, recurrence_of_rows
+    from bullet_salt.stream import partial_statistics
+    sc = paper_scenes[scene].replace(**changes)
+    part = partial_statistics(sc, n_bounces=n_bounces, n_particles=n_particles, seed=0, keep_tail=True)
+    attrs = part.result()["run"]["attrs"]
+    _KICK_CACHE.clear()
+    table = recurrence(part.tail_table())
+    _KICK_CACHE.clear()                       # the rows' own kicks, not the table's cached ones
+    fast = recurrence_of_rows(part.tails, attrs)
+    assert fast == table and fast.periodic is periodic
+    n_cached = len(_KICK_CACHE)
+    assert recurrence_of_rows(part.tails, attrs) == fast and len(_KICK_CACHE) == n_cached
+    assert recurrence_row(part.tails, attrs) == recurrence_row(part.tail_table(), attrs)
+    if periodic:
+        assert all(q.kicks for q in fast.particles if q.periodic)

@@ -71,6 +71,48 @@ def test_fine_histogram_quantiles_are_within_one_bucket():
             assert below - rank_err - 1e-12 <= p <= at_or_below + rank_err + 1e-12   # the stated rank error
 
 
+def test_scalar_bucket_equals_the_vectorised_one():
+    """lattice.bucket_of_value (the read-out's scalar path) numbers every kind of value as
+    bucket_of does: both signs, zeros, subnormals, the window's edges and beyond."""
+    rng = np.random.default_rng(5)
+    edge = [2.0 ** lattice.EXP_MIN, 2.0 ** lattice.EXP_MAX, np.nextafter(2.0 ** lattice.EXP_MIN, 0),
+            np.nextafter(2.0 ** lattice.EXP_MAX, 0), 5e-324, 1e300, 0.0]
+    v = np.r_[rng.standard_normal(2000) * 10.0 ** rng.integers(-25, 12, 2000), edge, [-x for x in edge]]
+    assert [lattice.bucket_of_value(float(x)) for x in v] == lattice.bucket_of(v).tolist()
+
+
+def test_compiled_readout_equals_the_lattice_readout():
+    """backends.readout.quantiles (what PartialStatistics.result uses) returns the doubles of
+    lattice.quantile_from_histogram, for merged classes, signed and atom-heavy values and
+    tiny counts."""
+    from bullet_salt.backends.readout import quantiles
+    rng = np.random.default_rng(6)
+    qs = (0.05, 0.5, 0.95)
+    sets = [rng.standard_normal(5000) * 1e-3, rng.lognormal(-9, 2, 3000), np.round(rng.random(4000), 2),
+            np.r_[np.zeros(100), rng.random(50) * 1e-5], np.array([2.5]), np.array([-1.0, 3.0]),
+            np.array([0.0, 0.0, 7e-20]), rng.standard_normal(7) * 1e30, np.array([])]
+    nq = len(sets)
+    hist = np.zeros((2, nq, lattice.N_BUCKETS), dtype=np.int64)
+    n, lo, hi = np.zeros(nq, dtype=np.int64), np.full(nq, np.inf), np.full(nq, -np.inf)
+    for q, v in enumerate(sets):
+        half = len(v) // 3
+        hist[0, q], hist[1, q] = lattice.histogram(v[:half]), lattice.histogram(v[half:])
+        if len(v):
+            n[q], lo[q], hi[q] = len(v), v.min(), v.max()
+    out = np.full((nq, 3), np.nan)
+    err = quantiles(hist, n, lo, hi, np.array(qs), out)
+    for q, v in enumerate(sets):
+        if not len(v):
+            assert np.isnan(out[q]).all() and err[q] == 0.0
+            continue
+        want, want_err = lattice.quantile_from_histogram(hist[:, q].sum(axis=0), len(v), v.min(), v.max(), qs)
+        assert out[q].tolist() == want and err[q] == want_err
+    v = sets[0][: len(sets[0]) // 3]                    # one class only (the resolved subset)
+    one = np.full((nq, 3), np.nan)
+    quantiles(hist[:1, :1], n[:1] * 0 + len(v), np.array([v.min()]), np.array([v.max()]), np.array(qs), one)
+    assert one[0].tolist() == lattice.quantile_from_histogram(hist[0, 0], len(v), v.min(), v.max(), qs)[0]
+
+
 # --- streamed statistics ---------------------------------------------------------------------------
 
 @pytest.fixture(scope="module")

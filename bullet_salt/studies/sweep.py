@@ -458,17 +458,23 @@ def statistics_columns(st: dict[str, Any]) -> dict[str, np.ndarray]:
     return {k: np.array([v], dtype=np.int64 if isinstance(v, int) else np.float64) for k, v in row.items()}
 
 
-def recurrence_row(df: pd.DataFrame, attrs: dict[str, Any]) -> dict[str, Any]:
+def recurrence_row(df: pd.DataFrame | dict[int, np.ndarray], attrs: dict[str, Any]) -> dict[str, Any]:
     """The task's recurrence flags (:func:`stats.recurrence` of the table with ``attrs``):
     ``periodic`` (some particle repeats exactly), ``period_events``, ``period_cycles`` (most
     common period; None if not periodic), ``robust`` (None: not periodic or not tested),
     ``n_periodic``, ``n_fragile`` (particles) and ``knife_edge`` (1.0 when a periodic particle
     is fragile: its statistics are those of one round-off-selected segment, else 0.0). A
-    streamed task (``store`` other than "events") gives the table of each particle's last
-    :data:`bullet_salt.stream.TAIL_ROWS` events: periods up to half of it are found."""
-    table = df.copy(deep=False)
-    table.attrs = attrs
-    r = recurrence(table)
+    streamed task (``store`` other than "events") passes its tails, {particle id: raw rows of
+    its last :data:`bullet_salt.stream.TAIL_ROWS` events}
+    (:func:`bullet_salt.recurrence.recurrence_of_rows`: the same flags as the tail table's,
+    no table built): periods up to half of it are found."""
+    if isinstance(df, dict):
+        from ..recurrence import recurrence_of_rows
+        r = recurrence_of_rows(df, attrs)
+    else:
+        table = df.copy(deep=False)
+        table.attrs = attrs
+        r = recurrence(table)
     return {"periodic": r.periodic, "period_events": r.period_events, "period_cycles": r.period_cycles,
             "robust": r.robust, "n_periodic": r.n_periodic, "n_fragile": r.n_fragile,
             "knife_edge": float(r.n_fragile > 0)}
@@ -524,9 +530,11 @@ def run_task(task: Task, out: str | None = None) -> TaskResult:
                                       **options)
             st = part.result()
             res.sim_s, res.sim_cpu_s = time.perf_counter() - t1, time.process_time() - c1
+            # the subsets' statistics are the stored row's columns (statistics_columns); the
+            # attrs say how they were made (definition, resolution, quantile method and errors)
             attrs = {**st["run"]["attrs"], "plausibility": st["plausibility"],
-                     "statistics": {k: v for k, v in st.items() if k != "run"}}
-            row = {**summary_from_statistics(st), **recurrence_row(part.tail_table(), attrs)}
+                     "statistics": {k: st[k] for k in ("definition", "resolution", "quantiles")}}
+            row = {**summary_from_statistics(st), **recurrence_row(part.tails, attrs)}
             df = statistics_columns(st) if store == "statistics" else part.resolved_table()
         res.backend_s = float(attrs.get("wall_time_s", math.nan))
         res.kernel_s = attrs.get("kernel_time_s")
