@@ -103,25 +103,41 @@ def scratch() -> np.ndarray:
     return np.empty((2, 8, BLOCK))
 
 
+@njit(cache=True, nogil=True, inline="always")
+def _phase(p):
+    """(p + pi) % 2 pi, the same double; the modulo only when p + pi is outside [0, 4 pi)
+    (on [2 pi, 4 pi) the remainder x - 2 pi is exact, Sterbenz)."""
+    x = p + math.pi
+    if x >= 0.0 and x < 2.0 * _TWO_PI:
+        return x - _TWO_PI if x >= _TWO_PI else x
+    return x % _TWO_PI
+
+
 @njit(cache=True, nogil=True)
-def _check_row(r, spins, mon, mon_counts):
-    """The monitor's row checks of one row (plausibility.row_violations: same formulas)."""
-    bad = False
-    for c in range(_FINITE_FIRST, _FINITE_END):
-        if not math.isfinite(r[c]):
-            bad = True
-    if spins and not (math.isfinite(r[13]) and math.isfinite(r[14])):
-        bad = True
-    if bad:
-        mon_counts[NON_FINITE] += 1
-        return
-    vy_in, vy_out, vsy = r[6], r[8], r[10]
-    tol = mon[MON_ROUNDOFF] * (mon[MON_AW] + abs(vy_in) + abs(vsy)) + mon[MON_TOL]
-    if r[0] == 0.0 and abs(vy_out - vsy) > mon[MON_EMAX] * abs(vy_in - vsy) + tol:
-        mon_counts[GAIN] += 1
+def _check_rows(rows, start, end, spins, mon, mon_counts):
+    """The monitor's row checks of rows[start:end] (plausibility.row_violations: same formulas)."""
+    roundoff, aw, emax, rtol = mon[MON_ROUNDOFF], mon[MON_AW], mon[MON_EMAX], mon[MON_TOL]
     depth, ay = mon[MON_DEPTH], mon[MON_AY]
-    if r[4] < ay - depth and r[4] < ay * math.sin(r[2]) - depth:
-        mon_counts[BELOW] += 1
+    n_bad = n_gain = n_below = 0
+    for i in range(start, end):
+        z = 0.0                                       # x - x: NaN exactly when x is not finite
+        for c in range(_FINITE_FIRST, _FINITE_END):
+            z += rows[i, c] - rows[i, c]
+        if spins:
+            z += (rows[i, 13] - rows[i, 13]) + (rows[i, 14] - rows[i, 14])
+        if z != z:
+            n_bad += 1
+            continue
+        vy_in, vy_out, vsy = rows[i, 6], rows[i, 8], rows[i, 10]
+        tol = roundoff * (aw + abs(vy_in) + abs(vsy)) + rtol
+        if rows[i, 0] == 0.0 and abs(vy_out - vsy) > emax * abs(vy_in - vsy) + tol:
+            n_gain += 1
+        y = rows[i, 4]
+        if y < ay - depth and y < ay * math.sin(rows[i, 2]) - depth:
+            n_below += 1
+    mon_counts[NON_FINITE] += n_bad
+    mon_counts[GAIN] += n_gain
+    mon_counts[BELOW] += n_below
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
@@ -142,8 +158,10 @@ def tally(rows, final, prev_resolved, min_ft, min_rise, tie, counts, nq, vmin, v
     NON_FINITE, BELOW``) gets the row checks' counts (mon[MON_DEPTH] = NaN: no checks).
     Returns the resolved-flight flag of the last row tallied.
 
-    Two passes per block of BLOCK rows: the rows' values are staged per (class, quantity),
-    then each staged list goes through one tight loop (the arrays it updates stay in cache).
+    Per block of BLOCK rows: the monitor's checks (:func:`_check_rows`), then the rows' values
+    are staged per (class, quantity), then each staged list goes through one tight loop (the
+    arrays it updates stay in cache). Rows are read by index, not as row views (a view per row
+    costs reference-count calls).
     """
     m = rows.shape[0]
     last = m if final else m - 1
@@ -153,49 +171,47 @@ def tally(rows, final, prev_resolved, min_ft, min_rise, tie, counts, nq, vmin, v
     check = not math.isnan(mon[MON_DEPTH])
     spins = rows.shape[1] >= 15
     for i in range(last):
-        if i % BLOCK == 0 and i > 0:                      # flush the staged block
-            _flush(vals, k, nq, vmin, vmax, acc, hist)
-        r = rows[i]
-        if check:
-            _check_row(r, spins, mon, mon_counts)
-        if r[0] == 0.0:                                   # an impact ends the previous interval
+        if i % BLOCK == 0:                                # a new block: its monitor checks
+            if i > 0:                                     # and the previous block's flush
+                _flush(vals, k, nq, vmin, vmax, acc, hist)
+            if check:
+                _check_rows(rows, i, min(i + BLOCK, last), spins, mon, mon_counts)
+        if rows[i, 0] == 0.0:                             # an impact ends the previous interval
             s = 0 if prev_resolved else 1
             counts[s, N_IMPACTS] += 1
-            if r[10] < 0.0:
-                counts[s, N_DOWN] += 1
-            vals[s, INCIDENT_VY, k[s, INCIDENT_VY]] = -r[6]
+            counts[s, N_DOWN] += rows[i, 10] < 0.0
+            vals[s, INCIDENT_VY, k[s, INCIDENT_VY]] = -rows[i, 6]
             k[s, INCIDENT_VY] += 1
-            vals[s, PHASE, k[s, PHASE]] = (r[2] + math.pi) % _TWO_PI
+            vals[s, PHASE, k[s, PHASE]] = _phase(rows[i, 2])
             k[s, PHASE] += 1
         resolved = False
-        if i + 1 < m and r[11] <= 0.5:                    # a free flight to the next row
-            nx = rows[i + 1]
-            ft = nx[1] - r[1]
+        if i + 1 < m and rows[i, 11] <= 0.5:              # a free flight to the next row
+            ft = rows[i + 1, 1] - rows[i, 1]
             if math.isfinite(ft):
-                dist = nx[3] - r[3]
-                h = r[12]
-                rise = h - r[4]
+                dist = rows[i + 1, 3] - rows[i, 3]
+                h = rows[i, 12]
+                rise = h - rows[i, 4]
                 mvx = dist / ft
                 resolved = ft >= min_ft and rise >= min_rise
                 s = 0 if resolved else 1
                 counts[s, N_BOUNCES] += 1
-                if dist < -tie:
-                    counts[s, N_BACKWARD] += 1
-                if dist > tie:
-                    counts[s, N_FORWARD] += 1
+                counts[s, N_BACKWARD] += dist < -tie
+                counts[s, N_FORWARD] += dist > tie
                 j = k[s, HEIGHT]                          # the six flight quantities share a count
                 vals[s, HEIGHT, j] = h
                 vals[s, RISE, j] = rise
                 vals[s, DISTANCE, j] = dist
                 vals[s, FLIGHT_TIME, j] = ft
                 vals[s, MEAN_VX, j] = mvx
-                vals[s, REBOUND_VX, j] = r[7]
+                vals[s, REBOUND_VX, j] = rows[i, 7]
                 k[s, HEIGHT] = j + 1
                 if resolved and n_res < cap:
-                    o = res_out[n_res]
-                    o[0] = r[1]; o[1] = h; o[2] = rise; o[3] = dist; o[4] = ft; o[5] = mvx
-                    o[6] = r[7]; o[7] = -nx[6] if nx[0] == 0.0 else math.nan
-                    o[8] = (nx[2] + math.pi) % _TWO_PI if nx[0] == 0.0 else math.nan
+                    o, landed = n_res, rows[i + 1, 0] == 0.0
+                    res_out[o, 0] = rows[i, 1]; res_out[o, 1] = h; res_out[o, 2] = rise
+                    res_out[o, 3] = dist; res_out[o, 4] = ft; res_out[o, 5] = mvx
+                    res_out[o, 6] = rows[i, 7]
+                    res_out[o, 7] = -rows[i + 1, 6] if landed else math.nan
+                    res_out[o, 8] = _phase(rows[i + 1, 2]) if landed else math.nan
                     n_res += 1
         prev_resolved = resolved
     _flush(vals, k, nq, vmin, vmax, acc, hist)
@@ -251,44 +267,41 @@ def tally_landing(rows, final, prev_resolved, lstate, min_ft, min_rise, tie, cou
     check = not math.isnan(mon[MON_DEPTH])
     spins = rows.shape[1] >= 15
     for i in range(last):
-        if i % BLOCK == 0 and i > 0:
-            _flush(vals, k, nq, vmin, vmax, acc, hist)
-        r = rows[i]
-        if check:
-            _check_row(r, spins, mon, mon_counts)
+        if i % BLOCK == 0:
+            if i > 0:
+                _flush(vals, k, nq, vmin, vmax, acc, hist)
+            if check:
+                _check_rows(rows, i, min(i + BLOCK, last), spins, mon, mon_counts)
         h = math.nan
         fm_all = False
         fm_res = False
         if i + 1 < m:
-            h = r[12]
-            if r[11] <= 0.5 and math.isfinite(rows[i + 1, 1] - r[1]):
+            h = rows[i, 12]
+            if rows[i, 11] <= 0.5 and math.isfinite(rows[i + 1, 1] - rows[i, 1]):
                 fm_all = True
-                fm_res = rows[i + 1, 1] - r[1] >= min_ft and h - r[4] >= min_rise
+                fm_res = rows[i + 1, 1] - rows[i, 1] >= min_ft and h - rows[i, 4] >= min_rise
         first = lstate[0] == 0.0
-        impact = r[0] == 0.0
+        impact = rows[i, 0] == 0.0
         for s in range(2):
             o = 1 + 6 * s
             im = impact and (s == 1 or prev_resolved)
             fm = fm_res if s == 0 else fm_all
             if im:
                 counts[s, N_IMPACTS] += 1
-                if r[10] < 0.0:
-                    counts[s, N_DOWN] += 1
-                vals[s, INCIDENT_VY, k[s, INCIDENT_VY]] = -r[6]
+                counts[s, N_DOWN] += rows[i, 10] < 0.0
+                vals[s, INCIDENT_VY, k[s, INCIDENT_VY]] = -rows[i, 6]
                 k[s, INCIDENT_VY] += 1
-                vals[s, PHASE, k[s, PHASE]] = (r[2] + math.pi) % _TWO_PI
+                vals[s, PHASE, k[s, PHASE]] = _phase(rows[i, 2])
                 k[s, PHASE] += 1
                 if lstate[o] != 0.0:                      # this landing closes the open bounce
-                    dist = r[3] - lstate[o + 1]
-                    dur = r[1] - lstate[o + 2]
+                    dist = rows[i, 3] - lstate[o + 1]
+                    dur = rows[i, 1] - lstate[o + 2]
                     hmax = lstate[o + 5]
                     rise = hmax - lstate[o + 3]
                     mvx = dist / dur
                     counts[s, N_BOUNCES] += 1
-                    if dist < -tie:
-                        counts[s, N_BACKWARD] += 1
-                    if dist > tie:
-                        counts[s, N_FORWARD] += 1
+                    counts[s, N_BACKWARD] += dist < -tie
+                    counts[s, N_FORWARD] += dist > tie
                     j = k[s, HEIGHT]
                     vals[s, HEIGHT, j] = hmax
                     vals[s, RISE, j] = rise
@@ -298,17 +311,18 @@ def tally_landing(rows, final, prev_resolved, lstate, min_ft, min_rise, tie, cou
                     vals[s, REBOUND_VX, j] = lstate[o + 4]
                     k[s, HEIGHT] = j + 1
                     if s == 0 and n_res < cap:
-                        out = res_out[n_res]
-                        out[0] = lstate[o + 2]; out[1] = hmax; out[2] = rise; out[3] = dist
-                        out[4] = dur; out[5] = mvx; out[6] = lstate[o + 4]; out[7] = -r[6]
-                        out[8] = (r[2] + math.pi) % _TWO_PI
+                        r = n_res
+                        res_out[r, 0] = lstate[o + 2]; res_out[r, 1] = hmax; res_out[r, 2] = rise
+                        res_out[r, 3] = dist; res_out[r, 4] = dur; res_out[r, 5] = mvx
+                        res_out[r, 6] = lstate[o + 4]; res_out[r, 7] = -rows[i, 6]
+                        res_out[r, 8] = _phase(rows[i, 2])
                         n_res += 1
             if im or (first and fm):                      # a bounce opens here
                 lstate[o] = 1.0
-                lstate[o + 1] = r[3]
-                lstate[o + 2] = r[1]
-                lstate[o + 3] = r[4]
-                lstate[o + 4] = r[7]
+                lstate[o + 1] = rows[i, 3]
+                lstate[o + 2] = rows[i, 1]
+                lstate[o + 3] = rows[i, 4]
+                lstate[o + 4] = rows[i, 7]
                 lstate[o + 5] = h
             elif lstate[o] != 0.0:
                 hm = lstate[o + 5]
