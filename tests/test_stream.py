@@ -209,6 +209,48 @@ def test_the_monitors_compiled_row_checks_count_like_the_table_monitor(paper_sce
     assert sink.partial({}).plausibility == counts
 
 
+
+@pytest.mark.parametrize("landing", [False, True])
+def test_the_tally_phase_and_blockwise_monitor_match_the_plain_formulas(paper_scenes, landing):
+    """Rows over three tally blocks with planted phases (every branch of the shortcut for
+    (p + pi) % 2 pi, also the modulo itself) and planted violations at block edges: the phase
+    histogram and exact sum, and the monitor counts, equal the plain per-row formulas."""
+    from bullet_salt.backends import tally as T
+    from bullet_salt.stream import _zeros
+    sc = paper_scenes["A"]
+    n = 2 * T.BLOCK + 300
+    df = simulate(sc, n_bounces=n, skip=0, seed=1)
+    df.attrs = {}
+    rows = np.ascontiguousarray(table_rows(df, 1)[0][:n])
+    imp = np.flatnonzero(rows[:, 0] == 0.0)
+    planted = [-10.0, -math.pi, -3.0, 3 * math.pi, 3 * math.pi - 1e-15, 3 * math.pi + 1e-15, 1e20,
+               -1e-300, 5e-324, math.pi, 7.0, 2.0 ** 40, math.inf, math.nan]
+    rows[imp[:len(planted)] + T.BLOCK - 5, 2] = planted            # around the first block edge
+    for i in (0, T.BLOCK - 1, T.BLOCK, 2 * T.BLOCK, n - 1):
+        rows[i, 5] = math.nan
+    rows[T.BLOCK + 100, 4] = -sc.plate.ay - sc.particle.diameter    # below the plate
+    mon = np.full(6, math.nan)
+    mon[T.MON_ROUNDOFF], mon[T.MON_AW] = plausibility.ROUNDOFF, sc.plate.speed_amplitude
+    mon[T.MON_EMAX], mon[T.MON_TOL] = plausibility.max_restitution(sc), 0.0
+    mon[T.MON_DEPTH], mon[T.MON_AY] = 0.5 * sc.particle.diameter, sc.plate.ay
+    a, mc, res = _zeros(), np.zeros(3, dtype=np.int64), np.empty((n, 9))
+    args = (1e-4, 1e-6, 1e-12, a["counts"], a["n"], a["vmin"], a["vmax"], a["acc"], a["hist"],
+            res, T.scratch(), mon, mc)
+    if landing:
+        T.tally_landing(rows, True, False, T.landing_state(), *args)
+        phase_sum = a["hist"][1, T.PHASE], a["acc"][1, T.PHASE]        # subset "all"
+    else:
+        T.tally(rows, True, False, *args)
+        phase_sum = a["hist"][:, T.PHASE].sum(0), a["acc"][:, T.PHASE].sum(0)
+    want = np.array([(float(p) + math.pi) % (2 * math.pi) for p in rows[imp, 2]])
+    want = want[np.isfinite(want)]
+    np.testing.assert_array_equal(phase_sum[0], lattice.histogram(want))
+    np.testing.assert_array_equal(phase_sum[1], lattice.exact_accumulator(want))
+    cols = {c: rows[:, T.COLUMNS.index(c)] for c in plausibility.FINITE_COLUMNS}
+    masks = plausibility.row_violations(cols, lambda idx: rows[idx, 0] == 0.0, sc, {})
+    assert list(mc) == [int(masks[c].sum()) for c in plausibility.CHECKS]
+    assert mc[T.NON_FINITE] == 5 + 2 and mc[T.BELOW] >= 1             # the NaN rows, inf and NaN phase
+
 @pytest.mark.parametrize("backend", ["reference", "bullet", "mujoco"])
 def test_time_limited_runs_on_every_backend(paper_scenes, backend):
     """n_bounces=None runs each particle until t_end; the streamed statistics (both bounce
