@@ -227,7 +227,7 @@ def _quantiles(hists: np.ndarray, n: np.ndarray, vmin: np.ndarray, vmax: np.ndar
     """(q05, median, q95 of each quantity [quantities, 3], rank error bound of each): the
     compiled read-out of :func:`bullet_salt.lattice.quantile_from_histogram` (same doubles);
     ``hists``: [classes to merge, quantities, N_BUCKETS]."""
-    from .backends.readout import quantiles
+    from .backends.tally import quantiles
     out = np.full((len(n), len(_QS)), math.nan)
     err = quantiles(hists, np.ascontiguousarray(n, dtype=np.int64), np.ascontiguousarray(vmin, dtype=np.float64),
                     np.ascontiguousarray(vmax, dtype=np.float64), np.array(_QS), out)

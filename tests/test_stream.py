@@ -82,10 +82,10 @@ def test_scalar_bucket_equals_the_vectorised_one():
 
 
 def test_compiled_readout_equals_the_lattice_readout():
-    """backends.readout.quantiles (what PartialStatistics.result uses) returns the doubles of
+    """backends.tally.quantiles (what PartialStatistics.result uses) returns the doubles of
     lattice.quantile_from_histogram, for merged classes, signed and atom-heavy values and
     tiny counts."""
-    from bullet_salt.backends.readout import quantiles
+    from bullet_salt.backends.tally import quantiles
     rng = np.random.default_rng(6)
     qs = (0.05, 0.5, 0.95)
     sets = [rng.standard_normal(5000) * 1e-3, rng.lognormal(-9, 2, 3000), np.round(rng.random(4000), 2),

@@ -497,7 +497,7 @@ def warm_worker(stream: bool = False) -> float:
     simulate(scene, n_bounces=2, skip=0)
     if stream:
         from ..stream import partial_statistics
-        partial_statistics(scene, n_bounces=2, skip=0)
+        partial_statistics(scene, n_bounces=2, skip=0).result()   # the tally and the read-out
     return time.perf_counter() - t
 
 
