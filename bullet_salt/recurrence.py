@@ -316,10 +316,13 @@ def _rerun_reference(scene, start: dict[str, list[float]], n_bounces: int, t_end
     return engine.run(scene, pd.DataFrame(start), n_bounces, t_end, 0, **opts)
 
 
-def _kick(attrs: dict[str, Any], g: dict[str, np.ndarray], rows: _Rows, a: int, p: int,
-          cycles: int, kick: float, kick_tol: float, scales: dict[str, float], cols) -> KickResult:
+def _kick(attrs: dict[str, Any], g: dict[str, np.ndarray], rows: _Rows | None, a: int, p: int,
+          cycles: int, kick: float, kick_tol: float, scales: dict[str, float], cols,
+          orbit: tuple[_Rows, float] | None = None) -> KickResult:
     """Re-run the reference after row a with v_y kicked by ``kick`` for KICK_PERIODS periods and
-    compare event j with the period's row a + 1 + (j mod p) (module docstring)."""
+    compare event j with the period's row a + 1 + (j mod p) (module docstring), or, with
+    ``orbit`` = (rows of the unkicked re-run from the same restart, its first event's time), with
+    that re-run's row j (a period longer than the rows kept: :func:`_orbit`)."""
     from .params import Scene
     scene = Scene.from_dict(attrs["scene"])
     kscene, start, _s0 = kicked_start(scene, attrs, g, a, kick)
@@ -331,12 +334,15 @@ def _kick(attrs: dict[str, Any], g: dict[str, np.ndarray], rows: _Rows, a: int, 
         return KickResult(kick, False, int(len(k)), math.inf, math.inf, math.nan)
     k.attrs = {}
     kc = _Rows({c: k[c].to_numpy() for c in k.columns}, scales, cols)   # kc.n = n complete rows
-    ref = a + 1 + np.arange(n) % p
+    if orbit is None:
+        ref, first_t = a + 1 + np.arange(n) % p, float(g["flight_time"][a])
+    else:
+        (rows, first_t), ref = orbit, np.arange(n)
     kinds_ok = bool((kc.kind == rows.kind[ref]).all() and (kc.contact == rows.contact[ref]).all())
     d = np.abs(kc.mat[:n] - rows.mat[ref])
     d[:, kc.circular] = np.minimum(d[:, kc.circular], 1.0 - d[:, kc.circular])
     d = np.where(np.isnan(d), np.inf, d)
-    first = abs(float(k["t"].iloc[0]) - float(g["flight_time"][a])) / period
+    first = abs(float(k["t"].iloc[0]) - first_t) / period
     dev = max(float(d.max()), first)
     ret = float(d[-1].max())
     t = k["t"].to_numpy()
@@ -346,6 +352,66 @@ def _kick(attrs: dict[str, Any], g: dict[str, np.ndarray], rows: _Rows, a: int, 
     same = kinds_ok and cyc_ok and ret <= kick_tol
     return KickResult(kick, same, n, dev if kinds_ok else math.inf, ret if kinds_ok else math.inf,
                       k_cycles)
+
+
+#: columns of a release row that must repeat bit for bit for a period found from release
+#: states (:func:`_release_period`): the row's own state (not t, x: they grow along the run)
+RELEASE_STATE_COLUMNS = ("kind_code", "phase", "y", "vx_in", "vy_in", "vx_out", "vy_out", "vsx", "vsy",
+                         "contact", "height")
+
+
+def _release_period(rel: np.ndarray, min_repeats: int) -> tuple[int, int, int] | None:
+    """(period in events P, in releases q, index in ``rel`` of the anchor release) of the
+    smallest q for which the last min_repeats·q + 1 release rows repeat with period q (the
+    release state seen min_repeats + 1 times, min_repeats full periods), bit for bit in
+    :data:`RELEASE_STATE_COLUMNS` and at one event gap P; None if there is none.
+
+    ``rel``: a particle's last release rows (:data:`bullet_salt.stream.RELEASE_COLUMNS`). The
+    reference keeps the plate phase as integer cycles + θ, so a release state that repeats bit
+    for bit repeats everything after it: the events end in a period of P events. The anchor is
+    the release that starts the last full period."""
+    from .events import ROW_COLUMNS
+    m = len(rel)
+    if m < min_repeats + 1:
+        return None
+    state = rel[:, [ROW_COLUMNS.index(c) for c in RELEASE_STATE_COLUMNS]].copy().view(np.int64)
+    event = rel[:, len(ROW_COLUMNS)]
+    for q in range(1, (m - 1) // min_repeats + 1):
+        i = np.arange(m - 1 - min_repeats * q, m - q)   # min_repeats full periods end at the last release
+        gaps = event[i + q] - event[i]
+        if (state[i] == state[i + q]).all() and (gaps == gaps[0]).all() and gaps[0] > 0:
+            return int(gaps[0]), q, m - 1 - q
+    return None
+
+
+def _orbit(attrs: dict[str, Any], g: dict[str, np.ndarray], p: int, cycles: int, kick_tol: float,
+           scales: dict[str, float], cols) -> tuple[_Rows, float] | None:
+    """The unkicked re-run from the release in ``g`` (row 0; the restart of
+    :func:`kicked_start` with κ = 0) for KICK_PERIODS periods of ``p`` events: (its rows, its
+    first event's time), or None when it does not follow the period (each period after
+    ``cycles`` plate cycles within ``kick_tol``, the same kinds and contact flags, back at its
+    first period's last state within ``kick_tol``): the orbit does not survive the restart's
+    round-off, i.e. it is fragile."""
+    from .params import Scene
+    scene = Scene.from_dict(attrs["scene"])
+    oscene, start, _s0 = kicked_start(scene, attrs, g, 0, 0.0)
+    period = scales["time"]
+    n = KICK_PERIODS * p
+    o = _rerun_reference(oscene, start, n + 1, 2.0 * KICK_PERIODS * (cycles + 1) * period,
+                         _rerun_options(attrs))
+    if len(o) < n + 1:
+        return None
+    o.attrs = {}
+    oc = _Rows({c: o[c].to_numpy() for c in o.columns}, scales, cols)
+    t = o["t"].to_numpy()
+    i = np.arange(n - p)
+    same = bool((oc.kind[i] == oc.kind[i + p]).all() and (oc.contact[i] == oc.contact[i + p]).all())
+    d = np.abs(oc.mat[n - 1] - oc.mat[p - 1])
+    d[oc.circular] = np.minimum(d[oc.circular], 1.0 - d[oc.circular])
+    same = same and float(np.where(np.isnan(d), np.inf, d).max()) <= kick_tol
+    same = same and all(abs(float(t[j * p - 1]) / period - j * cycles) <= kick_tol   # t = 0: the release
+                        for j in range(1, KICK_PERIODS + 1))
+    return (oc, float(t[0])) if same else None
 
 
 # --- public entry -----------------------------------------------------------------------------
@@ -379,14 +445,20 @@ def recurrence(table: pd.DataFrame, tol: float = DEFAULT_TOL,
 
 def recurrence_of_rows(rows: dict[int, np.ndarray], attrs: dict[str, Any], tol: float = DEFAULT_TOL,
                        kicks: Sequence[float] = DEFAULT_KICKS, kick_tol: float = DEFAULT_KICK_TOL,
-                       min_repeats: int = DEFAULT_MIN_REPEATS) -> Recurrence:
+                       min_repeats: int = DEFAULT_MIN_REPEATS,
+                       releases: dict[int, np.ndarray] | None = None) -> Recurrence:
     """:func:`recurrence` of the event table that :func:`bullet_salt.events.build_table` would
     build from raw rows, without building it: ``rows`` {particle id: float64 [m, >= 13] in the
     reference kernel's layout (:data:`bullet_salt.events.ROW_COLUMNS`), in event order},
     ``attrs`` the run's record (``scene``, ``backend``, ...). The table columns are derived with
     build_table's float operations, events are numbered from 0 per particle, and particles keep
     their ids. A streamed sweep task's tails go through here (a few ms for 20 000 rows instead
-    of ~10 ms through a DataFrame). No spin columns: the rows do not carry them."""
+    of ~10 ms through a DataFrame). No spin columns: the rows do not carry them.
+
+    ``releases``: {particle id: its last release rows (:data:`bullet_salt.stream.RELEASE_COLUMNS`,
+    e.g. ``PartialStatistics.releases``)}. A particle whose rows hold no period is then also
+    searched for a release state that repeats bit for bit (:func:`_release_record`): periods
+    longer than half the rows kept are found too, and kicked against an unkicked re-run."""
     kicks = _check_arguments(tol, kicks, kick_tol, min_repeats)
     from .events import KINDS, ROW_COLUMNS
     kinds = np.array(KINDS, dtype=object)
@@ -410,7 +482,7 @@ def recurrence_of_rows(rows: dict[int, np.ndarray], attrs: dict[str, Any], tol: 
     sc = attrs.get("scene")
     if not sc:
         raise InputError("recurrence_of_rows needs attrs['scene'] (the column scales come from it)")
-    return _search(groups, attrs, _scene_scales(sc), cols, tol, kicks, kick_tol, min_repeats)
+    return _search(groups, attrs, _scene_scales(sc), cols, tol, kicks, kick_tol, min_repeats, releases)
 
 
 def _check_arguments(tol, kicks, kick_tol, min_repeats) -> tuple[float, ...]:
@@ -429,14 +501,95 @@ def _check_arguments(tol, kicks, kick_tol, min_repeats) -> tuple[float, ...]:
 #: kick verdicts of this process, {(scene, re-run options, anchor state, period, kick, kick_tol):
 #: KickResult}: the kicked re-run depends only on these, so a sweep's seeds that settle on the
 #: same orbit are kicked once (at most _KICK_CACHE_MAX entries, oldest dropped first)
-_KICK_CACHE: dict[bytes, KickResult] = {}
+_KICK_CACHE: dict[bytes, Any] = {}
 _KICK_CACHE_MAX = 256
 
 
+def _not_tested(kicks, can_kick: bool, backend, spread) -> str | None:
+    """Why a period is not kicked (None: it is)."""
+    if not kicks:
+        return "not tested (no kicks)"
+    if not can_kick:
+        return (f"not tested: kicked re-runs use the exact reference; this table is from backend "
+                f"{backend!r}")
+    if spread:
+        return "not tested: restitution_spread > 0 (every re-run draws other e_i)"
+    return None
+
+
+def _release_record(pid: int, rel: np.ndarray, attrs: dict[str, Any], scales: dict[str, float], cols,
+                    run_key: bytes, can_kick: bool, backend, spread, kicks: tuple[float, ...],
+                    kick_tol: float, min_repeats: int, n_rel: int) -> Recurrence | None:
+    """The record of a period found from repeating release states (:func:`_release_period`),
+    for a particle whose kept rows are shorter than two periods; None if none repeats.
+
+    It is kicked like a period found in the rows, from the release that starts the last full
+    period, but each kicked run is compared with an unkicked re-run from the same restart
+    (:func:`_orbit`) instead of the table's rows; when that re-run itself leaves the period the
+    orbit is fragile (robust False, no kicks run). ``onset_event`` is the first release of the
+    repeats seen (the period may have started earlier), ``n_repeats`` None, ``max_mismatch``
+    0 (bit-identical states)."""
+    from .events import KINDS, ROW_COLUMNS
+    found = _release_period(rel, min_repeats)
+    if found is None:
+        return None
+    P, q, k = found
+    col = {c: rel[:, j] for j, c in enumerate(ROW_COLUMNS)}
+    ev = rel[:, len(ROW_COLUMNS)]
+    t_next, x_next = rel[:, len(ROW_COLUMNS) + 1], rel[:, len(ROW_COLUMNS) + 2]
+    m = len(rel)
+    cycles = int(round((col["t"][m - 1] - col["t"][k]) / scales["time"]))
+    g = {c: col[c][k:k + 1] for c in ("phase", "y", "vx_out", "vy_out")}
+    g["flight_time"] = t_next[k:k + 1] - col["t"][k:k + 1]
+    note = _not_tested(kicks, can_kick, backend, spread)
+    results: tuple[KickResult, ...] = ()
+    if note is not None:
+        robust = None
+    elif not math.isfinite(float(g["flight_time"][0])):
+        robust, note = None, "not tested: the anchor release has no next event"
+    else:
+        key = run_key + b"release" + np.array([g[c][0] for c in ("phase", "y", "vx_out", "vy_out")]
+                                              + [P, cycles, kick_tol]).tobytes()
+        okey = key + b"orbit"
+        if okey not in _KICK_CACHE:
+            orbit = _orbit(attrs, g, P, cycles, kick_tol, scales, cols)
+            _cache(okey, orbit if orbit is not None else False)
+        orbit = _KICK_CACHE[okey]
+        if orbit is False:
+            robust, note = False, ("the unkicked restart from the release leaves the period (period "
+                                   "found from repeating release states, longer than the kept rows)")
+        else:
+            out = []
+            for kk in kicks:
+                kkey = key + np.float64(kk).tobytes()
+                if kkey not in _KICK_CACHE:
+                    _cache(kkey, _kick(attrs, g, None, 0, P, cycles, kk, kick_tol, scales, cols, orbit=orbit))
+                out.append(_KICK_CACHE[kkey])
+            results = tuple(out)
+            robust = all(r.same for r in results)
+            note = (f"period found from repeating release states (longer than the kept rows); kicked "
+                    f"v_y after the release by {', '.join(f'{x:g}' for x in kicks)}, compared with "
+                    f"the unkicked re-run: " + ("same orbit every time" if robust else "the orbit changed"))
+    onset = int(ev[m - 1 - min_repeats * q])
+    return Recurrence(True, P, cycles, robust, particle=pid, onset_event=onset, n_repeats=None,
+                      period_releases=q, anchor=KINDS[1], anchor_phase=float(col["phase"][k]),
+                      max_mismatch=0.0, kicks=results, robust_note=note, n_releases=q, n_periodic=1,
+                      n_fragile=int(robust is False))
+
+
+def _cache(key: bytes, value: Any) -> None:
+    """Keep ``value`` in the process's kick cache (oldest entry dropped beyond _KICK_CACHE_MAX)."""
+    if len(_KICK_CACHE) >= _KICK_CACHE_MAX:
+        del _KICK_CACHE[next(iter(_KICK_CACHE))]
+    _KICK_CACHE[key] = value
+
+
 def _search(groups, attrs: dict[str, Any], scales: dict[str, float], cols, tol: float,
-            kicks: tuple[float, ...], kick_tol: float, min_repeats: int) -> Recurrence:
+            kicks: tuple[float, ...], kick_tol: float, min_repeats: int,
+            releases: dict[int, np.ndarray] | None = None) -> Recurrence:
     """The per-particle search and kicks of :func:`recurrence`; ``groups``: (particle id,
-    {column: values in event order}) per particle."""
+    {column: values in event order}) per particle; ``releases``: {particle id: its last
+    release rows} searched when its rows hold no period (:func:`_release_record`)."""
     import json
     backend = attrs.get("backend")
     can_kick = backend == "reference" and bool(attrs.get("scene"))
@@ -451,6 +604,13 @@ def _search(groups, attrs: dict[str, Any], scales: dict[str, float], cols, tol: 
         states.append(np.stack([g["phase"][is_rel], g["vy_out"][is_rel]], axis=1))
         n_rel = int(is_rel.sum())
         rows, p, onset, mism = _detect(g, scales, cols, tol, min_repeats)
+        rel = None if p is not None or releases is None else releases.get(pid)
+        if rel is not None and len(rel):
+            long = _release_record(pid, rel, attrs, scales, cols, run_key, can_kick, backend, spread,
+                                   kicks, kick_tol, min_repeats, n_rel)
+            if long is not None:
+                per.append(long)
+                continue
         if p is None:
             per.append(Recurrence(False, None, None, None, particle=pid, n_releases=n_rel,
                                   robust_note="not periodic"))
@@ -459,13 +619,9 @@ def _search(groups, attrs: dict[str, Any], scales: dict[str, float], cols, tol: 
         n_rel = int((rows.kind[onset:onset + p] == "release").sum())
         a = _anchor(rows, onset, p)
         results: tuple[KickResult, ...] = ()
-        if not kicks:
-            robust, note = None, "not tested (no kicks)"
-        elif not can_kick:
-            robust, note = None, (f"not tested: kicked re-runs use the exact reference; this table "
-                                  f"is from backend {backend!r}")
-        elif spread:
-            robust, note = None, "not tested: restitution_spread > 0 (every re-run draws other e_i)"
+        note = _not_tested(kicks, can_kick, backend, spread)
+        if note is not None:
+            robust = None
         elif a is None:
             robust, note = None, "not tested: no event of the period starts a free flight"
         else:
@@ -476,9 +632,7 @@ def _search(groups, attrs: dict[str, Any], scales: dict[str, float], cols, tol: 
             for k in kicks:
                 kk = key + np.float64(k).tobytes()
                 if kk not in _KICK_CACHE:
-                    if len(_KICK_CACHE) >= _KICK_CACHE_MAX:
-                        del _KICK_CACHE[next(iter(_KICK_CACHE))]
-                    _KICK_CACHE[kk] = _kick(attrs, g, rows, a, p, cycles, k, kick_tol, scales, cols)
+                    _cache(kk, _kick(attrs, g, rows, a, p, cycles, k, kick_tol, scales, cols))
                 out.append(_KICK_CACHE[kk])
             results = tuple(out)
             robust = all(r.same for r in results)

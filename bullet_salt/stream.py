@@ -52,6 +52,12 @@ CHUNK_ROWS = 1 << 16
 #: events per particle kept by ``keep_tail`` (the sweep's recurrence flags of a streamed task:
 #: periods of up to half of it are found)
 TAIL_ROWS = 20000
+#: release rows per particle kept by ``keep_tail`` (the sweep's recurrence flags of periods too
+#: long for the tail: a repeat of the release state, ``recurrence.recurrence_of_rows``)
+RELEASE_ROWS = 64
+#: columns of a kept release row: the row (:data:`ROW_COLUMNS`), its event index in the
+#: particle's run, and t, x of the particle's next event (NaN after its last event)
+RELEASE_COLUMNS = ROW_COLUMNS + ("event", "t_next", "x_next")
 _QS = (0.05, 0.5, 0.95)
 #: attrs added up over partials (the others are per particle or must agree)
 _SUMMED = ("forced_roots", "forced_transition_steps", "wall_time_s", "kernel_time_s")
@@ -80,7 +86,8 @@ class PartialStatistics:
     impacts, impacts on a descending plate), ``n`` [2, 8] finite values, ``vmin`` / ``vmax``
     [2, 8], ``acc`` [2, 8, 2, 2048] exact sums, ``hist`` [2, 8, N_BUCKETS] fine histograms;
     ``plausibility``: {check: count} of :mod:`bullet_salt.plausibility`; ``tails``: {particle id:
-    its last rows} when kept (``keep_tail``). ``particles``: {particle id:
+    its last rows} and ``releases``: {particle id: its last :data:`RELEASE_ROWS` release rows,
+    :data:`RELEASE_COLUMNS`} when kept (``keep_tail``). ``particles``: {particle id:
     {t_first, t_last, x_first, x_last [s, m], n_events, ended_by, final_state}}; ``attrs``:
     the run record (:func:`partial_statistics`); ``resolved_rows``: {particle id: DataFrame}
     of resolved bounces when kept.
@@ -96,6 +103,7 @@ class PartialStatistics:
         self.attrs: dict[str, Any] = {}
         self.resolved_rows: dict[int, pd.DataFrame] = {}
         self.tails: dict[int, np.ndarray] = {}
+        self.releases: dict[int, np.ndarray] = {}
         self.plausibility = {name: 0 for name in plausibility.CHECKS}
 
     # --- combining --------------------------------------------------------------------------
@@ -118,6 +126,7 @@ class PartialStatistics:
         self.particles.update(other.particles)
         self.resolved_rows.update(other.resolved_rows)
         self.tails.update(other.tails)
+        self.releases.update(other.releases)
         for name, v in other.plausibility.items():
             self.plausibility[name] = self.plausibility.get(name, 0) + v
         self.attrs = _merge_attrs(self.attrs, other.attrs)
@@ -357,6 +366,7 @@ class StatisticsSink:
                 if old is not None and len(new) < TAIL_ROWS:
                     new = np.concatenate([old[len(old) - (TAIL_ROWS - len(new)):], new])
                 tr["tail"] = new
+                _keep_releases(tr, rows, keep)
             if self.progress is not None:
                 if self.by_time:
                     self.progress(tr["t_last"] - (tr["t_first"] if math.isnan(before) else before))
@@ -384,8 +394,27 @@ class StatisticsSink:
                 out.resolved_rows[pid] = _resolved_frame(rows, pid)
             if self.keep_tail:
                 out.tails[pid] = tr.get("tail", np.empty((0, len(ROW_COLUMNS))))
+                out.releases[pid] = tr.get("releases", np.empty((0, len(RELEASE_COLUMNS))))
         out.attrs = attrs
         return out
+
+
+def _keep_releases(tr: dict[str, Any], rows: np.ndarray, keep: int) -> None:
+    """Append the release rows among the ``keep`` rows just tallied (with their event index
+    and the next event's t, x) to the particle's record ``tr``, keeping the last RELEASE_ROWS."""
+    rel = np.flatnonzero(rows[:keep, 0] == 1.0)[-RELEASE_ROWS:]
+    if not len(rel):
+        return
+    block = np.full((len(rel), len(RELEASE_COLUMNS)), np.nan)
+    nr = len(ROW_COLUMNS)
+    block[:, :nr] = rows[rel, :nr]
+    block[:, nr] = tr["n_events"] - keep + rel
+    nxt = rel + 1
+    has = nxt < len(rows)
+    block[has, nr + 1] = rows[nxt[has], 1]
+    block[has, nr + 2] = rows[nxt[has], 3]
+    old = tr.get("releases")
+    tr["releases"] = block if old is None else np.concatenate([old, block])[-RELEASE_ROWS:]
 
 
 def partial_statistics(scene: Scene, backend: str = "reference", t_end: float | None = None,
@@ -405,7 +434,8 @@ def partial_statistics(scene: Scene, backend: str = "reference", t_end: float | 
     :func:`bullet_salt.stats.bounce_statistics`);
     ``chunk_rows``: rows per chunk of a streaming backend (>= 2; the results do not depend
     on it); ``keep_resolved``: keep the resolved bounces' rows (``resolved_table``);
-    ``keep_tail``: keep each particle's last :data:`TAIL_ROWS` events (``tail_table``).
+    ``keep_tail``: keep each particle's last :data:`TAIL_ROWS` events (``tail_table``) and
+    its last :data:`RELEASE_ROWS` release rows (``releases``).
     """
     engine, options, starts, n_bounces, t_end, skip = prepare_run(
         scene, backend, n_bounces, t_end, n_particles, seed, skip, initial_state, backend_options)

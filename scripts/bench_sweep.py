@@ -5,6 +5,7 @@ the kernel. Prints one JSON document (also written to --json).
 
     python scripts/bench_sweep.py [--repeats 3] [--json bench_sweep.json] [--skip-dask]
     python scripts/bench_sweep.py --parts store --store-tasks 128 --store-bounces 100000
+    python scripts/bench_sweep.py --parts store --stores statistics --store-tasks 1024 --store-bounces 100000
 
 The machine may be shared: ``os.getloadavg()`` is recorded before and after each part.
 """
@@ -167,6 +168,9 @@ def store_overhead(work: Path, repeats: int, store: str, n_tasks: int, n_bounces
     ``kernel_time_s``): everything else (pool start, the chunked driver, tallying or building
     and encoding the table, files, summary, maps, plots) counts as outside.
     ``outside_kernel_after_start``: the same from each worker's first task on.
+    Fixed costs: ``before_start_s`` (reading the sweep, the manifest: both cores idle),
+    ``startup_core_s`` (Σ over workers of the time to their first task: spawn, imports, numba)
+    and ``results_s`` (summary, maps, plot: one core).
     """
     path = write_sweep(work, f"store_{store}_{n_tasks}x{n_bounces}", f"""backends = ["reference"]
 store = "{store}"
@@ -190,6 +194,8 @@ skip = 0
         startup = sum(v - res["start_epoch"] for v in first.values())
         total_cap = res["total_s"] * workers
         rows.append({"total_s": res["total_s"], "wall_s": res["wall_s"], "results_s": res["results_s"],
+                     "before_start_s": res["total_s"] - res["wall_s"] - res["results_s"],
+                     "startup_core_s": startup,
                      "outside_kernel": 1 - kern / total_cap,
                      "outside_kernel_after_start": 1 - kern / (res["wall_s"] * workers - startup),
                      "median_kernel_s": statistics.median(x["kernel_s"] for x in ok),
@@ -216,6 +222,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--store-tasks", type=int, default=128, help="tasks of the streamed-store sweep")
     ap.add_argument("--store-bounces", type=lambda t: [int(float(v)) for v in t.split(",")], default=[100000],
                     help="events per task of the streamed-store sweeps (comma-separated)")
+    ap.add_argument("--stores", default="statistics,events",
+                    help="stores of the streamed-store sweeps (comma-separated)")
     ap.add_argument("--parts", default="identical,scaling,overhead,store")
     args = ap.parse_args(argv)
     parts = args.parts.split(",")
@@ -234,7 +242,7 @@ def main(argv: list[str] | None = None) -> int:
             report["overhead_reference_256x2000"] = overhead(work, args.repeats, "reference", 256, 2000)
         if "store" in parts:
             for nb in args.store_bounces:
-                for store in ("statistics", "events"):
+                for store in args.stores.split(","):
                     report[f"store_{store}_{args.store_tasks}x{nb}"] = store_overhead(
                         work, args.repeats, store, args.store_tasks, nb)
     text = dumps(report, indent=1)

@@ -137,3 +137,44 @@ def test_recurrence_of_raw_rows_equals_the_tables(paper_scenes, scene, changes, 
     assert recurrence_row(part.tails, attrs) == recurrence_row(part.tail_table(), attrs)
     if periodic:
         assert all(q.kicks for q in fast.particles if q.periodic)
+
+
+def test_streamed_flags_find_a_period_longer_than_the_tail(paper_scenes):
+    """Paper A at e = 0.9 (1e5 events from rest) ends on a fragile orbit of 20 222 events, longer
+    than half the streamed tail (TAIL_ROWS = 20 000): the release rows kept by the sink find it,
+    with the event table's flags, and their event numbers are the table's."""
+    from bullet_salt.recurrence import _KICK_CACHE
+    from bullet_salt.stream import TAIL_ROWS, partial_statistics
+    sc = paper_scenes["A"].replace(**{"particle.restitution": 0.9})
+    df = simulate(sc, n_bounces=100000, seed=0, skip=0)
+    attrs = df.attrs
+    table_row = recurrence_row(df, attrs)
+    assert (table_row["periodic"], table_row["period_events"], table_row["robust"]) == (True, 20222, False)
+    assert table_row["period_events"] > TAIL_ROWS // 2
+    part = partial_statistics(sc, n_bounces=100000, seed=0, skip=0, keep_tail=True)
+    pattrs = part.result()["run"]["attrs"]
+    assert recurrence_row(part.tails, pattrs)["periodic"] is False          # the tail alone misses it
+    _KICK_CACHE.clear()
+    assert recurrence_row(part.tails, pattrs, part.releases) == table_row
+    rel = part.releases[0]
+    assert rel[:, 13].astype(int).tolist() == df.loc[df["kind"] == "release", "bounce"].tolist()[-len(rel):]
+
+
+def test_release_path_kicks_a_robust_orbit(paper_scenes):
+    """A period found from repeating release states is kicked against an unkicked re-run: paper
+    C's 13-event orbit (tails cut to 20 rows, too short for the row search) is robust there
+    too, with the table's period, cycles and verdicts; without kicks it is not tested."""
+    from bullet_salt.recurrence import _KICK_CACHE, recurrence_of_rows
+    from bullet_salt.stream import partial_statistics
+    part = partial_statistics(paper_scenes["C"], n_bounces=400, seed=0, keep_tail=True)
+    attrs = part.result()["run"]["attrs"]
+    short = {k: v[-20:] for k, v in part.tails.items()}
+    assert not recurrence_of_rows(short, attrs).periodic
+    _KICK_CACHE.clear()
+    q = recurrence_of_rows(short, attrs, releases=part.releases).particles[0]
+    full = recurrence(part.tail_table()).particles[0]
+    assert (q.periodic, q.period_events, q.period_cycles, q.robust) == (True, 13, 13, True)
+    assert (full.period_events, full.period_cycles, full.robust) == (13, 13, True)
+    assert [k.same for k in q.kicks] == [True, True] and all(k.return_deviation < 1e-9 for k in q.kicks)
+    assert q.max_mismatch == 0.0 and q.anchor == "release" and q.period_releases == 1
+    assert recurrence_of_rows(short, attrs, kicks=(), releases=part.releases).robust is None

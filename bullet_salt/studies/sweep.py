@@ -458,7 +458,8 @@ def statistics_columns(st: dict[str, Any]) -> dict[str, np.ndarray]:
     return {k: np.array([v], dtype=np.int64 if isinstance(v, int) else np.float64) for k, v in row.items()}
 
 
-def recurrence_row(df: pd.DataFrame | dict[int, np.ndarray], attrs: dict[str, Any]) -> dict[str, Any]:
+def recurrence_row(df: pd.DataFrame | dict[int, np.ndarray], attrs: dict[str, Any],
+                   releases: dict[int, np.ndarray] | None = None) -> dict[str, Any]:
     """The task's recurrence flags (:func:`stats.recurrence` of the table with ``attrs``):
     ``periodic`` (some particle repeats exactly), ``period_events``, ``period_cycles`` (most
     common period; None if not periodic), ``robust`` (None: not periodic or not tested),
@@ -467,10 +468,11 @@ def recurrence_row(df: pd.DataFrame | dict[int, np.ndarray], attrs: dict[str, An
     streamed task (``store`` other than "events") passes its tails, {particle id: raw rows of
     its last :data:`bullet_salt.stream.TAIL_ROWS` events}
     (:func:`bullet_salt.recurrence.recurrence_of_rows`: the same flags as the tail table's,
-    no table built): periods up to half of it are found."""
+    no table built) and ``releases``, its last release rows: periods up to half the tail are
+    found in the tail, longer ones from a release state that repeats bit for bit."""
     if isinstance(df, dict):
         from ..recurrence import recurrence_of_rows
-        r = recurrence_of_rows(df, attrs)
+        r = recurrence_of_rows(df, attrs, releases=releases)
     else:
         table = df.copy(deep=False)
         table.attrs = attrs
@@ -534,7 +536,7 @@ def run_task(task: Task, out: str | None = None) -> TaskResult:
             # attrs say how they were made (definition, resolution, quantile method and errors)
             attrs = {**st["run"]["attrs"], "plausibility": st["plausibility"],
                      "statistics": {k: st[k] for k in ("definition", "resolution", "quantiles")}}
-            row = {**summary_from_statistics(st), **recurrence_row(part.tails, attrs)}
+            row = {**summary_from_statistics(st), **recurrence_row(part.tails, attrs, part.releases)}
             df = statistics_columns(st) if store == "statistics" else part.resolved_table()
         res.backend_s = float(attrs.get("wall_time_s", math.nan))
         res.kernel_s = attrs.get("kernel_time_s")
