@@ -82,6 +82,15 @@ def prepare_out_dir(path: str | Path) -> Path:
 def json_clean(obj: Any) -> Any:
     """JSON-safe copy: numpy scalars/arrays to Python, tuples to lists, NaN/inf to None, keys to
     str, anything else unknown (paths, dataclasses' reprs) to its ``str``."""
+    t = type(obj)                  # exact built-in types first: the ABC checks below are slow
+    if t is float:
+        return obj if math.isfinite(obj) else None
+    if t is str or t is int or t is bool or obj is None:
+        return obj
+    if t is dict:
+        return {str(k): json_clean(v) for k, v in obj.items()}
+    if t is list or t is tuple:
+        return [json_clean(v) for v in obj]
     if isinstance(obj, Mapping):
         return {str(k): json_clean(v) for k, v in obj.items()}
     if isinstance(obj, (list, tuple)):
