@@ -519,7 +519,7 @@ def _not_tested(kicks, can_kick: bool, backend, spread) -> str | None:
 
 def _release_record(pid: int, rel: np.ndarray, attrs: dict[str, Any], scales: dict[str, float], cols,
                     run_key: bytes, can_kick: bool, backend, spread, kicks: tuple[float, ...],
-                    kick_tol: float, min_repeats: int, n_rel: int) -> Recurrence | None:
+                    kick_tol: float, min_repeats: int) -> Recurrence | None:
     """The record of a period found from repeating release states (:func:`_release_period`),
     for a particle whose kept rows are shorter than two periods; None if none repeats.
 
@@ -536,7 +536,7 @@ def _release_record(pid: int, rel: np.ndarray, attrs: dict[str, Any], scales: di
     P, q, k = found
     col = {c: rel[:, j] for j, c in enumerate(ROW_COLUMNS)}
     ev = rel[:, len(ROW_COLUMNS)]
-    t_next, x_next = rel[:, len(ROW_COLUMNS) + 1], rel[:, len(ROW_COLUMNS) + 2]
+    t_next = rel[:, len(ROW_COLUMNS) + 1]
     m = len(rel)
     cycles = int(round((col["t"][m - 1] - col["t"][k]) / scales["time"]))
     g = {c: col[c][k:k + 1] for c in ("phase", "y", "vx_out", "vy_out")}
@@ -550,22 +550,19 @@ def _release_record(pid: int, rel: np.ndarray, attrs: dict[str, Any], scales: di
     else:
         key = run_key + b"release" + np.array([g[c][0] for c in ("phase", "y", "vx_out", "vy_out")]
                                               + [P, cycles, kick_tol]).tobytes()
-        okey = key + b"orbit"
-        if okey not in _KICK_CACHE:
-            orbit = _orbit(attrs, g, P, cycles, kick_tol, scales, cols)
-            _cache(okey, orbit if orbit is not None else False)
-        orbit = _KICK_CACHE[okey]
-        if orbit is False:
+        okey, kkeys = key + b"orbit", [key + np.float64(kk).tobytes() for kk in kicks]
+        if _KICK_CACHE.get(okey) is not False and any(kk not in _KICK_CACHE for kk in kkeys):
+            orbit = _orbit(attrs, g, P, cycles, kick_tol, scales, cols)   # not cached: ~12 floats per event
+            _cache(okey, orbit is not None)
+            if orbit is not None:
+                for kk, kkey in zip(kicks, kkeys):
+                    if kkey not in _KICK_CACHE:
+                        _cache(kkey, _kick(attrs, g, None, 0, P, cycles, kk, kick_tol, scales, cols, orbit=orbit))
+        if _KICK_CACHE.get(okey) is False:
             robust, note = False, ("the unkicked restart from the release leaves the period (period "
                                    "found from repeating release states, longer than the kept rows)")
         else:
-            out = []
-            for kk in kicks:
-                kkey = key + np.float64(kk).tobytes()
-                if kkey not in _KICK_CACHE:
-                    _cache(kkey, _kick(attrs, g, None, 0, P, cycles, kk, kick_tol, scales, cols, orbit=orbit))
-                out.append(_KICK_CACHE[kkey])
-            results = tuple(out)
+            results = tuple(_KICK_CACHE[kkey] for kkey in kkeys)
             robust = all(r.same for r in results)
             note = (f"period found from repeating release states (longer than the kept rows); kicked "
                     f"v_y after the release by {', '.join(f'{x:g}' for x in kicks)}, compared with "
@@ -607,7 +604,7 @@ def _search(groups, attrs: dict[str, Any], scales: dict[str, float], cols, tol: 
         rel = None if p is not None or releases is None else releases.get(pid)
         if rel is not None and len(rel):
             long = _release_record(pid, rel, attrs, scales, cols, run_key, can_kick, backend, spread,
-                                   kicks, kick_tol, min_repeats, n_rel)
+                                   kicks, kick_tol, min_repeats)
             if long is not None:
                 per.append(long)
                 continue

@@ -56,8 +56,8 @@ TAIL_ROWS = 20000
 #: long for the tail: a repeat of the release state, ``recurrence.recurrence_of_rows``)
 RELEASE_ROWS = 64
 #: columns of a kept release row: the row (:data:`ROW_COLUMNS`), its event index in the
-#: particle's run, and t, x of the particle's next event (NaN after its last event)
-RELEASE_COLUMNS = ROW_COLUMNS + ("event", "t_next", "x_next")
+#: particle's run, and t of the particle's next event (NaN after its last event)
+RELEASE_COLUMNS = ROW_COLUMNS + ("event", "t_next")
 _QS = (0.05, 0.5, 0.95)
 #: attrs added up over partials (the others are per particle or must agree)
 _SUMMED = ("forced_roots", "forced_transition_steps", "wall_time_s", "kernel_time_s")
@@ -401,7 +401,7 @@ class StatisticsSink:
 
 def _keep_releases(tr: dict[str, Any], rows: np.ndarray, keep: int) -> None:
     """Append the release rows among the ``keep`` rows just tallied (with their event index
-    and the next event's t, x) to the particle's record ``tr``, keeping the last RELEASE_ROWS."""
+    and the next event's t) to the particle's record ``tr``, keeping the last RELEASE_ROWS."""
     rel = np.flatnonzero(rows[:keep, 0] == 1.0)[-RELEASE_ROWS:]
     if not len(rel):
         return
@@ -412,7 +412,6 @@ def _keep_releases(tr: dict[str, Any], rows: np.ndarray, keep: int) -> None:
     nxt = rel + 1
     has = nxt < len(rows)
     block[has, nr + 1] = rows[nxt[has], 1]
-    block[has, nr + 2] = rows[nxt[has], 3]
     old = tr.get("releases")
     tr["releases"] = block if old is None else np.concatenate([old, block])[-RELEASE_ROWS:]
 
