@@ -141,6 +141,16 @@ def _check_rows(rows, start, end, spins, mon, mon_counts):
     mon_counts[BELOW] += n_below
 
 
+@njit(cache=True, nogil=True)
+def _new_block(i, last, rows, check, spins, mon, mon_counts, vals, k, nq, vmin, vmax, acc, hist):
+    """At row i, the start of a block: flush the previous block's staged values and run the
+    monitor's checks on this block's rows (both tallies)."""
+    if i > 0:
+        _flush(vals, k, nq, vmin, vmax, acc, hist)
+    if check:
+        _check_rows(rows, i, min(i + BLOCK, last), spins, mon, mon_counts)
+
+
 @njit(cache=True, nogil=True, error_model="numpy")
 def tally(rows, final, prev_resolved, min_ft, min_rise, tie, counts, nq, vmin, vmax, acc, hist,
           res_out, vals, mon, mon_counts):
@@ -172,11 +182,8 @@ def tally(rows, final, prev_resolved, min_ft, min_rise, tie, counts, nq, vmin, v
     check = not math.isnan(mon[MON_DEPTH])
     spins = rows.shape[1] >= 15
     for i in range(last):
-        if i % BLOCK == 0:                                # a new block: its monitor checks
-            if i > 0:                                     # and the previous block's flush
-                _flush(vals, k, nq, vmin, vmax, acc, hist)
-            if check:
-                _check_rows(rows, i, min(i + BLOCK, last), spins, mon, mon_counts)
+        if i % BLOCK == 0:                                # once per block, not per row
+            _new_block(i, last, rows, check, spins, mon, mon_counts, vals, k, nq, vmin, vmax, acc, hist)
         if rows[i, 0] == 0.0:                             # an impact ends the previous interval
             s = 0 if prev_resolved else 1
             counts[s, N_IMPACTS] += 1
@@ -268,11 +275,8 @@ def tally_landing(rows, final, prev_resolved, lstate, min_ft, min_rise, tie, cou
     check = not math.isnan(mon[MON_DEPTH])
     spins = rows.shape[1] >= 15
     for i in range(last):
-        if i % BLOCK == 0:
-            if i > 0:
-                _flush(vals, k, nq, vmin, vmax, acc, hist)
-            if check:
-                _check_rows(rows, i, min(i + BLOCK, last), spins, mon, mon_counts)
+        if i % BLOCK == 0:                                # once per block, not per row
+            _new_block(i, last, rows, check, spins, mon, mon_counts, vals, k, nq, vmin, vmax, acc, hist)
         h = math.nan
         fm_all = False
         fm_res = False
