@@ -54,6 +54,15 @@ RTOL = 1e-13
 XTOL = 1e-13
 #: iteration cap of one search (the contact search's)
 MAX_ITER = 100000
+#: status of a rigorous event search (this module's and the reference's contact search,
+#: :func:`bullet_salt.backends.reference.contact.first_root`): a root found, none before the
+#: search's end s_max, none ever, the iteration cap reached (counted, never seen)
+FOUND, NONE_BEFORE, NEVER, CAP = 0, 1, 2, 3
+#: what ends a sticking segment (:func:`stick_search`): release (N = 0), slip with σ = -1
+#: (the plate drags the particle back), slip with σ = +1
+STICK_RELEASE, STICK_SLIP_BACK, STICK_SLIP_FORWARD = 0, 1, 2
+#: what ends a sliding segment (:func:`slide_search`): the slip stops, release (N = 0)
+SLIDE_STOPS, SLIDE_RELEASE = 0, 1
 #: layout of the parameter vector F
 FGX, FGN, FK, FC, FVT, FATX, FATV, FAY, FW, FAX, FPHX, FMU = range(12)
 #: step-size control (scipy's values): safety factor, smallest and largest step ratio
@@ -269,7 +278,7 @@ def gap_root(F, th0, y0, vx0, vy0, s_start, s_max, h0, wk, st):
     """First root of the gap of the flight from (x = 0, y0, vx0, vy0) at s = 0 with the plate
     at phase th0 then, in (s_start, s_max], given h(s_start) >= 0.
 
-    Returns status (0 found, 1 none before s_max, 3 iteration cap). ``st`` (float array, 6)
+    Returns the status (FOUND, NONE_BEFORE or CAP). ``st`` (float array, 6)
     receives [s, X, Y, vx, vy, h_next]: the time of the root (or s_max), the displacement and
     velocity there and the step size to try next. ``wk``: work array (12, 4).
     """
@@ -285,7 +294,7 @@ def gap_root(F, th0, y0, vx0, vy0, s_start, s_max, h0, wk, st):
                 q = 0.0
             elif qd < 0.0 or q < 0.0:
                 st[0], st[1], st[2], st[3], st[4], st[5] = s, X, Y, vx, vy, h
-                return 0
+                return FOUND
         y = y0 + Y
         if y > ay and jumps < 16:
             # above the stroke: y_p(s + u) >= y + vy u + lo u²/2 stays above ay up to its root
@@ -297,7 +306,7 @@ def gap_root(F, th0, y0, vx0, vy0, s_start, s_max, h0, wk, st):
                 if s + u >= s_max:
                     X, Y, vx, vy, h, nst = advance(X, Y, vx, vy, s_max - s, h, gx, gn, k, c, atx, atv, wk)
                     st[0], st[1], st[2], st[3], st[4], st[5] = s_max, X, Y, vx, vy, h
-                    return 1
+                    return NONE_BEFORE
                 X, Y, vx, vy, h, nst = advance(X, Y, vx, vy, u, h, gx, gn, k, c, atx, atv, wk)
                 s = s + u
                 continue
@@ -318,18 +327,18 @@ def gap_root(F, th0, y0, vx0, vy0, s_start, s_max, h0, wk, st):
             if lo_b > s_max:
                 X, Y, vx, vy, h, nst = advance(X, Y, vx, vy, s_max - s, h, gx, gn, k, c, atx, atv, wk)
                 st[0], st[1], st[2], st[3], st[4], st[5] = s_max, X, Y, vx, vy, h
-                return 1
+                return NONE_BEFORE
             return _polish(F, th0, y0, s, X, Y, vx, vy, h, lo_b, hi_b, s_max, wk, st)
         if dl < 1e-15:
             dl = 1e-15
         if s + dl > s_max:
             X, Y, vx, vy, h, nst = advance(X, Y, vx, vy, s_max - s, h, gx, gn, k, c, atx, atv, wk)
             st[0], st[1], st[2], st[3], st[4], st[5] = s_max, X, Y, vx, vy, h
-            return 1
+            return NONE_BEFORE
         X, Y, vx, vy, h, nst = advance(X, Y, vx, vy, dl, h, gx, gn, k, c, atx, atv, wk)
         s = s + dl
     st[0], st[1], st[2], st[3], st[4], st[5] = s, X, Y, vx, vy, h
-    return 3
+    return CAP
 
 
 @njit(cache=True)
@@ -368,9 +377,9 @@ def _polish(F, th0, y0, s0, X0, Y0, vx0, vy0, h, lo, hi, s_max, wk, st):
     if x > s_max:
         X, Y, vx, vy, h, nst = advance(Xb, Yb, vxb, vyb, s_max - sb, h, gx, gn, k, c, atx, atv, wk)
         st[0], st[1], st[2], st[3], st[4], st[5] = s_max, X, Y, vx, vy, h
-        return 1
+        return NONE_BEFORE
     st[0], st[1], st[2], st[3], st[4], st[5] = x, X, Y, vx, vy, h
-    return 0
+    return FOUND
 
 
 @njit(cache=True)
@@ -403,7 +412,7 @@ def apex(F, vx0, vy0, h0, wk, st):
             break
         x = xn
     st[0], st[1], st[2], st[3], st[4], st[5] = x, X, Y, vx, vy, h
-    return 0
+    return FOUND
 
 
 # --- riding the plate (contact mode) under nonlinear drag -------------------------------------
@@ -471,35 +480,35 @@ def stick_lipschitz(F):
 @njit(cache=True)
 def stick_search(F, th0, s_max):
     """End of a sticking segment from phase th0: the first root in (0, s_max] of
-    q = min(N, μN - Fs, μN + Fs). Returns (s, code, status): code 0 release (N), 1 slip with
-    σ = -1 (μN - Fs: the plate drags it back), 2 slip with σ = +1; status 0 found, 1 none
-    before s_max, 3 iteration cap (s where it stopped)."""
+    q = min(N, μN - Fs, μN + Fs). Returns (s, code, status): code STICK_RELEASE (N),
+    STICK_SLIP_BACK (μN - Fs: the plate drags it back, σ = -1) or STICK_SLIP_FORWARD
+    (σ = +1); status FOUND, NONE_BEFORE or CAP (s where it stopped)."""
     mu, w = F[FMU], F[FW]
     lip = stick_lipschitz(F)
     finish = NEWTON_FINISH * TWO_PI / w
     s = 0.0
     for _ in range(MAX_ITER):
         n, fs, dn, dfs = stick_terms(F, th0 + w * s)
-        q, dq, code = n, dn, 0
+        q, dq, code = n, dn, STICK_RELEASE
         if mu * n - fs < q:
-            q, dq, code = mu * n - fs, mu * dn - dfs, 1
+            q, dq, code = mu * n - fs, mu * dn - dfs, STICK_SLIP_BACK
         if mu * n + fs < q:
-            q, dq, code = mu * n + fs, mu * dn + dfs, 2
+            q, dq, code = mu * n + fs, mu * dn + dfs, STICK_SLIP_FORWARD
         if s == 0.0 and q == 0.0 and abs(dq) <= lip * XTOL:
             dq = 0.0                           # a margin that starts at 0, flat to round-off
         if q < 0.0 or (q == 0.0 and dq < 0.0):   # (as the Stokes search: q = 0 with q' >= 0 goes on)
-            return s, code, 0
+            return s, code, FOUND
         if dq < 0.0 and q < -dq * finish:
             s += q / -dq
             if s > s_max:
-                return s_max, code, 1
-            return s, code, 0
+                return s_max, code, NONE_BEFORE
+            return s, code, FOUND
         if lip == 0.0:                       # a still plate: every margin is constant, q > 0
-            return s_max, code, 1
+            return s_max, code, NONE_BEFORE
         s += max(q / lip, XTOL)              # safe; an XTOL step may overshoot by < XTOL
         if s > s_max:
-            return s_max, code, 1
-    return s, 0, 3
+            return s_max, code, NONE_BEFORE
+    return s, STICK_RELEASE, CAP
 
 
 @njit(cache=True, inline="always")
@@ -621,8 +630,8 @@ def slide_search(F, th0, vx0, sigma, s_max, h0, wk, st):
     """End of a sliding segment from phase th0, velocity vx0, slip sign σ: the first root in
     (0, s_max] of q1 (the slip stops) or q2 (release, N = 0) (:func:`slide_terms`), each
     advanced safely by its own bound (:func:`slide_bounds`: the quadratic lower bound of q1,
-    q2/L2). Returns status (0 found, 1 none before s_max, 3 iteration cap); ``st`` =
-    [s, X, v_x, h_next, code] with code 0 the slip stops (v_x = v_sx), 1 release (N = 0)."""
+    q2/L2). Returns the status (FOUND, NONE_BEFORE or CAP); ``st`` = [s, X, v_x, h_next,
+    code] with code SLIDE_STOPS (v_x = v_sx) or SLIDE_RELEASE (N = 0)."""
     w = F[FW]
     m1, l2 = slide_bounds(F, vx0)
     finish = NEWTON_FINISH * TWO_PI / w
@@ -635,31 +644,31 @@ def slide_search(F, th0, vx0, sigma, s_max, h0, wk, st):
         if s == 0.0 and q1 == 0.0 and abs(d1) <= m1 * XTOL:
             d1 = 0.0
         if q1 < 0.0 or (q1 == 0.0 and d1 < 0.0):
-            st[0], st[1], st[2], st[3], st[4] = s, X, vx, h, 0
-            return 0
+            st[0], st[1], st[2], st[3], st[4] = s, X, vx, h, SLIDE_STOPS
+            return FOUND
         if q2 < 0.0 or (q2 == 0.0 and d2 < 0.0):
-            st[0], st[1], st[2], st[3], st[4] = s, X, vx, h, 1
-            return 0
+            st[0], st[1], st[2], st[3], st[4] = s, X, vx, h, SLIDE_RELEASE
+            return FOUND
         q1 = max(q1, 0.0)
         q2 = max(q2, 0.0)
         rt = math.sqrt(d1 * d1 + 2.0 * m1 * q1)
         dl1 = (d1 + rt) / m1 if d1 >= 0.0 else 2.0 * q1 / (rt - d1)
         dl2 = q2 / l2 if l2 > 0.0 else math.inf     # l2 = 0: a still plate, N constant
-        code = 0 if dl1 <= dl2 else 1
-        q, dq = (q1, d1) if code == 0 else (q2, d2)
+        code = SLIDE_STOPS if dl1 <= dl2 else SLIDE_RELEASE
+        q, dq = (q1, d1) if code == SLIDE_STOPS else (q2, d2)
         found = dq < 0.0 and q < -dq * finish
         step = q / -dq if found else max(min(dl1, dl2), XTOL)
         if s + step > s_max:
             X, vx, h, nst = slide_advance(F, th0, s, X, vx, s_max - s, h, sigma, wk)
             st[0], st[1], st[2], st[3], st[4] = s_max, X, vx, h, code
-            return 1
+            return NONE_BEFORE
         X, vx, h, nst = slide_advance(F, th0, s, X, vx, step, h, sigma, wk)
         s += step
         if found:
             st[0], st[1], st[2], st[3], st[4] = s, X, vx, h, code
-            return 0
-    st[0], st[1], st[2], st[3], st[4] = s, X, vx, h, 0
-    return 3
+            return FOUND
+    st[0], st[1], st[2], st[3], st[4] = s, X, vx, h, SLIDE_STOPS
+    return CAP
 
 
 # --- Python entry points (the PyBullet backend, tests) --------------------------------------
@@ -688,7 +697,7 @@ def next_contact(F: np.ndarray, t: float, y: float, vx: float, vy: float, omega:
     st = np.zeros(6)
     status = gap_root(F, th0, float(y), float(vx), float(vy), float(s_start), float(s_max), 0.0,
                       work_array(), st)
-    return (float(st[0]) if status == 0 else math.inf), tuple(map(float, st[1:5]))
+    return (float(st[0]) if status == FOUND else math.inf), tuple(map(float, st[1:5]))
 
 
 # --- one flight law for every caller -----------------------------------------------------------
