@@ -25,10 +25,18 @@ import numpy as np
 from numba import njit
 
 from .. import lattice as L
-from ..events import ROW_COLUMNS
+from ..events import KINDS, ROW_COLUMNS
 
 #: row layout (the reference kernel's output columns 0..12)
 COLUMNS = ROW_COLUMNS
+#: the columns the tally reads, by name
+C_KIND, C_T, C_PHASE, C_X, C_Y, C_VY_IN, C_VX_OUT, C_VY_OUT, C_VSY, C_CONTACT, C_HEIGHT = (
+    COLUMNS.index(c) for c in ("kind_code", "t", "phase", "x", "y", "vy_in", "vx_out", "vy_out",
+                               "vsy", "contact", "height"))
+#: the reference's ω r before / after the event, after them (checked finite when present)
+C_WR_IN, C_WR_OUT = len(COLUMNS), len(COLUMNS) + 1
+#: kind_code of an impact
+IMPACT = float(KINDS.index("impact"))
 #: count columns per class: flights, backward, forward, impacts, impacts on a descending plate
 N_BOUNCES, N_BACKWARD, N_FORWARD, N_IMPACTS, N_DOWN = range(5)
 #: quantity order (stats.QUANTITIES)
@@ -41,7 +49,7 @@ RESOLVED_COLUMNS = ("t", "height", "rise", "distance", "flight_time", "mean_vx",
 MON_ROUNDOFF, MON_AW, MON_EMAX, MON_TOL, MON_DEPTH, MON_AY = range(6)
 GAIN, NON_FINITE, BELOW = range(3)
 #: row columns the monitor needs finite (plausibility.FINITE_COLUMNS: t .. vsy)
-_FINITE_FIRST, _FINITE_END = 1, 11
+_FINITE_FIRST, _FINITE_END = C_T, C_VSY + 1
 
 _M = L.MANTISSA_BITS
 _MASK = (1 << _M) - 1
@@ -125,16 +133,16 @@ def _check_rows(rows, start, end, spins, mon, mon_counts):
         for c in range(_FINITE_FIRST, _FINITE_END):
             z += rows[i, c] - rows[i, c]
         if spins:
-            z += (rows[i, 13] - rows[i, 13]) + (rows[i, 14] - rows[i, 14])
+            z += (rows[i, C_WR_IN] - rows[i, C_WR_IN]) + (rows[i, C_WR_OUT] - rows[i, C_WR_OUT])
         if z != z:
             n_bad += 1
             continue
-        vy_in, vy_out, vsy = rows[i, 6], rows[i, 8], rows[i, 10]
+        vy_in, vy_out, vsy = rows[i, C_VY_IN], rows[i, C_VY_OUT], rows[i, C_VSY]
         tol = roundoff * (aw + abs(vy_in) + abs(vsy)) + rtol
-        if rows[i, 0] == 0.0 and abs(vy_out - vsy) > emax * abs(vy_in - vsy) + tol:
+        if rows[i, C_KIND] == IMPACT and abs(vy_out - vsy) > emax * abs(vy_in - vsy) + tol:
             n_gain += 1
-        y = rows[i, 4]
-        if y < ay - depth and y < ay * math.sin(rows[i, 2]) - depth:
+        y = rows[i, C_Y]
+        if y < ay - depth and y < ay * math.sin(rows[i, C_PHASE]) - depth:
             n_below += 1
     mon_counts[NON_FINITE] += n_bad
     mon_counts[GAIN] += n_gain
@@ -180,25 +188,25 @@ def tally(rows, final, prev_resolved, min_ft, min_rise, tie, counts, nq, vmin, v
     cap = res_out.shape[0]
     k = np.zeros((2, 8), dtype=np.int64)
     check = not math.isnan(mon[MON_DEPTH])
-    spins = rows.shape[1] >= 15
+    spins = rows.shape[1] > C_WR_OUT
     for i in range(last):
         if i % BLOCK == 0:                                # once per block, not per row
             _new_block(i, last, rows, check, spins, mon, mon_counts, vals, k, nq, vmin, vmax, acc, hist)
-        if rows[i, 0] == 0.0:                             # an impact ends the previous interval
+        if rows[i, C_KIND] == IMPACT:                     # an impact ends the previous interval
             s = 0 if prev_resolved else 1
             counts[s, N_IMPACTS] += 1
-            counts[s, N_DOWN] += rows[i, 10] < 0.0
-            vals[s, INCIDENT_VY, k[s, INCIDENT_VY]] = -rows[i, 6]
+            counts[s, N_DOWN] += rows[i, C_VSY] < 0.0
+            vals[s, INCIDENT_VY, k[s, INCIDENT_VY]] = -rows[i, C_VY_IN]
             k[s, INCIDENT_VY] += 1
-            vals[s, PHASE, k[s, PHASE]] = _phase(rows[i, 2])
+            vals[s, PHASE, k[s, PHASE]] = _phase(rows[i, C_PHASE])
             k[s, PHASE] += 1
         resolved = False
-        if i + 1 < m and rows[i, 11] <= 0.5:              # a free flight to the next row
-            ft = rows[i + 1, 1] - rows[i, 1]
+        if i + 1 < m and rows[i, C_CONTACT] <= 0.5:       # a free flight to the next row
+            ft = rows[i + 1, C_T] - rows[i, C_T]
             if math.isfinite(ft):
-                dist = rows[i + 1, 3] - rows[i, 3]
-                h = rows[i, 12]
-                rise = h - rows[i, 4]
+                dist = rows[i + 1, C_X] - rows[i, C_X]
+                h = rows[i, C_HEIGHT]
+                rise = h - rows[i, C_Y]
                 mvx = dist / ft
                 resolved = ft >= min_ft and rise >= min_rise
                 s = 0 if resolved else 1
@@ -211,15 +219,15 @@ def tally(rows, final, prev_resolved, min_ft, min_rise, tie, counts, nq, vmin, v
                 vals[s, DISTANCE, j] = dist
                 vals[s, FLIGHT_TIME, j] = ft
                 vals[s, MEAN_VX, j] = mvx
-                vals[s, REBOUND_VX, j] = rows[i, 7]
+                vals[s, REBOUND_VX, j] = rows[i, C_VX_OUT]
                 k[s, HEIGHT] = j + 1
                 if resolved and n_res < cap:
-                    o, landed = n_res, rows[i + 1, 0] == 0.0
-                    res_out[o, 0] = rows[i, 1]; res_out[o, 1] = h; res_out[o, 2] = rise
+                    o, landed = n_res, rows[i + 1, C_KIND] == IMPACT
+                    res_out[o, 0] = rows[i, C_T]; res_out[o, 1] = h; res_out[o, 2] = rise
                     res_out[o, 3] = dist; res_out[o, 4] = ft; res_out[o, 5] = mvx
-                    res_out[o, 6] = rows[i, 7]
-                    res_out[o, 7] = -rows[i + 1, 6] if landed else math.nan
-                    res_out[o, 8] = _phase(rows[i + 1, 2]) if landed else math.nan
+                    res_out[o, 6] = rows[i, C_VX_OUT]
+                    res_out[o, 7] = -rows[i + 1, C_VY_IN] if landed else math.nan
+                    res_out[o, 8] = _phase(rows[i + 1, C_PHASE]) if landed else math.nan
                     n_res += 1
         prev_resolved = resolved
     _flush(vals, k, nq, vmin, vmax, acc, hist)
@@ -273,7 +281,7 @@ def tally_landing(rows, final, prev_resolved, lstate, min_ft, min_rise, tie, cou
     cap = res_out.shape[0]
     k = np.zeros((2, 8), dtype=np.int64)
     check = not math.isnan(mon[MON_DEPTH])
-    spins = rows.shape[1] >= 15
+    spins = rows.shape[1] > C_WR_OUT
     for i in range(last):
         if i % BLOCK == 0:                                # once per block, not per row
             _new_block(i, last, rows, check, spins, mon, mon_counts, vals, k, nq, vmin, vmax, acc, hist)
@@ -281,26 +289,26 @@ def tally_landing(rows, final, prev_resolved, lstate, min_ft, min_rise, tie, cou
         fm_all = False
         fm_res = False
         if i + 1 < m:
-            h = rows[i, 12]
-            if rows[i, 11] <= 0.5 and math.isfinite(rows[i + 1, 1] - rows[i, 1]):
+            h = rows[i, C_HEIGHT]
+            if rows[i, C_CONTACT] <= 0.5 and math.isfinite(rows[i + 1, C_T] - rows[i, C_T]):
                 fm_all = True
-                fm_res = rows[i + 1, 1] - rows[i, 1] >= min_ft and h - rows[i, 4] >= min_rise
+                fm_res = rows[i + 1, C_T] - rows[i, C_T] >= min_ft and h - rows[i, C_Y] >= min_rise
         first = lstate[0] == 0.0
-        impact = rows[i, 0] == 0.0
+        impact = rows[i, C_KIND] == IMPACT
         for s in range(2):
             o = 1 + 6 * s
             im = impact and (s == 1 or prev_resolved)
             fm = fm_res if s == 0 else fm_all
             if im:
                 counts[s, N_IMPACTS] += 1
-                counts[s, N_DOWN] += rows[i, 10] < 0.0
-                vals[s, INCIDENT_VY, k[s, INCIDENT_VY]] = -rows[i, 6]
+                counts[s, N_DOWN] += rows[i, C_VSY] < 0.0
+                vals[s, INCIDENT_VY, k[s, INCIDENT_VY]] = -rows[i, C_VY_IN]
                 k[s, INCIDENT_VY] += 1
-                vals[s, PHASE, k[s, PHASE]] = _phase(rows[i, 2])
+                vals[s, PHASE, k[s, PHASE]] = _phase(rows[i, C_PHASE])
                 k[s, PHASE] += 1
                 if lstate[o] != 0.0:                      # this landing closes the open bounce
-                    dist = rows[i, 3] - lstate[o + 1]
-                    dur = rows[i, 1] - lstate[o + 2]
+                    dist = rows[i, C_X] - lstate[o + 1]
+                    dur = rows[i, C_T] - lstate[o + 2]
                     hmax = lstate[o + 5]
                     rise = hmax - lstate[o + 3]
                     mvx = dist / dur
@@ -319,15 +327,15 @@ def tally_landing(rows, final, prev_resolved, lstate, min_ft, min_rise, tie, cou
                         r = n_res
                         res_out[r, 0] = lstate[o + 2]; res_out[r, 1] = hmax; res_out[r, 2] = rise
                         res_out[r, 3] = dist; res_out[r, 4] = dur; res_out[r, 5] = mvx
-                        res_out[r, 6] = lstate[o + 4]; res_out[r, 7] = -rows[i, 6]
-                        res_out[r, 8] = _phase(rows[i, 2])
+                        res_out[r, 6] = lstate[o + 4]; res_out[r, 7] = -rows[i, C_VY_IN]
+                        res_out[r, 8] = _phase(rows[i, C_PHASE])
                         n_res += 1
             if im or (first and fm):                      # a bounce opens here
                 lstate[o] = 1.0
-                lstate[o + 1] = rows[i, 3]
-                lstate[o + 2] = rows[i, 1]
-                lstate[o + 3] = rows[i, 4]
-                lstate[o + 4] = rows[i, 7]
+                lstate[o + 1] = rows[i, C_X]
+                lstate[o + 2] = rows[i, C_T]
+                lstate[o + 3] = rows[i, C_Y]
+                lstate[o + 4] = rows[i, C_VX_OUT]
                 lstate[o + 5] = h
             elif lstate[o] != 0.0:
                 hm = lstate[o + 5]
