@@ -17,7 +17,7 @@ and γ = 0x9E3779B97F4A7C15, all arithmetic modulo 2^64. The impact index counts
 of the particle from its start, those of a skipped transient included.
 
 Summed chatter. The reference sums a chatter sequence below its ``lock_velocity`` exactly
-(:mod:`bullet_salt.backends.chatter`): those hops end in impacts too, each with its own e, but
+(:mod:`bullet_salt.backends.reference.chatter`): those hops end in impacts too, each with its own e, but
 they are not rows. They draw from a sub-stream of their own, with key
 mix(k_p ^ mix(j + δ)) for the sequence that follows impact j (δ = 0x632BE59BD9B4E019; hop h
 uses draw h of it), so every recorded impact keeps draw j of the particle's stream.

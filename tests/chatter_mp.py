@@ -2,7 +2,7 @@
 
 Hop by hop from the exact flight (gravity, Stokes drag) and the exact sinusoidal plate, each
 impact root found by mpmath.findroot on the absolute gap y_p - y_s, the paper's impact law
-applied exactly: what :func:`bullet_salt.backends.chatter.collapse` must equal in the limit.
+applied exactly: what :func:`bullet_salt.backends.reference.chatter.collapse` must equal in the limit.
 """
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""The reference's exact collapse of a chatter sequence (bullet_salt.backends.chatter).
+"""The reference's exact collapse of a chatter sequence (bullet_salt.backends.reference.chatter).
 
 Against an independent 120-digit explicit simulation of the same sequence (tests/chatter_mp.py):
 the explicit state approaches the limit as its stopping threshold falls, and the collapse equals
@@ -11,8 +11,8 @@ import numpy as np
 import pytest
 
 from bullet_salt import simulate
-from bullet_salt.backends.chatter import NOT_SUMMABLE, ORDER, SUMMED, collapse, summable
-from bullet_salt.backends.contact import params_vector
+from bullet_salt.backends.reference.chatter import NOT_SUMMABLE, ORDER, SUMMED, collapse, summable
+from bullet_salt.backends.reference import params_vector
 
 from chatter_mp import explicit_chatter
 from conftest import ROOT

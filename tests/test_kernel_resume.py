@@ -7,7 +7,7 @@ import pytest
 
 from bullet_salt.backends import reference as R
 from bullet_salt.backends.base import inertia_of
-from bullet_salt.backends.contact import params_vector
+from bullet_salt.backends.reference import params_vector, records
 from bullet_salt.scatter import stream_key
 from bullet_salt.simulate import random_starts
 
@@ -19,11 +19,12 @@ def _run(scene, rows_per_call, n_rows, t_end, skip, c, seed=3):
     ``rows_per_call`` rows at a time (None: one call with room for every row)."""
     P = params_vector(scene, None, c)
     st = random_starts(scene, 1, seed).iloc[0]
-    counters, fin = np.zeros(R.N_COUNTERS, dtype=np.int64), np.zeros(7)
+    counters, fin = np.zeros(R.N_COUNTERS, dtype=np.int64), np.zeros(R.FIN_SIZE)
     istate, fstate = np.zeros(R.I_SIZE, dtype=np.int64), np.zeros(R.F_SIZE)
     out = np.full((n_rows if rows_per_call is None else rows_per_call, R.N_OUT), np.nan)
-    args = (P, scene.plate.phase, float(st.t), float(st.x), float(st.y), float(st.vx), float(st.vy), 0.0,
-            n_rows, t_end, skip, out, counters, fin, stream_key(seed, 0), istate, fstate)
+    start = np.zeros(R.START_SIZE)
+    start[[records.S_T, records.S_X, records.S_Y, records.S_VX, records.S_VY]] = st.t, st.x, st.y, st.vx, st.vy
+    args = (P, start, n_rows, t_end, skip, stream_key(seed, 0), out, counters, fin, istate, fstate)
     kept, calls = [], 0
     while True:
         n, reason = R.run_particle(*args)
@@ -62,7 +63,7 @@ def test_resumed_rows_equal_one_calls(case):
         assert calls > 1
         last = len(rows) - 1                  # the last row's height is open in both (NaN)
         assert np.array_equal(rows[:last], one[0][:last], equal_nan=True)
-        assert np.array_equal(rows[last, :12], one[0][last, :12], equal_nan=True)
+        assert np.array_equal(rows[last, :records.HEIGHT], one[0][last, :records.HEIGHT], equal_nan=True)
         assert reason == one[1] and np.array_equal(fin, one[2]) and np.array_equal(counters, one[3])
     if case == "at_rest":
         assert one[1] == R.END_REST

@@ -35,6 +35,11 @@ ALLOWED = {
 }
 #: the engine modules (one backend each)
 ENGINES = {"backends.reference", "backends.bullet", "backends.mujoco"}
+#: the modules every engine may use (never an engine itself)
+SHARED_BACKEND = {"backends.base", "backends.stepping", "backends.tally"}
+#: the one part of an engine that other engines may import: the exact reference's contact
+#: search (PyBullet's event stepping places its impacts with it; docs/architecture.md)
+ENGINE_SHARED_PARTS = {"bullet_salt.backends.reference.contact"}
 #: engine modules a study may import directly because it is about that engine
 ENGINE_MODULES = {"studies.bench": {"backends.bullet"}, "studies.cases": {"backends.bullet", "backends.mujoco"}}
 
@@ -89,9 +94,14 @@ def test_every_module_imports_only_from_the_layers_below():
                 if (mine == "studies" and sub.startswith("backends.") and sub != "backends.base"
                         and sub not in ENGINE_MODULES.get(me, set())):
                     bad.append(f"{me}:{line} imports the engine module {t} (use the registry)")
-                if mine == "backends" and sub in ENGINES and sub != me:
+                my_pkg = ".".join(me.split(".")[:2])      # backends.reference.kernel -> backends.reference
+                if (mine == "backends" and sub in ENGINES and sub != my_pkg
+                        and t not in ENGINE_SHARED_PARTS):
                     bad.append(f"{me}:{line} imports the engine module {t} (engines share code "
-                               f"through backends.base / contact / stepping only)")
+                               f"through backends.base / stepping and {sorted(ENGINE_SHARED_PARTS)} only)")
+                if my_pkg in SHARED_BACKEND and sub in ENGINES:
+                    bad.append(f"{me}:{line} imports the engine module {t} (a shared backend module "
+                               f"imports no engine)")
                 if mine == "recurrence" and sub.startswith("backends."):
                     bad.append(f"{me}:{line} imports the engine module {t} (use the registry)")
                 if mine == "simulate" and sub.startswith("backends."):
@@ -115,3 +125,78 @@ def test_the_contract_and_analysis_layers_load_no_engine():
             "print(sorted(m for m in ('numba', 'pybullet', 'scipy', 'matplotlib') if m in sys.modules))")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
     assert out.strip() == "[]"
+
+
+#: the reference's modules bottom-up (docs/architecture.md, docs/reference.md): each imports only
+#: those before it, so the subpackage has no import circle
+REFERENCE_ORDER = ("parameters", "records", "contact", "chatter", "plate", "nonlinear", "segments",
+                   "kernel", "driver", "backend")
+MAX_LINES = 600
+
+
+def _reference_imports(path: Path) -> list[tuple[str, int]]:
+    """(module of the reference subpackage, line) of every import in ``path`` of one of its
+    modules, ``from . import X`` forms included."""
+    pkg = PACKAGE / "backends" / "reference"
+    out = []
+    for target, names, line in _imports(path):
+        parts = target.split(".")
+        if parts[:3] != ["bullet_salt", "backends", "reference"]:
+            continue
+        if len(parts) > 3:
+            out.append((parts[3], line))
+        else:
+            out += [(n, line) for n in names if (pkg / f"{n}.py").exists()]
+    return out
+
+
+def test_the_reference_is_a_subpackage_of_small_modules_importing_downwards():
+    doc = (PACKAGE.parent / "docs" / "architecture.md").read_text()
+    ref_doc = (PACKAGE.parent / "docs" / "reference.md").read_text()
+    files = sorted((PACKAGE / "backends" / "reference").glob("*.py"))
+    assert {p.stem for p in files} == set(REFERENCE_ORDER) | {"__init__"}, \
+        "add the module to REFERENCE_ORDER, docs/architecture.md and docs/reference.md"
+    bad = []
+    for path in files:
+        n = len(path.read_text().splitlines())
+        if n > MAX_LINES:
+            bad.append(f"reference/{path.name}: {n} lines (> {MAX_LINES})")
+        if path.stem == "__init__":
+            continue
+        for text, where in ((doc, "docs/architecture.md"), (ref_doc, "docs/reference.md")):
+            if f"reference/{path.name}" not in text:
+                bad.append(f"reference/{path.name} is not named in {where}")
+        below = REFERENCE_ORDER[:REFERENCE_ORDER.index(path.stem)]
+        for mod, line in _reference_imports(path):
+            if mod not in below:
+                bad.append(f"reference/{path.name}:{line} imports reference.{mod} (only {below} may be)")
+    assert not bad, "\n".join(bad)
+
+
+def test_only_the_contact_search_of_the_reference_is_used_outside_it():
+    """Other engines (and every module outside the reference) import of the reference only its
+    contact search, and only the registry names the package."""
+    bad = []
+    for path in sorted(PACKAGE.rglob("*.py")):
+        rel = path.relative_to(PACKAGE)
+        if rel.parts[:2] == ("backends", "reference"):
+            continue
+        for mod, line in _reference_imports(path):
+            if mod != "contact":
+                bad.append(f"{rel}:{line} imports reference.{mod}")
+    assert not bad, "\n".join(bad)
+
+
+def test_the_kernel_names_its_codes_and_columns():
+    """No status, end reason or chatter code of the reference is compared to a bare number, and no
+    row, counter or state slot is indexed by one (issue: named records)."""
+    import re
+    codes = re.compile(r"\b(status|stp|stm|code|summed|chatter|end|reason|after)\s*[!=]=\s*-?\d")
+    slots = re.compile(r"\b(out|o|fin|counters|istate|fstate|start|rows)\[(?:[^\]\[,]*,\s*)?\d+\s*\]")
+    bad = []
+    for path in sorted((PACKAGE / "backends" / "reference").glob("*.py")):
+        for i, line in enumerate(path.read_text().splitlines(), 1):
+            code = re.sub(r"``[^`]*``", "", line.split("#")[0])      # code quoted in a docstring
+            if codes.search(code) or slots.search(code):
+                bad.append(f"reference/{path.name}:{i}: {line.strip()}")
+    assert not bad, "\n".join(bad)

@@ -9,7 +9,7 @@ from scipy.optimize import brentq
 
 from bullet_salt import Fluid, Particle, Plate, Scene, simulate
 from bullet_salt import nonlinear_flight as nlf
-from bullet_salt.backends.contact import GAP, first_root, params_vector
+from bullet_salt.backends.reference import GAP, first_root, params_vector
 from bullet_salt.physics import drag_factor, terminal_speed
 
 SN = {"fluid.drag_law": "schiller-naumann"}

@@ -175,7 +175,7 @@ def test_chunk_size_does_not_change_anything(paper_scenes, monkeypatch):
     # and the table: the kernel in chunks of 7 rows gives the one-chunk table bit for bit
     from bullet_salt.backends import reference
     one = simulate(sc, n_bounces=None, **kw)
-    monkeypatch.setattr(reference, "CHUNK_ROWS", 7)
+    monkeypatch.setattr(reference.driver, "CHUNK_ROWS", 7)
     pd.testing.assert_frame_equal(simulate(sc, n_bounces=None, **kw), one, check_exact=True)
 
 
@@ -196,7 +196,7 @@ def test_the_resumed_kernel_gives_the_one_call_table(paper_scenes, monkeypatch, 
     else:
         kw.update(t_end=None, n_bounces=333)
     one = simulate(sc, **kw)
-    monkeypatch.setattr(reference, "CHUNK_ROWS", 3)
+    monkeypatch.setattr(reference.driver, "CHUNK_ROWS", 3)
     chunked = simulate(sc, **kw)
     pd.testing.assert_frame_equal(chunked, one, check_exact=True)
     for k in ("ended_by", "final_state", "forced_roots", "forced_transition_steps"):

@@ -79,7 +79,7 @@ from ..physics import (SN_A, SN_B, SPIN_CONVENTION, gravity_components, release_
                        rotation_rates)
 from .base import (ROTATION_OPTIONS, Backend, Capabilities, Option, check_choice, check_flag,
                    check_reynolds_range, inertia_of, initial_spins)
-from .contact import next_contact, params_vector
+from .reference.contact import next_contact, params_vector
 from .stepping import (Units, check_max_steps, gap_root, grid_start, impact_error_bound, rows_to_si,
                        settings_check)
 

@@ -38,8 +38,8 @@ import math
 
 from numba import njit
 
-from ..scatter import restitution_draw
-from .contact import AX, AY, E, G, GX, KR, MU, PHX, Q, SPREAD, W
+from ...scatter import restitution_draw
+from .parameters import AX, AY, E, G, GX, KR, MU, PHX, Q, SPREAD, W
 
 __all__ = ["SUMMED", "NOT_SUMMABLE", "PAST_END", "SEQ_SMALL", "N_CHANGE", "STOP_RATIO", "TAIL_EPS", "ORDER",
            "MAX_HOPS", "collapse", "summable"]
@@ -116,7 +116,7 @@ def collapse(P, k, th0, u0, w0, wr0, ckey, s_max, cn, cf, b):
     Parameters
     ----------
     P : float64 array
-        The kernel's parameter vector (:func:`bullet_salt.backends.contact.params_vector`).
+        The kernel's parameter vector (:func:`.parameters.params_vector`).
     k : float
         Drag rate [1/s] acting on the particle (P[K]; k f(|v|) under Schiller-Naumann).
     th0 : float

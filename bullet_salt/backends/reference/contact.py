@@ -1,12 +1,16 @@
-"""Rigorous first-root search of closed-form functions: the contact search of every backend.
+"""Rigorous first-root search of closed-form functions: the reference's contact search.
 
 The function q(s) searched (its kind) is the plate gap of a free flight (``GAP``), or, for a
 particle in contact with the plate, the slip of a sliding mass point (``SLIP``), the
 contact-point slip of a sliding rotating sphere (``SLIPR``) or the friction margin of a rolling
 one (``ROLL``). :func:`evaluate` returns q, q' and bounds on q'' over [s, ∞); :func:`first_root`
-finds the first root after a start time and never misses one, grazing contacts included.
-The reference kernel calls these from numba; :func:`next_contact` is the Python entry point
-(the PyBullet backend's event stepping places each impact with it).
+finds the first root after a start time and never misses one, grazing contacts included, and
+says how the search ended (``FOUND``, ``NONE_BEFORE``, ``NEVER``, ``CAP``).
+
+The one part of the reference another engine uses: PyBullet's event stepping places each
+impact with :func:`next_contact` (the Python entry point) on the parameter vector
+:func:`params_vector` (re-exported here from :mod:`.parameters`, so that this module is the
+whole of that dependency; docs/architecture.md).
 
 Why the gap search never misses a contact, grazing ones included. The gap h(s) = y_p(s) - y_s(s)
 has h'' = a_p - a_s with a_p = -g - k v_p and -a_s = ay ω² sin θ, so on [s, ∞)
@@ -21,7 +25,9 @@ bracket holds exactly one root, which a safeguarded Halley iteration polishes to
 While the particle is above the top of the plate stroke (y_p > ay) the search jumps to the
 time it descends to ay (y_p is unimodal), so a long flight costs O(1) evaluations.
 
-Parameters are one vector ``P`` (:func:`params_vector`; layout ``G, K, AX, ...`` below).
+Also here, because the searches evaluate them: :func:`forced_solution` (the closed-form slide
+and roll), :func:`next_down` (the next falling zero of c + a sin θ + b cos θ: release and
+stick-slip boundaries).
 """
 from __future__ import annotations
 
@@ -30,53 +36,24 @@ import math
 import numpy as np
 from numba import njit
 
-from ..nonlinear_flight import MAX_ITER, XTOL, speed_scale, tolerances
-from ..params import Scene
-from ..physics import (apex_time, drag_integrals, flight_axis, gravity_components, rotation_rates,
-                       terminal_speed)
+from ...nonlinear_flight import CAP, FOUND, MAX_ITER, NEVER, NONE_BEFORE, XTOL
+from ...physics import apex_time, drag_integrals, flight_axis
+from .parameters import AX, AY, G, K, KR, LAM, MU, PHX, Q, W, params_vector
+
+__all__ = ["GAP", "SLIP", "SLIPR", "ROLL", "FOUND", "NONE_BEFORE", "NEVER", "CAP", "XTOL",
+           "MAX_ITER", "TWO_PI", "forced_solution", "forced_bound", "evaluate", "eval_slipr",
+           "eval_roll", "first_root", "polish", "descend_to", "next_down", "next_contact",
+           "params_vector"]
 
 TWO_PI = 2.0 * math.pi
-#: Newton polishing tolerance on event times [s] (XTOL = 1e-13) and the iteration cap of one root
-#: search (MAX_ITER = 100000; hitting it is counted in attrs["forced_roots"], never seen): one
-#: definition for this search and the nonlinear flight's (:mod:`bullet_salt.nonlinear_flight`).
-#: Default lock speed as a fraction of the plate speed amplitude Aω (floor 1e-9 m/s).
-LOCK_FRACTION = 1e-6
+#: XTOL: Newton polishing tolerance on event times [s] (1e-13); MAX_ITER: the iteration cap of
+#: one root search (100000; hitting it is counted in attrs["forced_roots"], never seen); and
+#: the statuses FOUND, NONE_BEFORE, NEVER, CAP: one definition for this search and the
+#: nonlinear flight's (:mod:`bullet_salt.nonlinear_flight`).
 
-# root-search kinds
+#: root-search kinds: the gap of a flight, the slip of a sliding mass point, the contact-point
+#: slip of a sliding sphere, the friction margin of a rolling sphere
 GAP, SLIP, SLIPR, ROLL = 0, 1, 2, 3
-
-# parameter vector layout; G the normal gravity g_n = g cos α (g on the paper's plate), Q = m r²/I
-# (0: mass point), R radius, KR rotational drag rate, LAM relaxation rate of v_x while rolling,
-# SPREAD relative spread of e per impact (0: constant); then the optional physics: GX tangential
-# gravity -g sin α, PHX the drive's phase_x, LAW the drag law (0 Stokes, 1 Schiller-Naumann),
-# CRE = ρ_f D/η (Re = CRE |v|), VT terminal speed under the full g, ATOLX / ATOLV the nonlinear
-# flight's absolute tolerances (:mod:`bullet_salt.nonlinear_flight`)
-G, K, AX, AY, W, E, MU, ULOCK, Q, R, KR, LAM, SPREAD, GX, PHX, LAW, CRE, VT, ATOLX, ATOLV = range(20)
-#: drag-law codes of P[LAW]
-STOKES, SCHILLER_NAUMANN = 0, 1
-
-
-def params_vector(scene: Scene, lock_velocity: float | None = None,
-                  inertia_factor: float = math.inf) -> np.ndarray:
-    """The kernel's parameter vector [g_n, k, ax, ay, ω, e, μ, lock speed, Q, r, k_r, λ, spread,
-    g_x, φ_x, drag law, ρ_f D/η, v_t, atol_x, atol_v] (layout above; SI).
-
-    ``inertia_factor`` c (I = c m r²); the default inf is the paper's mass point (Q = 0). On
-    the paper's plate g_n = g and g_x = φ_x = 0 exactly.
-    """
-    p, q = scene.plate, scene.particle
-    if lock_velocity is None:
-        lock_velocity = max(LOCK_FRACTION * p.speed_amplitude, 1e-9)
-    qq, kr, lam = rotation_rates(scene, inertia_factor)
-    gx, gn = gravity_components(scene.gravity, p.inclination)
-    law = SCHILLER_NAUMANN if scene.drag and scene.fluid.nonlinear else STOKES
-    cre = scene.fluid.reynolds_per_speed(q.diameter)
-    k = scene.kdrag
-    vt = terminal_speed(scene.gravity, k, cre if law == SCHILLER_NAUMANN else 0.0)
-    atx, atv = tolerances(scene.gravity, speed_scale(p.speed_amplitude, scene.gravity, q.diameter))
-    return np.array([gn, k, p.ax, p.ay, p.omega, q.restitution, q.friction,
-                     float(lock_velocity), qq, 0.5 * q.diameter, kr, lam, q.restitution_spread,
-                     gx, p.phase_x, law, cre, vt, atx, atv], dtype=np.float64)
 
 
 @njit(cache=True)
@@ -112,7 +89,7 @@ def evaluate(kind, s, P, th0, y0, v0, sigma, c0, c1, c2):
 
     GAP: q = h = y_p - y_s (flight). SLIP: q = σ (v_x - v_sx) (sliding contact; v_sx =
     ax ω cos(θ + φ_x), the slide's forcing c0 + c1 sin θ + c2 cos θ with the normal phase θ).
-    Returns (q, q', q'', m_lo, m_up) with -m_lo <= q'' <= m_up on [s, ∞).
+    Returns (q, q', q'', m_lo, m_up) with -m_lo <= q'' <= m_up on [s, ∞); P: :func:`params_vector`.
     """
     k, w, ay, ax = P[K], P[W], P[AY], P[AX]
     th = th0 + w * s
@@ -197,7 +174,9 @@ def eval_roll(s, P, th0, v0, sigma, c1, c2):
 def first_root(kind, P, th0, y0, v0, sigma, c0, c1, c2, s_start, s_max):
     """First root of q in (s_start, s_max] given q(s_start) >= 0 and the bounds of ``evaluate``.
 
-    Returns (s_root, status): status 0 found, 1 none before s_max, 2 none ever, 3 iteration cap.
+    Returns (s_root, status): status FOUND (s_root the root), NONE_BEFORE (none in
+    (s_start, s_max]; s_root = s_max), NEVER (the bounds prove there is none at all; s_root =
+    s_max) or CAP (MAX_ITER iterations without a decision; s_root where it stopped).
     """
     s = s_start
     aytop = P[AY]
@@ -209,7 +188,7 @@ def first_root(kind, P, th0, y0, v0, sigma, c0, c1, c2, s_start, s_max):
             if s == s_start and qd > 0.0:
                 q = 0.0
             elif qd < 0.0 or q < 0.0:
-                return s, 0
+                return s, FOUND
         # envelope jump: above the plate stroke the particle cannot touch it
         if kind == GAP and not jumped:
             y = q + aytop * math.sin(th0 + P[W] * s)
@@ -218,7 +197,7 @@ def first_root(kind, P, th0, y0, v0, sigma, c0, c1, c2, s_start, s_max):
                 sj = descend_to(P, y0, v0, s, aytop)
                 if sj > s:
                     if sj >= s_max:
-                        return s_max, 1
+                        return s_max, NONE_BEFORE
                     s = sj
                     continue
         # upper bound root: bracket with a unique root
@@ -251,16 +230,16 @@ def first_root(kind, P, th0, y0, v0, sigma, c0, c1, c2, s_start, s_max):
             lo = s + dl if dl < du else s
             hi = s + du
             if lo > s_max:
-                return s_max, 1
+                return s_max, NONE_BEFORE
             return polish(kind, P, th0, y0, v0, sigma, c0, c1, c2, s, lo, hi, s_max)
         if dl == math.inf:
-            return s_max, 2
+            return s_max, NEVER
         if dl < 1e-15:
             dl = 1e-15
         s = s + dl
         if s > s_max:
-            return s_max, 1
-    return s, 3
+            return s_max, NONE_BEFORE
+    return s, CAP
 
 
 @njit(cache=True)
@@ -293,8 +272,8 @@ def polish(kind, P, th0, y0, v0, sigma, c0, c1, c2, s0, lo, hi, s_max):
             break
         x = xn
     if x > s_max:
-        return s_max, 1
-    return x, 0
+        return s_max, NONE_BEFORE
+    return x, FOUND
 
 
 @njit(cache=True)
@@ -347,4 +326,4 @@ def next_contact(P: np.ndarray, t: float, y: float, vy: float, omega: float, pha
     rises through 0 again, as the reference does after a release)."""
     th0 = (omega * t + phase) % TWO_PI
     s, status = first_root(GAP, P, th0, y, vy, 0.0, 0.0, 0.0, 0.0, s_start, s_max)
-    return float(s) if status == 0 else math.inf
+    return float(s) if status == FOUND else math.inf
