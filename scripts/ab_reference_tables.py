@@ -1,7 +1,7 @@
 """Bit-identity of the exact reference's output across a code change (A/B of two checkouts).
 
-    python scripts/ab_reference_tables.py ab OTHER_CHECKOUT [--quick] [--keep DIR]
-    python scripts/ab_reference_tables.py run --out FILE [--quick]
+    python scripts/ab_reference_tables.py ab OTHER_CHECKOUT [--quick | --events N] [--digest] [--keep DIR]
+    python scripts/ab_reference_tables.py run --out FILE [--quick | --events N] [--digest]
     python scripts/ab_reference_tables.py compare OLD NEW
 
 ``ab`` runs the same fixed set of reference runs in this checkout and in OTHER_CHECKOUT, each
@@ -12,7 +12,9 @@ files. Compared bit for bit: every column of every table (float bytes: NaN paylo
 sign of zero included), every attr except the wall-clock timings (``wall_time_s``,
 ``kernel_time_s``), the chunks a streamed run hands its sink (chunk sizes 2, 3, 17, 1000: the
 kernel's resume path), the streamed statistics and the hard cases. Exit status 1 on any
-difference.
+difference. ``--events N``: events per particle of the long runs (default 4000; ``--quick``
+600); ``--digest`` stores a SHA-256 of every array's bytes instead of the array (long runs in
+little memory; equal digests mean equal bytes).
 
 The runs: paper particles A, B, C with several seeds and skips; each with the rotating sphere
 (two inertia factors, an initial spin), Schiller-Naumann drag, an inclined plate (both signs),
@@ -23,6 +25,7 @@ starts; every enabled reference plan of ``models/hard_cases.toml``.
 from __future__ import annotations
 
 import argparse
+import hashlib
 import math
 import os
 import pickle
@@ -37,14 +40,25 @@ import numpy as np
 ROOT = Path(__file__).resolve().parent.parent
 #: attrs that are wall-clock measurements (never compared)
 TIMING = {"wall_time_s", "kernel_time_s", "loop_time_s"}
+#: store digests of arrays instead of the arrays (--digest)
+DIGEST = False
 
 
-def _cases(quick: bool) -> dict:
-    """name -> (scene, simulate keywords)."""
+def _keep(a):
+    """An array as stored: itself, or (dtype, shape, SHA-256 of its bytes) with --digest."""
+    a = np.asarray(a)
+    if not DIGEST:
+        return a
+    data = repr(a.tolist()).encode() if a.dtype == object else np.ascontiguousarray(a).tobytes()
+    return (str(a.dtype), a.shape, hashlib.sha256(data).hexdigest())
+
+
+def _cases(nb: int) -> dict:
+    """name -> (scene, simulate keywords); nb events per particle of the long runs."""
     from bullet_salt import load_scene
     from bullet_salt.io import default_scene
     paper = {p: load_scene(default_scene(), p) for p in "ABC"}
-    nb = 600 if quick else 4000
+    quick = nb <= 600
     run = {"n_bounces": nb, "n_particles": 3, "seed": 1, "skip": 20}
     out = {}
     for p, sc in paper.items():
@@ -112,7 +126,8 @@ CHUNKED = {"A": (2, 3, 17, 1000), "B_seed7_skip0": (3, 17), "C_rot_spin": (2, 17
 
 def _record(df) -> dict:
     attrs = {k: v for k, v in df.attrs.items() if k not in TIMING}
-    return {"columns": {c: df[c].to_numpy() for c in df.columns}, "attrs": attrs}
+    return {"columns": {c: _keep(df[c].to_numpy()) for c in df.columns}, "attrs": attrs,
+            "rows": len(df)}
 
 
 def _chunked(scene, kw: dict, chunk_rows: int) -> dict:
@@ -129,7 +144,7 @@ def _chunked(scene, kw: dict, chunk_rows: int) -> dict:
     got: dict[int, list] = {}
 
     def sink(i, rows, final):
-        got.setdefault(i, []).append((rows.copy(), bool(final)))
+        got.setdefault(i, []).append((_keep(rows.copy()), len(rows), bool(final)))
 
     attrs = be.run_chunks(scene, starts, nb, te, skip, sink, chunk_rows, seed=seed,
                           **be.check_options(kw))
@@ -137,12 +152,12 @@ def _chunked(scene, kw: dict, chunk_rows: int) -> dict:
             "attrs": {k: v for k, v in attrs.items() if k not in TIMING}}
 
 
-def run(out: Path, quick: bool) -> None:
+def run(out: Path, nb: int) -> None:
     import bullet_salt
     from bullet_salt import run_statistics, simulate
     from bullet_salt.studies.cases import load_cases, run_case
     print(f"bullet_salt from {bullet_salt.__file__}", flush=True)
-    cases = _cases(quick)
+    cases = _cases(nb)
     res = {}
     t0 = time.perf_counter()
     for name, (scene, kw) in cases.items():
@@ -190,10 +205,10 @@ def _same(a, b) -> bool:
 
 
 def _rows(v) -> int:
-    if isinstance(v, dict) and v.get("columns"):
-        return len(next(iter(v["columns"].values())))
+    if isinstance(v, dict) and "rows" in v:
+        return v["rows"]
     if isinstance(v, dict) and "chunks" in v:
-        return sum(len(r) for ch in v["chunks"].values() for r, _ in ch)
+        return sum(n for ch in v["chunks"].values() for _, n, _ in ch)
     return 0
 
 
@@ -218,21 +233,22 @@ def compare(old: Path, new: Path) -> int:
     return 1 if bad else 0
 
 
-def _run_tree(tree: Path, out: Path, cache: Path, quick: bool) -> None:
+def _run_tree(tree: Path, out: Path, cache: Path, nb: int, digest: bool) -> None:
     env = {**os.environ, "PYTHONPATH": str(tree), "NUMBA_CACHE_DIR": str(cache),
            "PYTHONDONTWRITEBYTECODE": "1"}
-    cmd = [sys.executable, str(Path(__file__).resolve()), "run", "--out", str(out)] + (["--quick"] if quick else [])
+    cmd = ([sys.executable, str(Path(__file__).resolve()), "run", "--out", str(out), "--events", str(nb)]
+           + (["--digest"] if digest else []))
     subprocess.run(cmd, env=env, cwd=tempfile.gettempdir(), check=True)
 
 
-def ab(other: Path, quick: bool, keep: Path | None) -> int:
+def ab(other: Path, nb: int, digest: bool, keep: Path | None) -> int:
     with tempfile.TemporaryDirectory() as tmp:
         d = keep or Path(tmp)
         d.mkdir(parents=True, exist_ok=True)
         files = {}
         for name, tree in (("other", other.resolve()), ("this", ROOT)):
             files[name] = d / f"{name}.pkl"
-            _run_tree(tree, files[name], Path(tmp) / f"cache_{name}", quick)
+            _run_tree(tree, files[name], Path(tmp) / f"cache_{name}", nb, digest)
         return compare(files["other"], files["this"])
 
 
@@ -241,19 +257,24 @@ def main(argv=None) -> int:
     sub = ap.add_subparsers(dest="cmd", required=True)
     a = sub.add_parser("ab")
     a.add_argument("other", type=Path)
-    a.add_argument("--quick", action="store_true")
     a.add_argument("--keep", type=Path, default=None, help="keep both result files in this folder")
     r = sub.add_parser("run")
     r.add_argument("--out", type=Path, required=True)
-    r.add_argument("--quick", action="store_true")
+    for p in (a, r):
+        p.add_argument("--quick", action="store_true")
+        p.add_argument("--events", type=int, default=4000)
+        p.add_argument("--digest", action="store_true")
     c = sub.add_parser("compare")
     c.add_argument("old", type=Path)
     c.add_argument("new", type=Path)
     args = ap.parse_args(argv)
-    if args.cmd == "ab":
-        return ab(args.other, args.quick, args.keep)
-    if args.cmd == "run":
-        run(args.out, args.quick)
+    if args.cmd in ("ab", "run"):
+        nb = 600 if args.quick else args.events
+        if args.cmd == "ab":
+            return ab(args.other, nb, args.digest, args.keep)
+        global DIGEST
+        DIGEST = args.digest
+        run(args.out, nb)
         return 0
     return compare(args.old, args.new)
 

@@ -1,0 +1,118 @@
+"""Kernel speed of this checkout against another one, both kernels in ONE process, finely
+interleaved: the paired measurement for a loaded machine.
+
+    python scripts/bench_kernel_pair.py OTHER_CHECKOUT [--events 50000] [--pairs 40] [--workdir DIR]
+        [--json out.json]
+
+The other checkout's ``bullet_salt`` is copied (file times kept) to ``--workdir`` as the package
+``bullet_salt_other`` (its imports are relative), so both trees' reference kernels are loaded
+side by side, each compiled from its own source and cached next to it (the first run compiles).
+For particles A, B, C of ``models/paper.toml`` each pair calls the two kernels directly, back to
+back in alternating order, on the same start for ``--events`` events (Stokes mass point, no
+t_end, no skip), timing each call by the thread's CPU clock and the wall clock. Machine load
+that drifts over seconds hits both calls of a pair alike; the paired ratios this / other are
+reported as median, quartiles and extremes. Runs on any two checkouts since issue 12 (the
+resumable kernel): the old signature ``run_particle(P, phase0, t0, x0, y0, vx0, vy0, wr0, n_rows,
+t_end, skip, out, counters, fin, rkey, istate, fstate)`` or the new
+``run_particle(P, start, n_rows, t_end, skip, rkey, out, counters, fin, istate, fstate)``.
+"""
+from __future__ import annotations
+
+import argparse
+import importlib
+import json
+import os
+import shutil
+import statistics
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+class Kernel:
+    """One tree's kernel, called directly on a scene and a start."""
+
+    def __init__(self, pkg: str, particle: str, n: int):
+        mod = importlib.import_module(pkg)
+        ref = importlib.import_module(f"{pkg}.backends.reference")
+        scene = mod.load_scene(ROOT / "models" / "paper.toml", particle)
+        st = importlib.import_module(f"{pkg}.simulate").random_starts(scene, 1, 1).iloc[0]
+        key = importlib.import_module(f"{pkg}.scatter").stream_key(1, 0)
+        self.run_particle = ref.run_particle
+        self.out = np.empty((n, ref.N_OUT))
+        self.counters = np.zeros(ref.N_COUNTERS, dtype=np.int64)
+        self.fin = np.zeros(8)
+        self.istate, self.fstate = np.zeros(ref.I_SIZE, dtype=np.int64), np.zeros(ref.F_SIZE)
+        t, x, y, vx, vy = float(st.t), float(st.x), float(st.y), float(st.vx), float(st.vy)
+        if hasattr(ref, "START_SIZE"):                  # the kernel of the reference subpackage
+            P = ref.params_vector(scene)
+            rec = importlib.import_module(f"{pkg}.backends.reference.records")
+            start = np.zeros(ref.START_SIZE)
+            start[[rec.S_T, rec.S_X, rec.S_Y, rec.S_VX, rec.S_VY]] = t, x, y, vx, vy
+            self.args = (P, start, n, -1.0, 0, key, self.out, self.counters, self.fin,
+                         self.istate, self.fstate)
+        else:
+            P = importlib.import_module(f"{pkg}.backends.contact").params_vector(scene)
+            self.args = (P, scene.plate.phase, t, x, y, vx, vy, 0.0, n, -1.0, 0, self.out,
+                         self.counters, self.fin, key, self.istate, self.fstate)
+
+    def __call__(self) -> tuple[float, float, int]:
+        """One run from the start: (CPU seconds, wall seconds, rows)."""
+        self.istate[:] = 0
+        c, w = time.thread_time(), time.perf_counter()
+        n, _reason = self.run_particle(*self.args)
+        return time.thread_time() - c, time.perf_counter() - w, n
+
+
+def _q(v: list[float]) -> str:
+    q = statistics.quantiles(v, n=4)
+    return f"{statistics.median(v):.4f} (IQR {q[0]:.4f}-{q[2]:.4f}; {min(v):.4f}-{max(v):.4f})"
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("other", help="the other checkout (a folder with bullet_salt/)")
+    ap.add_argument("--events", type=int, default=50_000)
+    ap.add_argument("--pairs", type=int, default=40)
+    ap.add_argument("--workdir", type=Path, default=Path(tempfile.gettempdir()) / "bench_kernel_pair")
+    ap.add_argument("--json", default=None)
+    args = ap.parse_args()
+    dest = args.workdir / "bullet_salt_other"
+    shutil.copytree(Path(args.other).resolve() / "bullet_salt", dest, dirs_exist_ok=True,
+                    ignore=shutil.ignore_patterns("__pycache__"))      # copy2: file times kept
+    sys.path[:0] = [str(ROOT), str(args.workdir)]
+    out = {"events": args.events, "pairs": args.pairs, "particles": {}}
+    for p in "ABC":
+        ks = {"this": Kernel("bullet_salt", p, args.events),
+              "other": Kernel("bullet_salt_other", p, args.events)}
+        rows = {t: k()[2] for t, k in ks.items()}          # compile / load, and warm up
+        assert rows["this"] == rows["other"] == args.events, rows
+        assert np.array_equal(ks["this"].out, ks["other"].out, equal_nan=True), "tables differ"
+        res = {t: {"cpu": [], "wall": []} for t in ks}
+        loads = []
+        for r in range(args.pairs):
+            for t in (("this", "other") if r % 2 == 0 else ("other", "this")):
+                c, w, _n = ks[t]()
+                res[t]["cpu"].append(c)
+                res[t]["wall"].append(w)
+            loads.append(os.getloadavg()[0])
+        out["particles"][p] = {"load_average": loads}
+        print(f"particle {p}: {args.events} events x {args.pairs} pairs, load average "
+              f"{statistics.median(loads):.1f} ({min(loads):.1f}-{max(loads):.1f})")
+        for c in ("cpu", "wall"):
+            ratios = [a / b for a, b in zip(res["this"][c], res["other"][c])]
+            out["particles"][p][c] = {"this_s": res["this"][c], "other_s": res["other"][c],
+                                      "ratios": ratios}
+            print(f"  {c:>4}: this {statistics.median(res['this'][c]):.4f} s, other "
+                  f"{statistics.median(res['other'][c]):.4f} s; this/other {_q(ratios)}")
+    if args.json:
+        Path(args.json).write_text(json.dumps(out, indent=1))
+
+
+if __name__ == "__main__":
+    main()
