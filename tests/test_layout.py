@@ -27,19 +27,23 @@ ALLOWED = {
     "simulate": {"errors", "events", "params", "backends", "plausibility"},
     "stream": {"errors", "events", "lattice", "params", "stats", "simulate", "backends", "plausibility"},
     "io": {"errors"},
-    "studies": GROUND | {"backends", "simulate", "stream", "io", "studies", "__init__"},
-    "report": GROUND | {"backends", "simulate", "stream", "io", "studies", "report"},
-    "cli": GROUND | {"backends", "simulate", "stream", "io", "studies", "report", "cli"},
+    "progress": set(),
+    "studies": GROUND | {"backends", "simulate", "stream", "io", "progress", "studies", "__init__"},
+    "report": GROUND | {"backends", "simulate", "stream", "io", "progress", "studies", "report"},
+    "cli": GROUND | {"backends", "simulate", "stream", "io", "progress", "studies", "report", "cli"},
     "__init__": {"events", "params", "simulate", "stream"},
     "__main__": {"cli"},
 }
-#: the engine modules (one backend each)
+#: the engine modules (one backend each; bullet and mujoco are subpackages)
 ENGINES = {"backends.reference", "backends.bullet", "backends.mujoco"}
 #: the modules every engine may use (never an engine itself)
 SHARED_BACKEND = {"backends.base", "backends.stepping", "backends.tally"}
 #: the one part of an engine that other engines may import: the exact reference's contact
 #: search (PyBullet's event stepping places its impacts with it; docs/architecture.md)
 ENGINE_SHARED_PARTS = {"bullet_salt.backends.reference.contact"}
+#: backend modules without an engine that a study may import (the contract; the engines' limits
+#: as pure checks, docs/engine_limits.md)
+PURE_BACKEND_MODULES = {"backends.base", "backends.engine_limits"}
 #: engine modules a study may import directly because it is about that engine
 ENGINE_MODULES = {"studies.bench": {"backends.bullet"}, "studies.cases": {"backends.bullet", "backends.mujoco"}}
 
@@ -91,17 +95,19 @@ def test_every_module_imports_only_from_the_layers_below():
                 if part not in ALLOWED[mine] | {mine}:
                     bad.append(f"{me}:{line} imports {t}")
                 sub = ".".join(t.split(".")[1:3])
-                if (mine == "studies" and sub.startswith("backends.") and sub != "backends.base"
+                if (mine == "studies" and sub.startswith("backends.") and sub not in PURE_BACKEND_MODULES
                         and sub not in ENGINE_MODULES.get(me, set())):
                     bad.append(f"{me}:{line} imports the engine module {t} (use the registry)")
-                my_pkg = ".".join(me.split(".")[:2])      # backends.reference.kernel -> backends.reference
+                my_pkg = ".".join(me.split(".")[:2])      # backends.bullet.world -> backends.bullet
                 if (mine == "backends" and sub in ENGINES and sub != my_pkg
                         and t not in ENGINE_SHARED_PARTS):
                     bad.append(f"{me}:{line} imports the engine module {t} (engines share code "
                                f"through backends.base / stepping and {sorted(ENGINE_SHARED_PARTS)} only)")
-                if my_pkg in SHARED_BACKEND and sub in ENGINES:
-                    bad.append(f"{me}:{line} imports the engine module {t} (a shared backend module "
-                               f"imports no engine)")
+                if (my_pkg in SHARED_BACKEND and sub.startswith("backends.")
+                        and sub not in SHARED_BACKEND | {"backends"}):
+                    bad.append(f"{me}:{line} imports {t} (the shared backend modules import no engine)")
+                if my_pkg == "backends.stepping" and sub == "backends.tally":
+                    bad.append(f"{me}:{line} imports {t} (the stepping recorder needs only base)")
                 if mine == "recurrence" and sub.startswith("backends."):
                     bad.append(f"{me}:{line} imports the engine module {t} (use the registry)")
                 if mine == "simulate" and sub.startswith("backends."):
@@ -199,4 +205,59 @@ def test_the_kernel_names_its_codes_and_columns():
             code = re.sub(r"``[^`]*``", "", line.split("#")[0])      # code quoted in a docstring
             if codes.search(code) or slots.search(code):
                 bad.append(f"reference/{path.name}:{i}: {line.strip()}")
+    assert not bad, "\n".join(bad)
+
+
+#: subpackages split by concept (issue 21): every module stays small, and docs/architecture.md
+#: names each one
+SPLIT = ("backends/bullet", "backends/mujoco", "backends/stepping", "studies/sweep")
+#: the sweep's modules bottom-up: each imports only those before it (no circle)
+SWEEP_ORDER = ("spec", "tasks", "summary", "store", "worker", "executors", "maps", "run")
+
+
+def test_split_packages_have_small_modules_each_named_in_the_architecture():
+    doc = (PACKAGE.parent / "docs" / "architecture.md").read_text()
+    bad = []
+    for folder in SPLIT:
+        files = sorted((PACKAGE / folder).glob("*.py"))
+        assert files, folder
+        for path in files:
+            n = len(path.read_text().splitlines())
+            if n > MAX_LINES:
+                bad.append(f"{path.relative_to(PACKAGE)}: {n} lines (> {MAX_LINES})")
+            name = f"{folder.split('/')[-1]}/{path.name}"
+            if path.name != "__init__.py" and name not in doc:
+                bad.append(f"{path.relative_to(PACKAGE)}: not named in docs/architecture.md ({name})")
+    assert not bad, "\n".join(bad)
+
+
+def test_every_time_stepping_engine_is_an_adapter_of_the_one_recorder():
+    """PyBullet's and MuJoCo's worlds implement the stepping contract; neither engine package
+    holds a step loop of its own (the recorder's ``FixedStepRecorder`` is the only one)."""
+    import importlib
+    from bullet_salt.backends.stepping import Engine
+    for mod, cls in (("bullet_salt.backends.bullet", "BulletWorld"),
+                     ("bullet_salt.backends.mujoco", "MujocoWorld")):
+        try:
+            world = getattr(importlib.import_module(mod), cls)
+        except ImportError:
+            continue
+        assert issubclass(world, Engine) and not getattr(world, "__abstractmethods__", None)
+    loops = [p.relative_to(PACKAGE) for folder in ("backends/bullet", "backends/mujoco")
+             for p in (PACKAGE / folder).glob("*.py") if "FixedStepRecorder(" in p.read_text()
+             and "for step_n in range" in p.read_text()]
+    assert not loops, loops
+
+
+def test_the_sweep_modules_import_only_downwards():
+    bad = []
+    for path in sorted((PACKAGE / "studies" / "sweep").glob("*.py")):
+        if path.stem == "__init__":
+            continue
+        assert path.stem in SWEEP_ORDER, f"{path.name}: add it to SWEEP_ORDER and docs/architecture.md"
+        below = SWEEP_ORDER[:SWEEP_ORDER.index(path.stem)]
+        for target, _, line in _imports(path):
+            parts = target.split(".")
+            if parts[:3] == ["bullet_salt", "studies", "sweep"] and len(parts) > 3 and parts[3] not in below:
+                bad.append(f"studies/sweep/{path.name}:{line} imports {target} (only {below} may be)")
     assert not bad, "\n".join(bad)
