@@ -7,6 +7,7 @@
 - :mod:`.calibrate`: Table 1 as an inverse problem (paper numbers or a camera CSV);
 - :mod:`.rotation`: the rotating sphere against the paper's mass point;
 - :mod:`.conveyor`: the classical conveyor design rule against real particles and the engines;
+- :mod:`.beds`: beds of many grains against the single particle and the inelastic mass point;
 - :mod:`.sweep`: resumable parameter sweeps on a process pool or a Dask cluster;
 - :mod:`.plans`: the quick / full plan pair every study offers.
 
