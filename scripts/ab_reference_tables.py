@@ -38,6 +38,8 @@ from pathlib import Path
 import numpy as np
 
 ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT / "scripts"))
+from ab_tables import _same as same_bits  # noqa: E402  (the engines' A/B script: one bitwise comparison)
 #: attrs that are wall-clock measurements (never compared)
 TIMING = {"wall_time_s", "kernel_time_s", "loop_time_s"}
 #: store digests of arrays instead of the arrays (--digest)
@@ -186,24 +188,6 @@ def run(out: Path, nb: int) -> None:
     print(f"wrote {len(res)} results to {out} ({time.perf_counter() - t0:.1f} s)")
 
 
-def _same(a, b) -> bool:
-    """Bitwise equality of arrays (floats by their bytes), or == of anything else (recursively)."""
-    if isinstance(a, dict) and isinstance(b, dict):
-        return a.keys() == b.keys() and all(_same(a[k], b[k]) for k in a)
-    if isinstance(a, (list, tuple)) and isinstance(b, (list, tuple)):
-        return len(a) == len(b) and all(_same(x, y) for x, y in zip(a, b))
-    if isinstance(a, np.ndarray) or isinstance(b, np.ndarray):
-        a, b = np.asarray(a), np.asarray(b)
-        if a.dtype != b.dtype or a.shape != b.shape:
-            return False
-        if a.dtype == object:
-            return all(_same(x, y) for x, y in zip(a.ravel(), b.ravel()))
-        return a.tobytes() == b.tobytes()
-    if isinstance(a, float) and isinstance(b, float):
-        return (math.isnan(a) and math.isnan(b)) or (a == b and math.copysign(1, a) == math.copysign(1, b))
-    return a == b
-
-
 def _rows(v) -> int:
     if isinstance(v, dict) and "rows" in v:
         return v["rows"]
@@ -218,11 +202,11 @@ def compare(old: Path, new: Path) -> int:
     for k in sorted(a.keys() | b.keys()):
         if k not in a or k not in b:
             bad.append(f"{k}: only in {'old' if k in a else 'new'}")
-        elif not _same(a[k], b[k]):
+        elif not same_bits(a[k], b[k]):
             detail = ""
             if isinstance(a[k], dict) and "columns" in a[k] and "columns" in b[k]:
-                cols = [c for c in a[k]["columns"] if not _same(a[k]["columns"][c], b[k]["columns"].get(c))]
-                attrs = [c for c in a[k]["attrs"] if not _same(a[k]["attrs"][c], b[k]["attrs"].get(c))]
+                cols = [c for c in a[k]["columns"] if not same_bits(a[k]["columns"][c], b[k]["columns"].get(c))]
+                attrs = [c for c in a[k]["attrs"] if not same_bits(a[k]["attrs"][c], b[k]["attrs"].get(c))]
                 detail = f" columns {cols} attrs {attrs}"
             bad.append(f"{k}: differs{detail}")
     errors = sorted(k for k, v in a.items() if isinstance(v, dict) and "error" in v)
