@@ -21,14 +21,18 @@ from .errors import ImplausibleResult, InputError, RefusedSetting, flag, integer
 from .events import TABLE_BYTES_PER_EVENT
 from .params import Scene
 
+__all__ = ["simulate", "random_starts", "check_starts", "DEFAULT_SKIP", "DROP_HEIGHT_RANGE",
+           "START_COLUMNS", "OPTIONAL_START_COLUMNS"]
+
 #: Events discarded per particle before recording when starting from a random state.
 DEFAULT_SKIP = 100
 #: Random start: height of the drop above the top of the plate stroke, uniform in this range [m].
 DROP_HEIGHT_RANGE = (0.1e-3, 1.0e-3)
 
 START_COLUMNS = ("t", "x", "y", "vx", "vy")
-#: kept when present: ``spin`` [rad/s, clockwise positive] for the rotating sphere
-OPTIONAL_START_COLUMNS = ("spin",)
+#: kept when present: ``spin`` [rad/s, clockwise positive] for the rotating sphere and grains,
+#: ``angle`` [rad, clockwise positive] for grains that are not spheres (docs/grains.md)
+OPTIONAL_START_COLUMNS = ("spin", "angle")
 
 
 def random_starts(scene: Scene, n_particles: int, seed: int) -> pd.DataFrame:
@@ -37,15 +41,19 @@ def random_starts(scene: Scene, n_particles: int, seed: int) -> pd.DataFrame:
     Particle i draws from ``SeedSequence(seed, spawn_key=(i,))``, so its start does not depend on
     the batch size: the plate phase at release is uniform over one period (t in [0, 1/f)),
     the particle is dropped from rest at x = 0 from a height uniform in
-    ``DROP_HEIGHT_RANGE`` above the top of the plate stroke (y = ay + drop).
+    ``DROP_HEIGHT_RANGE`` above the top of the plate stroke (y = ay + drop). A grain that is not
+    a sphere also draws its orientation, uniform in [0, 2π) (column ``angle``; y is then its
+    lowest point's height).
     """
     rows = []
+    grain = not scene.particle.is_sphere
     for i in range(n_particles):
         rng = np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(i,)))
         u_t, u_h = rng.random(2)
         lo, hi = DROP_HEIGHT_RANGE
-        rows.append((u_t * scene.plate.period, 0.0, scene.plate.ay + lo + (hi - lo) * u_h, 0.0, 0.0))
-    return pd.DataFrame(rows, columns=list(START_COLUMNS))
+        rows.append((u_t * scene.plate.period, 0.0, scene.plate.ay + lo + (hi - lo) * u_h, 0.0, 0.0)
+                    + ((2.0 * np.pi * rng.random(),) if grain else ()))
+    return pd.DataFrame(rows, columns=list(START_COLUMNS) + (["angle"] if grain else []))
 
 
 def check_starts(scene: Scene, initial_state: Any, n_particles: int | None) -> pd.DataFrame:
@@ -63,6 +71,9 @@ def check_starts(scene: Scene, initial_state: Any, n_particles: int | None) -> p
     if missing:
         raise InputError(f"initial_state lacks {missing} (needs t, x, y, vx, vy per particle)")
     extra = [c for c in OPTIONAL_START_COLUMNS if c in df.columns]
+    if "angle" in extra and scene.particle.is_sphere:
+        raise InputError("initial_state column 'angle' applies to grains that are not spheres "
+                         "(Particle.shape; a sphere's orientation carries no physics)")
     df = df[list(START_COLUMNS) + extra].astype(float).reset_index(drop=True)
     if n_particles is not None and n_particles != 1 and len(df) != n_particles:
         raise InputError(f"initial_state has {len(df)} rows but n_particles = {n_particles}")
@@ -131,6 +142,10 @@ def prepare_run(scene: Scene, backend: str, n_bounces: int | None, t_end: float 
     if not isinstance(scene, Scene):
         raise InputError(f"scene must be a Scene, got {type(scene).__name__}")
     engine = backends.get(backend)
+    if not scene.particle.is_sphere and not engine.capabilities.shapes:
+        raise InputError(f"backend {backend!r} runs spheres only, not a {scene.particle.shape!r} grain "
+                         f"(Particle.shape; docs/grains.md); run it in a rigid-body engine: "
+                         f"{', '.join(_scatter_backends('shapes')) or 'none registered'}")
     options = engine.check_options(backend_options)
     if n_bounces is not None:
         n_bounces = integer("n_bounces", n_bounces, 1)
@@ -168,6 +183,7 @@ class progress_bar:
         self.enabled = bool(enabled)
         self._lock = threading.Lock()
         if self.enabled:
+            # lazy: tqdm costs a third of `import bullet_salt` (docs/architecture.md, Imports)
             from tqdm import tqdm
             self._bar = tqdm(total=total, unit=unit, delay=1.0, leave=False, dynamic_ncols=True,
                              file=sys.stderr, desc="simulating")
@@ -188,26 +204,64 @@ def simulate(scene: Scene, backend: str = "reference", n_bounces: int | None = 2
              progress: bool = False, **backend_options: Any) -> pd.DataFrame:
     """Simulate ``n_particles`` independent particles and return their impact-event table.
 
-    Stops after ``n_bounces`` recorded events per particle, or at simulated time ``t_end`` [s]
-    if given (whichever comes first); ``n_bounces=None`` means no event cap (then ``t_end`` is
-    required). Backends allocate their rows as they come, so a large cap costs nothing up
-    front; without ``t_end`` a cap whose table cannot fit in the available memory is refused
-    before the run (:func:`check_table_memory`). Without ``initial_state`` each particle
-    starts from a seeded random drop (:func:`random_starts`) and its first ``skip`` events
-    (default ``DEFAULT_SKIP``) are discarded as transient; with ``initial_state`` the
-    particles start exactly there and ``skip`` defaults to 0. ``seed`` also keys the
-    per-impact scatter of e (``Particle.restitution_spread``) of backends that model it.
-    ``backend`` names a registered backend (:func:`bullet_salt.backends.names`);
-    ``backend_options`` are its declared options
-    (e.g. the PyBullet ``dt``), checked before the run; a backend that cannot run a setting
-    accurately refuses it with :class:`bullet_salt.errors.RefusedSetting` (an ``InputError``).
-    ``progress``: a progress bar on stderr for runs longer than a second (backends with a
-    ``progress`` option report as they go).
-
     Every table is checked by the plausibility monitor (:mod:`bullet_salt.plausibility`):
     ``attrs["plausibility"]`` maps each check name to its count of violations (zeros
-    included); ``strict=True`` raises :class:`bullet_salt.errors.ImplausibleResult` naming
-    the first violation instead of returning the table.
+    included). Backends allocate their rows as they come, so a large ``n_bounces`` costs
+    nothing up front; without ``t_end`` a cap whose table cannot fit in the available memory
+    is refused before the run (:func:`check_table_memory`).
+
+    Parameters
+    ----------
+    scene : Scene
+        The plate, particle and fluid (SI, validated on construction).
+    backend : str, optional
+        A registered backend (:func:`bullet_salt.backends.names`): ``"reference"`` (exact
+        event-driven mass point, default), ``"bullet"``, ``"mujoco"`` (optional extra), ...
+    n_bounces : int or None, optional
+        Stop after this many recorded events per particle; None: no event cap (then ``t_end``
+        is required).
+    t_end : float, optional
+        Stop at this simulated time [s] (whichever of the two limits comes first).
+    n_particles : int, optional
+        Independent particles (with ``initial_state``: 1, or its number of rows).
+    seed : int, optional
+        Seeds the random drops (:func:`random_starts`) and keys the per-impact scatter of e
+        (``Particle.restitution_spread``) of backends that model it.
+    skip : int, optional
+        Leading events discarded per particle as transient; default ``DEFAULT_SKIP`` for random
+        drops, 0 with ``initial_state``.
+    initial_state : pandas.DataFrame or mapping, optional
+        Exact starts, one row per particle (:data:`START_COLUMNS`, optionally
+        :data:`OPTIONAL_START_COLUMNS`; checked by :func:`check_starts`).
+    strict : bool, optional
+        Raise :class:`~bullet_salt.errors.ImplausibleResult` naming the first violation of the
+        plausibility monitor instead of returning the table.
+    progress : bool, optional
+        A progress bar on stderr for runs longer than a second (backends with a ``progress``
+        option report as they go).
+    **backend_options
+        The backend's declared options (e.g. PyBullet's ``dt`` [s]), checked before the run.
+
+    Returns
+    -------
+    pandas.DataFrame
+        The event table (:data:`bullet_salt.events.EVENT_SCHEMA`, one row per impact or
+        release, SI); ``attrs`` records the scene, backend, seed, sizes, every setting that
+        changes physics, ``plausibility`` and ``reynolds``.
+
+    Raises
+    ------
+    bullet_salt.errors.InputError
+        A bad argument or backend option (a ``ValueError``); its subclass
+        :class:`~bullet_salt.errors.RefusedSetting` when the backend refuses, before the run, a
+        setting it cannot run accurately (the message names the limit and the way out).
+    bullet_salt.errors.ImplausibleResult
+        ``strict=True`` and the table holds a result the physics cannot produce.
+
+    Warns
+    -----
+    RuntimeWarning
+        Schiller-Naumann drag met a Reynolds number beyond its range (``attrs["reynolds"]``).
     """
     engine, options, starts, n_bounces, t_end, skip = prepare_run(
         scene, backend, n_bounces, t_end, n_particles, seed, skip, initial_state, backend_options)

@@ -15,7 +15,9 @@ from ..errors import InputError
 from ..io import atomic_write, default_scene, prepare_out_dir, write_json
 from ..progress import Progress
 from ..stats import DEFINITIONS, PAPER_DEFINITION
-from . import nonneg_int, positive_int, progress_line
+from .common import nonneg_int, positive_int, progress_line
+
+__all__ = ["TAIL_BARE_STEPS", "run_reproduce", "run_validate", "add_parser"]
 
 
 def _size(args: argparse.Namespace) -> str:

@@ -8,7 +8,9 @@ import math
 from pathlib import Path
 
 from ..studies import conveyor as C
-from .sections import Section, html_table
+from .markup import Section, html_table
+
+__all__ = ["report_section"]
 
 
 def _pct(x: float) -> str:

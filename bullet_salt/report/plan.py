@@ -6,6 +6,10 @@ from typing import Any, Mapping
 
 from ..errors import InputError
 from ..studies.plans import QuickFull
+from .. import backends
+
+__all__ = ["DEFAULT_ENGINES", "ENGINE_OPTIONS", "default_engines", "FidelityGrid", "RunPlan",
+           "FULL_GRID", "PLANS"]
 
 #: the engines ``validate`` / ``reproduce`` compare with the reference by default, in column
 #: order; an engine whose optional extra is missing is left out with a note (:func:`default_engines`)
@@ -18,7 +22,6 @@ ENGINE_OPTIONS = {"bullet": {"dt": 1e-5}, "mujoco": {"dt": 1e-5}}
 def default_engines() -> tuple[tuple[str, ...], tuple[str, ...]]:
     """(engines, notes): :data:`DEFAULT_ENGINES` that can run here, and for each one left out a
     note naming why (its optional extra, e.g. ``pip install 'bullet-salt[mujoco]'``)."""
-    from .. import backends
     engines, notes = [], []
     for e in DEFAULT_ENGINES:
         try:
@@ -55,7 +58,7 @@ class RunPlan:
     check (each ``bounce_statistics`` call costs ~20 ms). ``fidelity``: the single-impact
     grid run on each engine (validate only). ``recurrence_events``: events of the one long
     reference run per particle kind whose exact recurrences the report examines
-    (:func:`bullet_salt.stats.recurrence`).
+    (:func:`bullet_salt.recurrence.recurrence`).
     """
     target_bounces: int
     engine_particles: int

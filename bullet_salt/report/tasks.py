@@ -8,15 +8,28 @@ import time
 from collections import Counter
 from dataclasses import asdict, dataclass, field
 from typing import Any
+import ctypes
+import gc
+import multiprocessing as mp
+from concurrent.futures import ProcessPoolExecutor
+from concurrent.futures import as_completed
 
 import numpy as np
 
-from .. import stats, theory
-from ..recurrence import digest
+from .. import backends, stats, theory
+from ..recurrence import digest, recurrence
 from ..stats import Resolution
 from .paper import QUANTITIES
 from .plan import FidelityGrid
-from .sections import Section, provider_section
+from .markup import Section
+from .providers import SECTION_COST, provider_section, section_cost
+from ..params import Scene
+from ..simulate import simulate
+from ..studies.fidelity import impact_errors, summarize
+
+__all__ = ["Analysis", "analyze_table", "events_per_sample", "truncate_to_bounces", "group_cumsum",
+           "SimulationTask", "FidelityTask", "RecurrenceTask", "SectionTask", "TaskPool", "COST",
+           "task_cost", "release_memory"]
 
 
 def log(msg: str, t0: float) -> None:
@@ -77,7 +90,7 @@ class Analysis:
     samples (each particle one sample, all its events); ``attractors`` over the same samples;
     pooled ``statistics``, ``table2``, ``table3``; the first rows of particle 0 for Fig. 1
     (``trajectory``); the run record (``attrs``: settings, seeds, counts, times); the
-    :func:`bullet_salt.stats.recurrence` digest of the whole table (``recurrence``); with both
+    :func:`bullet_salt.recurrence.recurrence` digest of the whole table (``recurrence``); with both
     definitions asked for (the reference), ``spread_by_definition``: the sampling spread under
     every bounce definition, each on samples cut to the target number of its own bounces."""
     groups: list[dict[str, np.ndarray]]
@@ -119,7 +132,7 @@ def analyze_table(df, scene, res: Resolution, group_size: int, spread_samples: i
     particles per KS group, the first ``spread_samples`` particles for spread and attractors.
     Bounces are those of ``definition``; ``both_definitions`` adds ``spread_by_definition``."""
     attrs = _attrs_summary(df)
-    rec = digest(stats.recurrence(df))     # before the attrs go: kicks re-run the scene they record
+    rec = digest(recurrence(df))     # before the attrs go: kicks re-run the scene they record
     df = df.copy(deep=False)   # shares the columns: the table is not held twice
     df.attrs = {}        # pandas deep-copies attrs on every column access: drop them for speed
     full = df
@@ -184,8 +197,6 @@ class SimulationTask:
     both_definitions: bool = False
 
     def run(self) -> Analysis:
-        from ..params import Scene
-        from ..simulate import simulate
         t0, c0 = time.perf_counter(), time.process_time()
         scene = Scene.from_dict(self.scene)
         df = simulate(scene, backend=self.backend, n_bounces=self.n_events, t_end=self.t_end,
@@ -208,8 +219,6 @@ class FidelityTask:
     grid: FidelityGrid
 
     def run(self) -> dict[str, Any]:
-        from ..params import Scene
-        from ..studies.fidelity import impact_errors, summarize
         t0, c0 = time.perf_counter(), time.process_time()
         opts = dict(self.options)
         dt = opts.pop("dt", 1e-5)
@@ -226,18 +235,16 @@ class FidelityTask:
 @dataclass(frozen=True)
 class RecurrenceTask:
     """One long reference run of one particle kind (after the default transient) and its
-    :func:`bullet_salt.stats.recurrence` digest: the report's samples are often shorter than
+    :func:`bullet_salt.recurrence.recurrence` digest: the report's samples are often shorter than
     one period."""
     scene: dict[str, Any]
     n_events: int
     seed: int
 
     def run(self) -> dict[str, Any]:
-        from ..params import Scene
-        from ..simulate import simulate
         t0, c0 = time.perf_counter(), time.process_time()
         df = simulate(Scene.from_dict(self.scene), n_bounces=self.n_events, seed=self.seed)
-        out = digest(stats.recurrence(df))
+        out = digest(recurrence(df))
         out.update(n_events=self.n_events, seed=self.seed, wall_s=time.perf_counter() - t0,
                    cpu_s=time.process_time() - c0)
         return out
@@ -267,8 +274,6 @@ class SectionTask:
 #: recurrence run
 COST = {"sphere_step": {"bullet": 0.41, "mujoco": 0.28}, "engine_event": 320.0, "reference_event": 1.0,
         "row": 1.5, "sample_statistics": 820.0, "fidelity_case": 9300.0, "recurrence_event": 2.0}
-#: an optional section's cost when its provider states none (``REPORT_COST``)
-SECTION_COST = 1e7
 
 
 def task_cost(task, sim_seconds: float | None = None) -> float:
@@ -291,7 +296,6 @@ def task_cost(task, sim_seconds: float | None = None) -> float:
     if isinstance(task, RecurrenceTask):
         return task.n_events * COST["recurrence_event"]
     if isinstance(task, SectionTask):
-        from .sections import section_cost
         return section_cost(task.module, task.size)
     return SECTION_COST
 
@@ -299,8 +303,6 @@ def task_cost(task, sim_seconds: float | None = None) -> float:
 def release_memory() -> None:
     """Hand the memory a finished task freed back to the system (glibc keeps freed heap pages
     otherwise, so a worker's resident memory would grow with every task it ran)."""
-    import ctypes
-    import gc
     gc.collect()
     try:
         ctypes.CDLL("libc.so.6").malloc_trim(0)
@@ -319,7 +321,7 @@ def _warm_up() -> None:
     """A pool worker's first job: import what the tasks use (engines, statistics, studies), so
     that it is ready when the tasks come (the first pilot, which compiles the numba kernels
     and writes their cache, runs meanwhile in the main process)."""
-    from .. import backends, simulate, stats  # noqa: F401
+    # lazy on purpose: the warm-up imports these in a fresh worker; importing report does not
     from ..studies import assumptions, fidelity, rotation  # noqa: F401
     for name in backends.names():
         try:
@@ -342,8 +344,6 @@ class TaskPool:
         self._futures: dict[Any, tuple[str, float]] = {}
         self._pool = None
         if self.workers > 1:
-            import multiprocessing as mp
-            from concurrent.futures import ProcessPoolExecutor
             self._pool = ProcessPoolExecutor(max_workers=self.workers, mp_context=mp.get_context("spawn"))
 
     def warm_up(self) -> None:
@@ -370,7 +370,6 @@ class TaskPool:
                 if p is not None:
                     p.advance(cost, f"done {key}")
             return results
-        from concurrent.futures import as_completed
         for fut in as_completed(list(self._futures)):
             key, cost = self._futures[fut]
             results[key] = fut.result()

@@ -29,6 +29,8 @@ import math
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any, Iterable
+import os
+import json
 
 import numpy as np
 import pandas as pd
@@ -39,6 +41,12 @@ from ..io import atomic_write, pyplot, write_json
 from ..params import Particle, Plate, Scene, load_scene
 from .plans import QuickFull
 from .sweep import Task, run_dask, run_pool, run_serial, task_id
+
+__all__ = ["HOLDS", "NO_SLIP_MU", "VARIANTS", "IDEAL_PARTICLE", "SUGAR_BETA_DEG", "SUGAR_FREQUENCY",
+           "SUGAR", "ConveyorPlan", "PLANS", "trough", "Point", "points", "refusal", "make_tasks",
+           "run_tasks", "collect", "holds_range", "attribution", "study", "COLORS", "ENGINE_MARKERS",
+           "VARIANT_STYLE", "figure_chart", "rule_error", "figure_attribution", "markdown",
+           "result_from_json", "write_outputs", "summary"]
 
 #: the design rule "holds" for a particle where its velocity is within this of the theory's
 HOLDS = 0.10
@@ -309,7 +317,6 @@ def study(scene_path: str | Path, quick: bool = False, plan: ConveyorPlan | None
     curve, per particle ``holds`` and ``attribution``, and the ``engines`` rows."""
     plan = PLANS.pick(quick) if plan is None else plan
     if workers is None:
-        import os
         workers = 0 if quick else max(1, len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity")
                                       else (os.cpu_count() or 1))
     pts = points(scene_path, plan)
@@ -491,7 +498,6 @@ def markdown(result: dict[str, Any]) -> str:
 
 def result_from_json(path: str | Path) -> dict[str, Any]:
     """The study's result rebuilt from its conveyor.json (to redraw the figures and tables)."""
-    import json
     s = json.loads(Path(path).read_text())
     df = pd.DataFrame(s["points"])
     text = ("series", "particle", "variant", "backend", "label", "refused")

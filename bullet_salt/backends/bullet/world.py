@@ -136,8 +136,8 @@ class BulletWorld(BulletStepping):
         # square plate, wider only if the lanes need it: the GJK sphere-box contact depends on
         # the box size at round-off level, so a batch-independent box keeps each sphere's run
         # the one it has alone (to 1e-13 s; a box sized to the batch gave 1e-10..1e-7 s)
-        n_half_y = max(s.plate_half_extent,
-                       0.5 * (n - 1) * s.sphere_spacing * 2 * self.radius + 10 * self.radius + 1.0)
+        reach = self.body_reach()
+        n_half_y = max(s.plate_half_extent, 0.5 * (n - 1) * s.sphere_spacing * 2 * reach + 10 * reach + 1.0)
         box = pb.createCollisionShape(pb.GEOM_BOX, halfExtents=[s.plate_half_extent, n_half_y,
                                                                 self.plate_half_thickness],
                                       physicsClientId=c)
@@ -155,25 +155,42 @@ class BulletWorld(BulletStepping):
                           activationState=pb.ACTIVATION_STATE_DISABLE_SLEEPING,
                           physicsClientId=c)
         pb.setCollisionFilterGroupMask(self.plate, -1, 2, 1, physicsClientId=c)
-        sph = pb.createCollisionShape(pb.GEOM_SPHERE, radius=self.radius, physicsClientId=c)
-        self.spheres: list[int] = []
-        self.y_lane = [(i - 0.5 * (n - 1)) * s.sphere_spacing * 2 * self.radius for i in range(n)]
-        for i in range(n):
-            b = pb.createMultiBody(baseMass=self.mass, baseCollisionShapeIndex=sph,
-                                   basePosition=[0.0, self.y_lane[i], 10.0 + self.radius],
+        self.y_lane = [(i - 0.5 * (n - 1)) * s.sphere_spacing * 2 * self.body_reach() for i in range(n)]
+        self.spheres: list[int] = self.create_bodies(scene)
+        self.index = {b: i for i, b in enumerate(self.spheres)}
+
+    def body_reach(self) -> float:
+        """The bodies' largest extent from their centre [L] (lanes, plate width): the radius."""
+        return self.radius
+
+    def create_bodies(self, scene: Scene) -> list[int]:
+        """The ``n`` spheres, each in its lane (body ids): :meth:`add_bodies` of one sphere shape."""
+        sph = pb.createCollisionShape(pb.GEOM_SPHERE, radius=self.radius, physicsClientId=self.cid)
+        # a zero inertia is a non-rotating mass point
+        return self.add_bodies(scene, sph, self.radius, [self.inertia] * 3)
+
+    def add_bodies(self, scene: Scene, shape: int, height: float, inertia: list[float],
+                   **extra) -> list[int]:
+        """``n`` bodies of collision ``shape``, each in its lane ``height`` [L] above z = 10; mass,
+        principal ``inertia`` [M L²], restitution, friction and damping in one ``changeDynamics``
+        call each (``extra``: more of its keywords)."""
+        c, s, q = self.cid, self.settings, scene.particle
+        bodies = []
+        for i in range(self.n):
+            b = pb.createMultiBody(baseMass=self.mass, baseCollisionShapeIndex=shape,
+                                   basePosition=[0.0, self.y_lane[i], 10.0 + height],
                                    useMaximalCoordinates=True, physicsClientId=c)
-            # mass and inertia in one call (a zero-inertia body is a non-rotating mass point)
-            pb.changeDynamics(b, -1, mass=self.mass, localInertiaDiagonal=[self.inertia] * 3,
+            pb.changeDynamics(b, -1, mass=self.mass, localInertiaDiagonal=inertia,
                               restitution=q.restitution, lateralFriction=q.friction,
                               rollingFriction=0.0, spinningFriction=0.0,
                               linearDamping=self.damping, angularDamping=self.angular_damping,
                               contactProcessingThreshold=s.contact_processing_threshold,
                               frictionAnchor=0, ccdSweptSphereRadius=0.0,
                               activationState=pb.ACTIVATION_STATE_DISABLE_SLEEPING,
-                              physicsClientId=c)
+                              physicsClientId=c, **extra)
             pb.setCollisionFilterGroupMask(b, -1, 1, 2, physicsClientId=c)
-            self.spheres.append(b)
-        self.index = {b: i for i, b in enumerate(self.spheres)}
+            bodies.append(b)
+        return bodies
 
     def close(self) -> None:
         if self.cid is not None:

@@ -10,17 +10,20 @@ import mujoco
 import numpy as np
 import pandas as pd
 
-from ...errors import ImplausibleResult
+from ...errors import ImplausibleResult, RefusedSetting
 from ...params import Scene
 from ..base import (ROTATION_OPTIONS, Backend, Capabilities, Option, check_flag, inertia_of,
                     initial_spins, refuse_departures)
 from ..engine_limits import mujoco_limits, refuse, transport_record
 from ..stepping import rotation_attrs, stepping_table
+from ..stepping.grain import GRAIN_OPTIONS, grain_attrs, grain_inertia_factor
+from ..stepping.grain import run_grains as run_grain_recorder
 from ..stepping.options import check_dt, common_options, max_steps_option
 from .adapter import run_fixed
 from .bed import MujocoBed, check_bed, run_bed_fixed
 from .limits import check_setting, rebound_tolerance
 from .settings import DEFAULT_DT, DRAG_COUPLINGS, SUPPORTED_DEPARTURES, MujocoSettings, choose_units
+from .shapes import MujocoGrainWorld
 from .world import MujocoWorld
 
 __all__ = ["BACKEND", "MujocoBackend", "run"]
@@ -45,23 +48,28 @@ class MujocoBackend(Backend):
     """
     name = "mujoco"
     extra = "mujoco"
-    capabilities = Capabilities(rotation=True, time_step=True, beds=True)
+    capabilities = Capabilities(rotation=True, time_step=True, beds=True, shapes=True)
     options = (
         *common_options(DEFAULT_DT, MujocoSettings, DRAG_COUPLINGS, "MuJoCo"),
         Option("friction_correction", True, check_flag("friction_correction"),
                "Coulomb sliding through the friction rows (False: MuJoCo's raw cone)"),
         max_steps_option(),
         *ROTATION_OPTIONS,
+        *GRAIN_OPTIONS,
     )
 
     def run(self, scene: Scene, starts: pd.DataFrame, n_bounces: int | None, t_end: float | None,
             skip: int, *, dt: float, settings: MujocoSettings | None, drag_coupling: str,
             friction_correction: bool, max_steps: int | None, rotation: bool,
-            inertia_factor: float, initial_spin, seed: int = 0) -> pd.DataFrame:
+            inertia_factor: float, initial_spin, seed: int = 0, motion: str = "planar",
+            tilt: float = 0.0) -> pd.DataFrame:
         """Run the batch in one MuJoCo model (the contract: :class:`Backend`); ``seed`` draws a
-        bed's packing (``Scene.bed``)."""
+        bed's packing (``Scene.bed``); a grain that is not a sphere runs in :func:`run_grains`."""
         dt = check_dt(scene, dt)
         settings = MujocoSettings() if settings is None else settings
+        if not scene.particle.is_sphere:
+            return run_grains(scene, starts, n_bounces, t_end, skip, dt, settings, drag_coupling,
+                              friction_correction, max_steps, initial_spin, motion, tilt)
         c = inertia_of(rotation, inertia_factor)
         refuse_departures(scene, "mujoco", SUPPORTED_DEPARTURES,
                           "this backend models the paper's plate only (level plate, straight "
@@ -107,11 +115,7 @@ def _run(scene: Scene, starts: pd.DataFrame, n_bounces: int | None, t_end: float
                                           spins if rotation else None)
     _check_warnings(world.data)
     attrs = {
-        "solver": {"name": "mujoco", "mujoco_version": mujoco.__version__, "dt": dt,
-                   "drag_coupling": drag_coupling, "friction_correction": bool(friction_correction),
-                   "settings": settings.to_dict(), "units": asdict(units),
-                   "damping": world.damping, "angular_damping": world.angular_damping,
-                   "gravity_model": world.g_model * units.acceleration},
+        "solver": solver_attrs(world, dt, drag_coupling, friction_correction, settings, units),
         "ended_by": ends,
         "unbracketed_impacts": counters["unbracketed"],
         "steps": counters["steps"],
@@ -145,3 +149,64 @@ def _check_warnings(data) -> None:
         raise ImplausibleResult("MuJoCo warned during the run (" + ", ".join(f"{w} x{n}" for w, n in hits.items())
                                 + "): it reset the state or dropped contacts, so the table is not the "
                                 "scene's; use a smaller dt or fewer spheres per model")
+
+
+def solver_attrs(world, dt: float, drag_coupling: str, friction_correction: bool,
+                 settings: MujocoSettings, units) -> dict:
+    """``attrs["solver"]`` of a MuJoCo table: every engine setting that changes physics."""
+    return {"name": "mujoco", "mujoco_version": mujoco.__version__, "dt": dt,
+            "drag_coupling": drag_coupling, "friction_correction": bool(friction_correction),
+            "settings": settings.to_dict(), "units": asdict(units),
+            "damping": world.damping, "angular_damping": world.angular_damping,
+            "gravity_model": world.g_model * units.acceleration}
+
+
+def run_grains(scene: Scene, starts: pd.DataFrame, n_bounces, t_end, skip: int, dt: float,
+               settings: MujocoSettings, drag_coupling: str, friction_correction: bool, max_steps,
+               initial_spin, motion: str, tilt: float) -> pd.DataFrame:
+    """Grains that are not spheres (:mod:`.shapes`): the exact drag coupling; the friction
+    correction is the planar contacts' Coulomb solve (:func:`~.shapes.correct_grain_friction`;
+    refused in 3-D); the paper's plate only, as for spheres (each refused before the run)."""
+    q = scene.particle
+    if friction_correction and motion != "planar":
+        raise RefusedSetting(f"friction_correction=True for a {q.shape!r} grain is the planar "
+                             f"contacts' Coulomb solve (mujoco/shapes.py); in 3-D MuJoCo's own elliptic "
+                             f"cone errs by up to 8 % of the impact speed in sliding impacts "
+                             f"(docs/grains.md); use motion='planar', friction_correction=False to "
+                             f"accept that, or the bullet backend")
+    if drag_coupling != "exact":
+        raise RefusedSetting(f"a {q.shape!r} grain runs with drag_coupling='exact' only; use the default")
+    refuse_departures(scene, "mujoco", SUPPORTED_DEPARTURES,
+                      "this backend models the paper's plate only (level plate, straight "
+                      "stroke, Stokes drag)",
+                      "use the bullet backend, or the parameter at its default")
+    check_setting(scene, dt, drag_coupling, settings, False, grain_inertia_factor(q.grain))
+    # values MuJoCo would clamp (engine_limits: mjMINMU, the solimp range, impratio), as for spheres
+    refuse("mujoco", mujoco_limits(scene, dt, friction_correction, settings.solimp, settings.impratio))
+    spins = initial_spins(starts, len(starts), initial_spin, True)
+    units = choose_units(scene, dt, settings)
+    t_wall = _time.perf_counter()
+    world = MujocoGrainWorld(scene, len(starts), dt, settings, units, motion, tilt, friction_correction)
+    data, ends, counters, finals = run_grain_recorder(
+        world, scene, starts, math.inf if n_bounces is None else n_bounces, t_end, skip, dt, max_steps,
+        spins)
+    _check_warnings(world.data)
+    c = grain_inertia_factor(q.grain)
+    attrs = {
+        "solver": solver_attrs(world, dt, drag_coupling, friction_correction, settings, units),
+        "ended_by": ends, "final_state": finals, "unbracketed_impacts": counters["unbracketed"],
+        "steps": counters["steps"], "contact_steps": counters["contact_queries"],
+        "friction_corrections": world.corrections,
+        "loop_time_s": counters["loop_s"],
+        "rotation": rotation_attrs(True, c),
+        # the fixed-step transport rule (engine_limits.transport_error) is the sphere's: not
+        # stated for grains (docs/grains.md)
+        "transport_error": None,
+        "grain": grain_attrs(q, motion, tilt, engine_shape=", ".join(
+            sorted({p.kind if p.kind != "hull" else "mesh" for p in q.grain.parts}))),
+        # the in-loop counts: contacts deeper than the plate's half thickness (MujocoGrainWorld)
+        "monitor": {**counters["monitor"], "rebound_tolerance": rebound_tolerance(scene, dt, settings),
+                    "depth_allowance": settings.plate_half_thickness * units.length},
+        "wall_time_s": _time.perf_counter() - t_wall,
+    }
+    return stepping_table(data, attrs, True)
