@@ -7,10 +7,10 @@ import pytest
 
 from bullet_salt import Plate, Scene, Particle
 from bullet_salt.backends.reference import AY, ULOCK, W, params_vector
-from bullet_salt.backends.reference.chatter import NOT_SUMMABLE, ORDER, SUMMED
+from bullet_salt.backends.reference.chatter import ORDER, SUMMED, collapse, summable
 from bullet_salt.backends.reference.contact import FOUND, NONE_BEFORE
 from bullet_salt.backends.reference.records import END_REST, END_TIME, GO_ON
-from bullet_salt.backends.reference.segments import (FLY, FLY_FREE, NO_SEQUENCE, RIDE, RIDE_SUMMED,
+from bullet_salt.backends.reference.segments import (FLY, FLY_FREE, RIDE,
                                                      after_impact, flight, release_time, slide,
                                                      slide_sphere, stick, stick_margins)
 
@@ -25,11 +25,17 @@ def _work():
 
 
 def _after(P, th, vy1, vy2, nval, e=0.5):
-    """after_impact of a mass point at rest tangentially on the plate (vx2 = vsx = 0)."""
+    """after_impact of a mass point at rest tangentially on the plate (vx2 = vsx = 0), and the
+    chatter sum the kernel runs when a sequence starts: (after, u0, keff, summable, collapse's
+    (status, duration) or None)."""
     ay, w = P[AY], P[W]
     vsy = ay * w * math.cos(th)
-    return after_impact(P, False, th, 0.0, vsy + vy1, vsy + vy2, 0.0, vsy, e, 0.0, nval,
-                        np.uint64(1), 0, INF, *_work())
+    after, u0, keff = after_impact(P, False, 0.0, vsy + vy1, vsy + vy2, vsy, e, nval)
+    if u0 <= 0.0:
+        return after, u0, keff, False, None
+    ok = summable(P, keff, th, u0, nval)
+    res = collapse(P, keff, th, u0, 0.0, 0.0, np.uint64(1), INF, *_work()) if ok else None
+    return after, u0, keff, ok, None if res is None else res[:2]
 
 
 def test_after_impact_classifies_every_rebound(paper_scenes):
@@ -44,33 +50,30 @@ def test_after_impact_classifies_every_rebound(paper_scenes):
 
     push = 1.5 * math.pi                            # plate at its bottom: N = g + ay ω² > 0
     assert normal(push) > 0.0
-    # above the lock speed: a flight, nothing summed, the rebound kept
-    after, chatter, vy2 = _after(P, push, -0.2, 0.1, normal(push))[:3]
-    assert (after, chatter) == (FLY, NO_SEQUENCE)
-    assert vy2 == pytest.approx(0.1 + ay * w * math.cos(push))
-    # below it while the plate pushes: the chatter sequence is summed to its accumulation point
+    # above the lock speed: a flight, no sequence
+    after, u0 = _after(P, push, -0.2, 0.1, normal(push))[:2]
+    assert (after, u0) == (FLY, 0.0)
+    # below it while the plate pushes: a sequence of rebound speed e |v_in| starts, at the
+    # Stokes rate, and is summed to its accumulation point
     u = 0.01 * lock
-    after, chatter, vy2, s_c = _after(P, push, -u / 0.5, u, normal(push))[:4]
-    assert (after, chatter) == (RIDE_SUMMED, SUMMED)
-    vsy = ay * w * math.cos(push)
-    assert vy2 == vsy
+    after, u0, keff, ok, (status, s_c) = _after(P, push, -u / 0.5, u, normal(push))
+    assert (after, ok, status) == (RIDE, True, SUMMED)
+    assert u0 == pytest.approx(u, rel=1e-12) and keff == k
     t0 = 2.0 * u / ((1.0 - 0.5) * normal(push))     # the geometric sum's leading order
     assert s_c == pytest.approx(t0, rel=1e-3)
-    # a zero rebound: contact at the impact itself
-    after, chatter, vy2 = _after(P, push, 0.0, 0.0, normal(push))[:3]
-    assert (after, chatter, vy2) == (RIDE, NO_SEQUENCE, vsy)
+    # a zero rebound: contact at the impact itself, no sequence
+    assert _after(P, push, 0.0, 0.0, normal(push))[:2] == (RIDE, 0.0)
     # below the lock speed while N <= 0 (the plate's top, decelerating): a free start
     top = 0.5 * math.pi
     assert normal(top) < 0.0
-    after, chatter = _after(P, top, -u / 0.5, u, normal(top))[:2]
-    assert (after, chatter) == (FLY_FREE, NO_SEQUENCE)
+    assert _after(P, top, -u / 0.5, u, normal(top))[:2] == (FLY_FREE, 0.0)
     # just before the release N is small: the "sequence" would outlast N's 1 % change, it is a
-    # real hop and flies on explicitly
+    # real hop, not summable (the kernel flies it on explicitly)
     th_rel = push + w * release_time(P, push)
     th = th_rel - 1e-6
     assert 0.0 < normal(th) < 1e-3 * sc.gravity
-    after, chatter = _after(P, th, -0.1 * lock / 0.5, 0.1 * lock, normal(th))[:2]
-    assert (after, chatter) == (FLY, NOT_SUMMABLE)
+    after, u0, _keff, ok, res = _after(P, th, -0.1 * lock / 0.5, 0.1 * lock, normal(th))
+    assert (after, ok, res) == (RIDE, False, None) and u0 > 0.0
 
 
 def test_release_time_is_the_zero_of_the_normal_force():

@@ -4,7 +4,8 @@ The loop is the event state machine; every segment is a small function of :mod:`
 (closed form, Stokes drag) or :mod:`.nonlinear` (Schiller-Naumann drag), inlined by numba
 except the nonlinear ones:
 
-    in flight:   flight -> impact -> after_impact:  FLY / FLY_FREE      -> in flight
+    in flight:   flight -> impact -> after_impact (and the chatter sum):
+                                                    FLY / FLY_FREE      -> in flight
                                                     RIDE / RIDE_SUMMED  -> in contact
     in contact:  stick | slide (mass point), roll | slide_sphere (rotating sphere)
                  -> the next contact mode, or released -> a release row -> in flight
@@ -20,10 +21,12 @@ import math
 
 import numpy as np
 from numba import njit
+from numba.extending import intrinsic
+from numba.np.arrayobj import populate_array
 
 from ...physics import flight_axis
-from ...scatter import restitution_draw
-from .chatter import NOT_SUMMABLE, ORDER
+from ...scatter import chatter_key, restitution_draw
+from .chatter import NOT_SUMMABLE, ORDER, SUMMED, collapse, summable
 from .contact import CAP, NEVER, NONE_BEFORE, TWO_PI
 from .nonlinear import sn_contact, sn_flight, sn_normal, sn_release_wait
 from .parameters import AY, E, G, GX, K, KR, LAW, PHASE0, Q, SCHILLER_NAUMANN, SPREAD, W
@@ -35,11 +38,29 @@ from .records import (CAPPED_ROOTS, CHATTER_EXPLICIT, CHATTER_SUMMED, CONTACT, E
                       I_FLAGS, I_NEV, I_NIMP, I_NREC, I_NZERO, I_RESUME, KIND, PHASE, RELEASE,
                       S_T, S_VX, S_VY, S_WR, S_X, S_Y, T, VSX, VSY, VX_IN, VX_OUT, VY_IN, VY_OUT,
                       WR_IN, WR_OUT, X, Y)
-from .segments import (FLY_FREE, NO_SEQUENCE, RIDE, RIDE_SUMMED, after_impact, at_accumulation,
+from .segments import (FLY, FLY_FREE, RIDE, RIDE_SUMMED, after_impact, at_accumulation,
                        contact_mode, flight, free_start, impact, release_time, roll, slide,
                        slide_sphere, stick, stick_margins)
 
 __all__ = ["run_particle"]
+
+
+@intrinsic
+def _borrowed(typingctx, arr):
+    """A view of ``arr`` that owns nothing (no meminfo): numba does not reference-count it.
+
+    The loop's helpers are inlined, and numba counts every array an inlined helper receives
+    as a new reference: an atomic increment and decrement around each call, about 8 % of the
+    loop (docs/reference.md, "The split kernel"). :func:`run_particle` works on borrowed views
+    of its arguments, which its caller holds for the whole call; no view outlives the call
+    (the kernel returns scalars). Never borrow an array the kernel allocates itself."""
+    def codegen(context, builder, sig, args):
+        src = context.make_array(sig.args[0])(context, builder, args[0])
+        dst = context.make_array(sig.return_type)(context, builder)
+        populate_array(dst, data=src.data, shape=src.shape, strides=src.strides,
+                       itemsize=src.itemsize, meminfo=None)
+        return dst._getvalue()
+    return arr(arr), codegen
 
 
 # --- rows, final state, saved state -------------------------------------------------------------
@@ -56,10 +77,11 @@ def _emit(out, nrow, cmax, kind, t, th, x, y, vx_in, vy_in, vx_out, vy_out, vsx,
           wr_in, wr_out):
     """Close the previous row and write event row ``nrow``; returns the next row index."""
     _close_row(out, nrow, cmax)
-    o = out[nrow]
-    o[KIND] = kind; o[T] = t; o[PHASE] = th; o[X] = x; o[Y] = y
-    o[VX_IN] = vx_in; o[VY_IN] = vy_in; o[VX_OUT] = vx_out; o[VY_OUT] = vy_out; o[VSX] = vsx
-    o[VSY] = vsy; o[CONTACT] = contact; o[HEIGHT] = math.nan; o[WR_IN] = wr_in; o[WR_OUT] = wr_out
+    out[nrow, KIND] = kind; out[nrow, T] = t; out[nrow, PHASE] = th; out[nrow, X] = x
+    out[nrow, Y] = y; out[nrow, VX_IN] = vx_in; out[nrow, VY_IN] = vy_in
+    out[nrow, VX_OUT] = vx_out; out[nrow, VY_OUT] = vy_out; out[nrow, VSX] = vsx
+    out[nrow, VSY] = vsy; out[nrow, CONTACT] = contact; out[nrow, HEIGHT] = math.nan
+    out[nrow, WR_IN] = wr_in; out[nrow, WR_OUT] = wr_out
     return nrow + 1
 
 
@@ -156,6 +178,9 @@ def run_particle(P, start, n_rows, t_end, skip, rkey, out, counters, fin, istate
     plate's x stroke leads by φ_x (every use of v_sx, a_sx, x_s); Schiller-Naumann drag
     (P[LAW]) integrates the flight and the riding with :mod:`bullet_salt.nonlinear_flight`.
     """
+    # the arguments as views the helpers receive without reference counts (_borrowed)
+    P, out, counters, fin = _borrowed(P), _borrowed(out), _borrowed(counters), _borrowed(fin)
+    istate, fstate = _borrowed(istate), _borrowed(fstate)
     g, k, ay, w, e = P[G], P[K], P[AY], P[W], P[E]
     kr, spread, phase0 = P[KR], P[SPREAD], P[PHASE0]
     rot = P[Q] > 0.0
@@ -237,11 +262,23 @@ def run_particle(P, start, n_rows, t_end, skip, rkey, out, counters, fin, istate
             if y > cmax:
                 cmax = y
             nval = g + na * sn + nb * cs if not sn_law else sn_normal(P, sn, cs, vx2)
-            after, chatter, vy2, s_c, xr_c, w_c, wr_c = after_impact(
-                P, sn_law, th, vx2, vy1, vy2, vsx, vsy, ei, wr, nval, rkey, nimp - 1, s_max - s_hit,
-                cn, cf, cb)
-            if chatter != NO_SEQUENCE:
-                counters[CHATTER_EXPLICIT if chatter == NOT_SUMMABLE else CHATTER_SUMMED] += 1
+            after, u0, keff = after_impact(P, sn_law, vx2, vy1, vy2, vsy, ei, nval)
+            s_c = xr_c = w_c = wr_c = 0.0
+            if u0 > 0.0:   # a chatter sequence starts: summed, or (not summable) flown
+                chatter = NOT_SUMMABLE
+                if summable(P, keff, th, u0, nval):
+                    ckey = chatter_key(rkey, nimp - 1) if spread > 0.0 else rkey
+                    chatter, s_c, xr_c, w_c, wr_c, _h = collapse(
+                        P, keff, th, u0, vx2 - vsx, wr, ckey, s_max - s_hit, cn, cf, cb)
+                if chatter == NOT_SUMMABLE:
+                    after = FLY
+                    counters[CHATTER_EXPLICIT] += 1
+                else:
+                    if chatter == SUMMED:
+                        after = RIDE_SUMMED
+                    counters[CHATTER_SUMMED] += 1
+            if after == RIDE or after == RIDE_SUMMED:
+                vy2 = vsy
             in_contact = after == RIDE or after == RIDE_SUMMED
             start_free = after == FLY_FREE
             nrow, nrec, nev, done = _record(

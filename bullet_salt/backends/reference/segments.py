@@ -24,15 +24,13 @@ import math
 from numba import njit
 
 from ...physics import apex_time, flight_axis, impact_law, impact_law_spin
-from ...scatter import chatter_key
-from .chatter import NOT_SUMMABLE, SUMMED, collapse, summable
 from .contact import CAP, FOUND, GAP, ROLL, SLIP, SLIPR, XTOL, first_root, forced_solution, next_down
 from .nonlinear import sn_factor, sn_stick_or_slide
-from .parameters import AX, AY, G, GX, K, KR, LAM, MU, PHX, Q, SPREAD, ULOCK, W
+from .parameters import AX, AY, G, GX, K, KR, LAM, MU, PHX, Q, ULOCK, W
 from .plate import advance_phase, friction_holds, normal_terms, plate_at, plate_max
 from .records import END_REST, END_TIME, GO_ON
 
-__all__ = ["FLY", "FLY_FREE", "RIDE", "RIDE_SUMMED", "NO_SEQUENCE", "stick_margins",
+__all__ = ["FLY", "FLY_FREE", "RIDE", "RIDE_SUMMED", "stick_margins",
            "free_start", "flight",
            "impact", "after_impact", "at_accumulation", "contact_mode", "stick_or_slide",
            "roll_force", "roll_or_slide", "slide_coeffs", "slide_end", "release_time", "stick",
@@ -42,9 +40,6 @@ __all__ = ["FLY", "FLY_FREE", "RIDE", "RIDE_SUMMED", "NO_SEQUENCE", "stick_margi
 #: h = h' = 0 with N <= 0 (searched from where N rises through 0); contact from the impact;
 #: contact from the accumulation point of the chatter sequence summed there
 FLY, FLY_FREE, RIDE, RIDE_SUMMED = range(4)
-#: :func:`after_impact`'s chatter status when no chatter sequence starts at the impact
-#: (else that of :func:`.chatter.collapse`, or NOT_SUMMABLE)
-NO_SEQUENCE = -1
 
 
 # --- flight and impact ----------------------------------------------------------------------------
@@ -101,45 +96,30 @@ def impact(P, th, s_hit, vx1, vy1, wr, ei):
 
 
 @njit(cache=True, inline="always")
-def after_impact(P, sn_law, th, vx2, vy1, vy2, vsx, vsy, ei, wr, nval, rkey, j, s_left, cn, cf, cb):
-    """What follows an impact at phase θ (incident v_y vy1, rebound (vx2, vy2), ω r wr,
-    restitution ei, normal force per mass ``nval``; impact number j of the particle's
-    scatter stream ``rkey``; s_left to t_end).
+def after_impact(P, sn_law, vx2, vy1, vy2, vsy, ei, nval):
+    """What follows an impact (incident v_y vy1, rebound (vx2, vy2), plate v_sy, restitution
+    ei, normal force per mass ``nval``), before any chatter sum.
 
     A rebound above the lock speed P[ULOCK] flies (FLY). Below it, with N <= 0, the gap
-    provably stays positive until N returns to zero (FLY_FREE); with N > 0 the chatter
-    sequence it starts is summed to its accumulation point (:func:`.chatter.collapse`;
-    RIDE_SUMMED), or, if it cannot be, simulated on (FLY), or, if its rebound is 0 or t_end
-    falls inside it, the particle rides the plate from the impact (RIDE).
+    provably stays positive until N returns to zero (FLY_FREE); with N > 0 the particle
+    rides the plate (RIDE), and if its relative rebound speed u0 is > 0 a chatter sequence
+    starts: the kernel sums it (:func:`.chatter.collapse`) to its accumulation point
+    (RIDE_SUMMED), or, if it cannot be, simulates it on (FLY); if t_end falls inside it, the
+    particle rides from the impact (RIDE). The kernel calls the sum itself: called from an
+    inlined helper, its work arrays would be reference-counted on every impact.
 
-    Returns (after, chatter, vy2, s_c, xr_c, w_c, wr_c): what follows, the chatter status
-    (NO_SEQUENCE, or collapse's / NOT_SUMMABLE), the rebound v_y (the plate's v_sy when
-    riding) and, for RIDE_SUMMED, the sequence's duration, displacement relative to the plate,
-    slip and ω r at its end.
+    Returns (after, u0, keff): FLY, FLY_FREE or RIDE; the rebound's relative normal speed
+    (0 if no sequence starts) and the sequence's drag rate.
     """
-    after = FLY
-    chatter = NO_SEQUENCE
-    s_c = xr_c = w_c = wr_c = 0.0
-    if vy2 - vsy <= P[ULOCK]:
-        if nval > 0.0:
-            u0 = ei * (vsy - vy1)        # the rebound's relative speed, no cancellation
-            after = RIDE
-            if u0 > 0.0:
-                keff = P[K] if not sn_law else P[K] * sn_factor(P, math.hypot(vx2, vsy))
-                chatter = NOT_SUMMABLE
-                if summable(P, keff, th, u0, nval):
-                    ckey = chatter_key(rkey, j) if P[SPREAD] > 0.0 else rkey
-                    chatter, s_c, xr_c, w_c, wr_c, _h = collapse(
-                        P, keff, th, u0, vx2 - vsx, wr, ckey, s_left, cn, cf, cb)
-                if chatter == NOT_SUMMABLE:
-                    after = FLY
-                elif chatter == SUMMED:
-                    after = RIDE_SUMMED
-            if after != FLY:
-                vy2 = vsy
-        else:
-            after = FLY_FREE
-    return after, chatter, vy2, s_c, xr_c, w_c, wr_c
+    if not vy2 - vsy <= P[ULOCK]:
+        return FLY, 0.0, 0.0
+    if not nval > 0.0:
+        return FLY_FREE, 0.0, 0.0
+    u0 = ei * (vsy - vy1)        # the rebound's relative speed, no cancellation
+    if u0 <= 0.0:
+        return RIDE, 0.0, 0.0
+    keff = P[K] if not sn_law else P[K] * sn_factor(P, math.hypot(vx2, vsy))
+    return RIDE, u0, keff
 
 
 @njit(cache=True, inline="always")
