@@ -16,9 +16,9 @@ import bullet_salt
 from bullet_salt import errors, report, stats
 
 PACKAGE = Path(__file__).resolve().parent.parent / "bullet_salt"
-#: modules being restructured on another branch (the reference kernel, issue 21 item 3): their
-#: ``__all__`` comes with that change (path prefixes below bullet_salt/)
-PENDING = ("backends/reference", "backends/contact")
+#: modules exempt while another branch restructures them (path prefixes below bullet_salt/;
+#: none since the reference subpackage came with its ``__all__``)
+PENDING: tuple[str, ...] = ()
 
 
 def _public_modules() -> list[Path]:

@@ -50,8 +50,11 @@ ALLOWED = {
 ENGINES = {"backends.reference", "backends.bullet", "backends.mujoco"}
 #: the registry: the one module that names every engine (loaded by name on first ``get``)
 REGISTRY = "backends.__init__"
-#: what every engine may share (never an engine itself)
-SHARED_BACKEND = {"backends.base", "backends.contact", "backends.stepping"}
+#: the modules every engine may use (never an engine itself)
+SHARED_BACKEND = {"backends.base", "backends.stepping", "backends.tally"}
+#: the one part of an engine that other engines may import: the exact reference's contact
+#: search (PyBullet's event stepping places its impacts with it; docs/architecture.md)
+ENGINE_SHARED_PARTS = {"bullet_salt.backends.reference.contact"}
 #: backend modules without an engine that a study may import (the contract; the engines' limits
 #: as pure checks, docs/engine_limits.md)
 PURE_BACKEND_MODULES = {"backends.base", "backends.engine_limits"}
@@ -157,13 +160,14 @@ def test_every_module_imports_only_from_the_layers_below():
                         and sub not in ENGINE_MODULES.get(me, set())):
                     bad.append(f"{me}:{line} imports the engine module {t} (use the registry)")
                 my_pkg = ".".join(me.split(".")[:2])      # backends.bullet.world -> backends.bullet
-                if mine == "backends" and sub in ENGINES and sub != my_pkg and me != REGISTRY:
+                if (mine == "backends" and sub in ENGINES and sub != my_pkg and me != REGISTRY
+                        and t not in ENGINE_SHARED_PARTS):
                     bad.append(f"{me}:{line} imports the engine module {t} (engines share code "
-                               f"through backends.base / contact / stepping only)")
+                               f"through backends.base / stepping and {sorted(ENGINE_SHARED_PARTS)} only)")
                 if (my_pkg in SHARED_BACKEND and sub.startswith("backends.")
                         and sub not in SHARED_BACKEND | {"backends"}):
                     bad.append(f"{me}:{line} imports {t} (the shared backend modules import no engine)")
-                if my_pkg == "backends.stepping" and sub in {"backends.contact", "backends.tally"}:
+                if my_pkg == "backends.stepping" and sub == "backends.tally":
                     bad.append(f"{me}:{line} imports {t} (the stepping recorder needs only base)")
                 if mine == "recurrence" and sub.startswith("backends."):
                     bad.append(f"{me}:{line} imports the engine module {t} (use the registry)")
@@ -190,12 +194,86 @@ def test_the_contract_and_analysis_layers_load_no_engine():
     assert out.strip() == "[]"
 
 
+#: the reference's modules bottom-up (docs/architecture.md, docs/reference.md): each imports only
+#: those before it, so the subpackage has no import circle
+REFERENCE_ORDER = ("parameters", "records", "contact", "chatter", "plate", "nonlinear", "segments",
+                   "kernel", "driver", "backend")
+MAX_LINES = 600
+
+
+def _reference_imports(path: Path) -> list[tuple[str, int]]:
+    """(module of the reference subpackage, line) of every import in ``path`` of one of its
+    modules, ``from . import X`` forms included."""
+    pkg = PACKAGE / "backends" / "reference"
+    out = []
+    for target, names, line in _imports(path):
+        parts = target.split(".")
+        if parts[:3] != ["bullet_salt", "backends", "reference"]:
+            continue
+        if len(parts) > 3:
+            out.append((parts[3], line))
+        else:
+            out += [(n, line) for n in names if (pkg / f"{n}.py").exists()]
+    return out
+
+
+def test_the_reference_is_a_subpackage_of_small_modules_importing_downwards():
+    doc = (PACKAGE.parent / "docs" / "architecture.md").read_text()
+    ref_doc = (PACKAGE.parent / "docs" / "reference.md").read_text()
+    files = sorted((PACKAGE / "backends" / "reference").glob("*.py"))
+    assert {p.stem for p in files} == set(REFERENCE_ORDER) | {"__init__"}, \
+        "add the module to REFERENCE_ORDER, docs/architecture.md and docs/reference.md"
+    bad = []
+    for path in files:
+        n = len(path.read_text().splitlines())
+        if n > MAX_LINES:
+            bad.append(f"reference/{path.name}: {n} lines (> {MAX_LINES})")
+        if path.stem == "__init__":
+            continue
+        for text, where in ((doc, "docs/architecture.md"), (ref_doc, "docs/reference.md")):
+            if f"reference/{path.name}" not in text:
+                bad.append(f"reference/{path.name} is not named in {where}")
+        below = REFERENCE_ORDER[:REFERENCE_ORDER.index(path.stem)]
+        for mod, line in _reference_imports(path):
+            if mod not in below:
+                bad.append(f"reference/{path.name}:{line} imports reference.{mod} (only {below} may be)")
+    assert not bad, "\n".join(bad)
+
+
+def test_only_the_contact_search_of_the_reference_is_used_outside_it():
+    """Other engines (and every module outside the reference) import of the reference only its
+    contact search, and only the registry names the package."""
+    bad = []
+    for path in sorted(PACKAGE.rglob("*.py")):
+        rel = path.relative_to(PACKAGE)
+        if rel.parts[:2] == ("backends", "reference"):
+            continue
+        for mod, line in _reference_imports(path):
+            if mod != "contact":
+                bad.append(f"{rel}:{line} imports reference.{mod}")
+    assert not bad, "\n".join(bad)
+
+
+def test_the_kernel_names_its_codes_and_columns():
+    """No status, end reason or chatter code of the reference is compared to a bare number, and no
+    row, counter or state slot is indexed by one (issue: named records)."""
+    import re
+    codes = re.compile(r"\b(status|stp|stm|code|summed|chatter|end|reason|after)\s*[!=]=\s*-?\d")
+    slots = re.compile(r"\b(out|o|fin|counters|istate|fstate|start|rows)\[(?:[^\]\[,]*,\s*)?\d+\s*\]")
+    bad = []
+    for path in sorted((PACKAGE / "backends" / "reference").glob("*.py")):
+        for i, line in enumerate(path.read_text().splitlines(), 1):
+            code = re.sub(r"``[^`]*``", "", line.split("#")[0])      # code quoted in a docstring
+            if codes.search(code) or slots.search(code):
+                bad.append(f"reference/{path.name}:{i}: {line.strip()}")
+    assert not bad, "\n".join(bad)
+
+
 #: subpackages split by concept (issue 21): every module stays small, and docs/architecture.md
 #: names each one
 SPLIT = ("backends/bullet", "backends/mujoco", "backends/stepping", "studies/sweep")
 #: the sweep's modules bottom-up: each imports only those before it (no circle)
 SWEEP_ORDER = ("spec", "tasks", "summary", "store", "worker", "executors", "maps", "run")
-MAX_LINES = 600
 
 
 def test_split_packages_have_small_modules_each_named_in_the_architecture():
@@ -373,6 +451,7 @@ def _rules_text() -> str:
     out += [f"  {part}: {' '.join(sorted(ALLOWED[part])) or '-'}" for part in sorted(ALLOWED)]
     out += [f"engines: {' '.join(sorted(ENGINES))}",
             f"shared by the engines: {' '.join(sorted(SHARED_BACKEND))}",
+            f"the one engine part other engines may import: {' '.join(sorted(ENGINE_SHARED_PARTS))}",
             f"engine-free backend modules a study may import: {' '.join(sorted(PURE_BACKEND_MODULES))}",
             *(f"engine modules {study} may import: {' '.join(sorted(mods))}" for study, mods in sorted(ENGINE_MODULES.items())),
             f"names every engine: {REGISTRY}",

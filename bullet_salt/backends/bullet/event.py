@@ -12,7 +12,7 @@ import pandas as pd
 from ... import nonlinear_flight as nlf
 from ...params import Scene
 from ...physics import gravity_components, release_phases
-from ..contact import next_contact, params_vector
+from ..reference.contact import next_contact, params_vector
 from ..stepping import END_NAMES, RestitutionScatter, RowBook, impact_row, release_row, rows_to_si
 from ..stepping import rows as R
 from .fixed import plate_velocity_offset, plate_velocity_offset_x
