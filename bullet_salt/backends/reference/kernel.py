@@ -20,6 +20,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+from numba import config as numba_config
 from numba import njit
 from numba.extending import intrinsic
 from numba.np.arrayobj import populate_array
@@ -46,14 +47,15 @@ __all__ = ["run_particle"]
 
 
 @intrinsic
-def _borrowed(typingctx, arr):
+def _borrowed_view(typingctx, arr):
     """A view of ``arr`` that owns nothing (no meminfo): numba does not reference-count it.
 
     The loop's helpers are inlined, and numba counts every array an inlined helper receives
     as a new reference: an atomic increment and decrement around each call, about 8 % of the
     loop (docs/reference.md, "The split kernel"). :func:`run_particle` works on borrowed views
     of its arguments, which its caller holds for the whole call; no view outlives the call
-    (the kernel returns scalars). Never borrow an array the kernel allocates itself."""
+    (the kernel returns scalars). Never borrow an array the kernel allocates itself. With
+    numba's JIT disabled (``NUMBA_DISABLE_JIT=1``) :data:`_borrowed` is the identity."""
     def codegen(context, builder, sig, args):
         src = context.make_array(sig.args[0])(context, builder, args[0])
         dst = context.make_array(sig.return_type)(context, builder)
@@ -61,6 +63,10 @@ def _borrowed(typingctx, arr):
                        itemsize=src.itemsize, meminfo=None)
         return dst._getvalue()
     return arr(arr), codegen
+
+
+#: the borrowed view of an array (:func:`_borrowed_view`), or the array itself without the JIT
+_borrowed = (lambda arr: arr) if numba_config.DISABLE_JIT else _borrowed_view
 
 
 # --- rows, final state, saved state -------------------------------------------------------------
