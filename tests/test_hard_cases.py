@@ -159,8 +159,9 @@ def test_coulomb_reference_is_exact_and_sliding_check_can_fail(runs, monkeypatch
     x, v = coulomb_slide(sc, 0.05, np.array([0.0, 0.01, 0.05 / (mu * g), 1.0]))
     np.testing.assert_allclose(v, [0.05, 0.05 - mu * g * 0.01, 0.0, 0.0], atol=1e-15)
     assert x[-1] == pytest.approx(0.05 ** 2 / (2 * mu * g), rel=1e-12)
-    # a backend whose slip decays 0.1 % too slowly fails the check
-    import bullet_salt.studies.cases as C
+    # a backend whose slip decays 0.1 % too slowly fails the check (patched where the check
+    # looks it up)
+    import bullet_salt.studies.cases.checks as C
     orig = C.slide_trace
     monkeypatch.setattr(C, "slide_trace", lambda run, t: (lambda xv: (xv[0], xv[1] * 1.001))(orig(run, t)))
     assert _fails(_run(runs, "still_plate_sliding"), "coulomb_sliding")

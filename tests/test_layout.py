@@ -56,7 +56,8 @@ SHARED_BACKEND = {"backends.base", "backends.contact", "backends.stepping"}
 #: as pure checks, docs/engine_limits.md)
 PURE_BACKEND_MODULES = {"backends.base", "backends.engine_limits"}
 #: engine modules a study may import directly because it is about that engine
-ENGINE_MODULES = {"studies.bench": {"backends.bullet"}, "studies.cases": {"backends.bullet", "backends.mujoco"}}
+ENGINE_MODULES = {"studies.bench": {"backends.bullet"},
+                  "studies.cases.probes": {"backends.bullet", "backends.mujoco"}}
 
 
 def _module_of(path: Path) -> str:
@@ -192,7 +193,7 @@ def test_the_contract_and_analysis_layers_load_no_engine():
 
 #: subpackages split by concept (issue 21): every module stays small, and docs/architecture.md
 #: names each one
-SPLIT = ("backends/bullet", "backends/mujoco", "backends/stepping", "studies/sweep")
+SPLIT = ("backends/bullet", "backends/mujoco", "backends/stepping", "studies/sweep", "studies/cases")
 #: the sweep's modules bottom-up: each imports only those before it (no circle)
 SWEEP_ORDER = ("spec", "tasks", "summary", "store", "worker", "executors", "maps", "run")
 MAX_LINES = 600
@@ -254,6 +255,8 @@ REPORT_ORDER = ("paper", "plan", "styles", "markup", "assumptions_section", "bed
 #: the studies bottom-up (a subpackage is one entry): each imports only the studies before it
 STUDIES_ORDER = ("plans", "plots", "fidelity", "cases", "rotation", "assumptions", "bench", "sweep", "beds",
                  "conveyor", "calibrate", "grain_checks", "shapes")
+#: the hard cases' modules bottom-up
+CASES_ORDER = ("records", "start", "exact", "probes", "checks", "loader", "run", "verdict")
 #: the calibration's modules bottom-up
 CALIBRATE_ORDER = ("parameters", "targets", "surface", "settings", "camera", "noise", "samples", "fitter",
                    "outputs", "pipeline")
@@ -285,7 +288,7 @@ def _within(folder: str, order: tuple[str, ...], depth: int = 1) -> list[str]:
 
 def test_the_report_studies_and_cli_modules_import_only_downwards():
     bad = _within("report", REPORT_ORDER) + _within("studies", STUDIES_ORDER)
-    bad += _within("studies/calibrate", CALIBRATE_ORDER)
+    bad += _within("studies/calibrate", CALIBRATE_ORDER) + _within("studies/cases", CASES_ORDER)
     for path in sorted((PACKAGE / "cli").glob("*.py")):
         me = _module_of(path)
         for target, _, line in _imports(path):
@@ -380,6 +383,7 @@ def _rules_text() -> str:
             f"studies/ bottom-up: {' '.join(STUDIES_ORDER)}",
             f"studies/sweep/ bottom-up: {' '.join(SWEEP_ORDER)}",
             f"studies/calibrate/ bottom-up: {' '.join(CALIBRATE_ORDER)}",
+            f"studies/cases/ bottom-up: {' '.join(CASES_ORDER)}",
             f"cli/ subcommand modules import: cli.{CLI_SHARED}"]
     return "\n".join(out)
 
