@@ -11,8 +11,8 @@
 - :mod:`.sweep`: resumable parameter sweeps on a process pool or a Dask cluster;
 - :mod:`.plans`: the quick / full plan pair every study offers.
 
-They read backends only through the registry (:mod:`bullet_salt.backends`; the PyBullet
-probes of :mod:`.cases` and the bench's settings are the exceptions, by their nature) and
+They read backends only through the registry (:mod:`bullet_salt.backends`; the engines'
+still-plate probes of :mod:`.cases.probes` and the bench's settings are the exceptions, by their nature) and
 write files through :mod:`bullet_salt.io`; the command line (:mod:`bullet_salt.cli`) calls them.
 """
 
