@@ -99,10 +99,8 @@ def bullet_still_bounces(scene: Scene, h0: float, n_bounces: int, dt: float,
         The drop height [m] of the sphere's bottom above the plate.
     n_bounces : int
         How many bounces to record.
-    dt : float
-        The engine's step [s].
-    backend : str
-        Whose probe (:data:`PROBES`); PyBullet by default.
+    dt, backend
+        The engine's step [s] and whose probe, as for :func:`bullet_slide`.
 
     Returns
     -------
@@ -114,7 +112,7 @@ def bullet_still_bounces(scene: Scene, h0: float, n_bounces: int, dt: float,
     Raises
     ------
     CheckFailed
-        If ``backend`` has no still-plate probe.
+        As :func:`bullet_slide`.
     """
     g = scene.gravity
     t_bounce = 2.0 * math.sqrt(2.0 * h0 / g)
