@@ -2,15 +2,16 @@
 interleaved: the paired measurement for a loaded machine.
 
     python scripts/bench_kernel_pair.py OTHER_CHECKOUT [--events 50000] [--pairs 10] [--processes 9]
-        [--workdir DIR] [--json out.json]
+        [--inertia-factor C] [--workdir DIR] [--json out.json]
 
 The other checkout's ``bullet_salt`` is copied (file times kept) to ``--workdir`` as the package
 ``bullet_salt_other`` (its imports are relative), so both trees' reference kernels are loaded
 side by side, each compiled from its own source and cached next to it (the first run compiles).
 For particles A, B, C of ``models/paper.toml`` each pair calls the two kernels directly, back to
-back in random order, on the same start for ``--events`` events (Stokes mass point, no t_end,
-no skip), timing each call by the thread's CPU clock and the wall clock. Machine load that
-drifts over seconds hits both calls of a pair alike. The two kernels are built in random order
+back in random order, on the same start for ``--events`` events (Stokes mass point, or with
+``--inertia-factor C`` the rotating sphere of I = C m r²; no t_end, no skip), timing each
+call by the thread's CPU clock and the wall clock. Machine load that drifts over seconds hits
+both calls of a pair alike. The two kernels are built in random order
 and the whole measurement is repeated in ``--processes`` fresh processes: within one process
 the placement of code and buffers can favour one kernel by 5-10 % (two identical copies built
 in a fixed order differed that much), and a new process draws a new placement. Reported per
@@ -43,7 +44,7 @@ ROOT = Path(__file__).resolve().parent.parent
 class Kernel:
     """One tree's kernel, called directly on a scene and a start."""
 
-    def __init__(self, pkg: str, particle: str, n: int):
+    def __init__(self, pkg: str, particle: str, n: int, inertia: float = float("inf")):
         mod = importlib.import_module(pkg)
         ref = importlib.import_module(f"{pkg}.backends.reference")
         scene = mod.load_scene(ROOT / "models" / "paper.toml", particle)
@@ -56,14 +57,15 @@ class Kernel:
         self.istate, self.fstate = np.zeros(ref.I_SIZE, dtype=np.int64), np.zeros(ref.F_SIZE)
         t, x, y, vx, vy = float(st.t), float(st.x), float(st.y), float(st.vx), float(st.vy)
         if hasattr(ref, "START_SIZE"):                  # the kernel of the reference subpackage
-            P = ref.params_vector(scene)
+            P = ref.params_vector(scene, inertia_factor=inertia)
             rec = importlib.import_module(f"{pkg}.backends.reference.records")
             start = np.zeros(ref.START_SIZE)
             start[[rec.S_T, rec.S_X, rec.S_Y, rec.S_VX, rec.S_VY]] = t, x, y, vx, vy
             self.args = (P, start, n, -1.0, 0, key, self.out, self.counters, self.fin,
                          self.istate, self.fstate)
         else:
-            P = importlib.import_module(f"{pkg}.backends.contact").params_vector(scene)
+            P = importlib.import_module(f"{pkg}.backends.contact").params_vector(
+                scene, inertia_factor=inertia)
             self.args = (P, scene.plate.phase, t, x, y, vx, vy, 0.0, n, -1.0, 0, self.out,
                          self.counters, self.fin, key, self.istate, self.fstate)
 
@@ -83,7 +85,7 @@ def _child(args) -> dict:
     for p in "ABC":
         pkgs = ["bullet_salt", "bullet_salt_other"]
         rng.shuffle(pkgs)
-        built = {pkg: Kernel(pkg, p, args.events) for pkg in pkgs}
+        built = {pkg: Kernel(pkg, p, args.events, args.inertia_factor) for pkg in pkgs}
         ks = {"this": built["bullet_salt"], "other": built["bullet_salt_other"]}
         rows = {t: k()[2] for t, k in ks.items()}          # compile / load, and warm up
         assert rows["this"] == rows["other"] == args.events, rows
@@ -110,6 +112,9 @@ def main() -> None:
     ap.add_argument("other", help="the other checkout (a folder with bullet_salt/)")
     ap.add_argument("--events", type=int, default=50_000)
     ap.add_argument("--pairs", type=int, default=10)
+    ap.add_argument("--inertia-factor", type=float, default=float("inf"),
+                    help="c of I = c m r^2: the rotating sphere's kernel path (0.4: a solid "
+                         "sphere); default inf, the mass point")
     ap.add_argument("--processes", type=int, default=9)
     ap.add_argument("--workdir", type=Path, default=Path(tempfile.gettempdir()) / "bench_kernel_pair")
     ap.add_argument("--json", default=None)
@@ -125,6 +130,7 @@ def main() -> None:
     for i in range(args.processes):
         cmd = [sys.executable, str(Path(__file__).resolve()), str(args.other), "--events",
                str(args.events), "--pairs", str(args.pairs), "--workdir", str(args.workdir),
+               "--inertia-factor", str(args.inertia_factor),
                "--child", str(i)]
         res = subprocess.run(cmd, capture_output=True, text=True, check=True)
         runs.append(json.loads(res.stdout.strip().splitlines()[-1]))
