@@ -16,8 +16,10 @@ failed.)
 Each subcommand is one module of this package (``simulate``, ``report`` for reproduce and
 validate, ``calibrate``, ``bench``, ``sweep``, ``rotation``, ``assumptions``, ``bed``) that parses its
 options, checks the combinations and calls the study it runs; it registers itself through
-``add_parser(subparsers)``, setting ``func`` (args -> exit code). The argparse value types
-shared by the subcommands are in :mod:`.common`.
+``add_parser(subparsers)``, setting ``func`` (args -> exit code). What the subcommands share
+is in :mod:`.common`: the argparse value types, the progress line, and a study command's
+frame (its common options, its inputs checked before any output exists, its staged progress
+line, its notes).
 """
 from __future__ import annotations
 

@@ -4,30 +4,18 @@ from __future__ import annotations
 
 import argparse
 import math
-from pathlib import Path
 
-from ..io import default_scene, prepare_out_dir
-from ..params import load_scene
 from ..studies import assumptions
-from .common import progress_line
+from .common import run_staged, study_inputs, study_parser
 
 __all__ = ["run", "add_parser"]
 
 
 def run(args: argparse.Namespace) -> int:
-    scene = Path(args.scene) if args.scene else default_scene()
-    for p in "ABC":  # every input checked before any output exists
-        load_scene(scene, p)
-    out = prepare_out_dir(args.out)
+    scene, out = study_inputs(args, "ABC")
     plan = assumptions.PLANS.pick(args.quick)
-    costs = assumptions.stage_costs(plan)
-    bar = progress_line("assumptions", sum(costs.values()), enabled=not args.quiet, count=len(costs), unit="stages")
-    bar.show()
-    try:
-        result = assumptions.study(scene, args.quick, plan=plan,
-                                   progress=lambda stage, cost: bar.advance(cost, f"done {stage}"))
-    finally:
-        bar.close()
+    result = run_staged("assumptions", assumptions.stage_costs(plan), args.quiet,
+                        lambda progress: assumptions.study(scene, args.quick, plan=plan, progress=progress))
     paths = assumptions.write_outputs(result, out)
     s = assumptions.summary(result)
     for p, r in s["transport_ratio"].items():
@@ -41,9 +29,6 @@ def run(args: argparse.Namespace) -> int:
 
 def add_parser(subparsers) -> None:
     """Register ``bullet-salt assumptions --out DIR [--scene FILE] [--quick]``."""
-    p = subparsers.add_parser("assumptions", help="drag law, inclination and elliptical drive vs the paper's model")
-    p.add_argument("--out", required=True, help="output folder")
-    p.add_argument("--scene", default=None, help="scene TOML with particles A, B, C (default: paper)")
-    p.add_argument("--quick", action="store_true", help="small run (smoke tests; too small for conclusions)")
-    p.add_argument("--quiet", action="store_true", help="no progress line on stderr")
-    p.set_defaults(func=run)
+    study_parser(subparsers, "assumptions", "drag law, inclination and elliptical drive vs the paper's model", run,
+                 scene="scene TOML with particles A, B, C (default: paper)",
+                 quick="small run (smoke tests; too small for conclusions)", quiet=True)

@@ -5,10 +5,9 @@ import argparse
 import sys
 
 from ..errors import InputError
-from ..io import default_scene, prepare_out_dir
-from ..params import load_scene
 from ..progress import Progress
 from ..studies import bench
+from .common import study_inputs
 
 __all__ = ["parse_particles", "run", "add_parser"]
 
@@ -25,10 +24,7 @@ def run(args: argparse.Namespace) -> int:
     if args.seed < 0:
         raise InputError(f"--seed must be >= 0, got {args.seed}")
     particles = parse_particles(args.particles or ("A" if args.quick else "A,B,C"))
-    scene_path = args.scene or default_scene()
-    for p in particles:  # fail early on a bad scene or particle name
-        load_scene(scene_path, p)
-    out = prepare_out_dir(args.out)
+    scene_path, out = study_inputs(args, particles)
     grid = bench.default_grid(args.quick)
     bar = Progress("bench", len(particles) * sum(bench.setting_weight(st) for st in grid), unit="settings",
                    count=len(particles) * len(grid), enabled=not args.quiet)

@@ -3,22 +3,15 @@
 from __future__ import annotations
 
 import argparse
-from pathlib import Path
 
-from ..io import default_scene, prepare_out_dir
-from ..params import load_scene
 from ..studies import conveyor
-from .common import nonneg_int
+from .common import nonneg_int, study_inputs, study_parser
 
 __all__ = ["run", "add_parser"]
 
 
 def run(args: argparse.Namespace) -> int:
-    scene = Path(args.scene) if args.scene else default_scene()
-    plan = conveyor.PLANS.pick(args.quick)
-    for p in plan.particles:        # every input checked before any output exists
-        load_scene(scene, p)
-    out = prepare_out_dir(args.out)
+    scene, out = study_inputs(args, conveyor.PLANS.pick(args.quick).particles)
     result = conveyor.study(scene, args.quick, workers=args.workers, scheduler=args.scheduler)
     paths = conveyor.write_outputs(result, out)
     for p, h in result["holds"].items():
@@ -32,11 +25,9 @@ def run(args: argparse.Namespace) -> int:
 
 def add_parser(subparsers) -> None:
     """Register ``bullet-salt conveyor --out DIR [--scene FILE] [--quick] [--workers N] [--scheduler ADDR]``."""
-    p = subparsers.add_parser("conveyor", help="the classical conveyor theory against real particles and the engines")
-    p.add_argument("--out", required=True, help="output folder")
-    p.add_argument("--scene", default=None, help="scene TOML with the particles (default: paper)")
-    p.add_argument("--quick", action="store_true", help="small run (smoke tests; too small for conclusions)")
+    p = study_parser(subparsers, "conveyor", "the classical conveyor theory against real particles and the engines",
+                     run, scene="scene TOML with the particles (default: paper)",
+                     quick="small run (smoke tests; too small for conclusions)")
     p.add_argument("--workers", type=nonneg_int, default=None,
                    help="local worker processes (default: CPU count, --quick: 0 = this process)")
     p.add_argument("--scheduler", default=None, help="Dask scheduler address (tcp://host:port)")
-    p.set_defaults(func=run)

@@ -4,19 +4,15 @@ from __future__ import annotations
 
 import argparse
 import sys
-from pathlib import Path
 
-from ..io import default_scene, prepare_out_dir
-from ..params import load_scene
 from ..studies import shapes
+from .common import study_inputs, study_parser
 
 __all__ = ["run", "add_parser"]
 
 
 def run(args: argparse.Namespace) -> int:
-    scene = Path(args.scene) if args.scene else default_scene()
-    load_scene(scene, args.particle)          # the input checked before any output exists
-    out = prepare_out_dir(args.out)
+    scene, out = study_inputs(args, [args.particle])
     result = shapes.study(scene, args.quick, particle=args.particle, backend=args.backend,
                           log=lambda s: print(s, file=sys.stderr))
     paths = shapes.write_outputs(result, out)
@@ -30,13 +26,11 @@ def run(args: argparse.Namespace) -> int:
 
 def add_parser(subparsers) -> None:
     """Register ``bullet-salt shapes --out DIR [--scene FILE] [--particle A] [--quick]``."""
-    p = subparsers.add_parser("shapes", help="grains that are not spheres: the mass point (e, mu) that "
-                                             "describes each, its chi2, and transport vs the sphere")
-    p.add_argument("--out", required=True, help="output folder")
-    p.add_argument("--scene", default=None, help="scene TOML (default: paper)")
+    p = study_parser(subparsers, "shapes", "grains that are not spheres: the mass point (e, mu) that "
+                                           "describes each, its chi2, and transport vs the sphere", run,
+                     scene="scene TOML (default: paper)", quick=None)       # --quick after its own options
     p.add_argument("--particle", default="A", help="the particle whose volume, density, e and mu the grains take")
     p.add_argument("--backend", choices=("bullet", "mujoco"), default="bullet",
                    help="the engine that runs the grains (default bullet; mujoco needs its extra)")
     p.add_argument("--quick", action="store_true",
                    help="smoke run (sphere and cube on the paper's plate, seconds; too small for conclusions)")
-    p.set_defaults(func=run)
