@@ -8,6 +8,7 @@ import sys
 import time
 from dataclasses import asdict, replace
 from pathlib import Path
+from typing import Callable
 
 from .. import backends
 from .. import report as R
@@ -15,7 +16,7 @@ from ..errors import InputError
 from ..io import atomic_write, default_scene, prepare_out_dir, write_json
 from ..progress import Progress
 from ..stats import DEFINITIONS, PAPER_DEFINITION
-from .common import nonneg_int, positive_int, progress_line
+from .common import nonneg_int, positive_int, print_notes, progress_line
 
 __all__ = ["TAIL_BARE_STEPS", "run_reproduce", "run_validate", "add_parser"]
 
@@ -45,11 +46,6 @@ def _prepare(args: argparse.Namespace) -> tuple[Path, Path, R.RunPlan, tuple[str
     return scene, prepare_out_dir(args.out), plan, notes
 
 
-def _print_notes(notes) -> None:
-    for n in notes:
-        print(f"note: {n}", file=sys.stderr)
-
-
 def _start(command: str, args: argparse.Namespace, scene: Path, plan: R.RunPlan, t0: float) -> Progress:
     """The first line (what runs, at which size, how to get the other sizes) and the progress
     line, whose estimate comes from the tasks' costs and this machine's bare PyBullet step."""
@@ -70,64 +66,68 @@ def _start(command: str, args: argparse.Namespace, scene: Path, plan: R.RunPlan,
 TAIL_BARE_STEPS = 7.7e6
 
 
-def run_reproduce(args: argparse.Namespace) -> int:
+def _run(command: str, args: argparse.Namespace, fidelity: bool, sections: bool, writing: str,
+         write: Callable[[R.Study, Path, dict], None]) -> tuple[R.Study, Path, dict]:
+    """``reproduce`` and ``validate`` up to their last lines: the inputs checked
+    (:func:`_prepare`), the notes and the first line printed, the study run
+    (:func:`bullet_salt.report.run_study`), then, with the progress line saying ``writing``, the
+    figures written (their wall time and the total recorded in ``study.walls``) and
+    the other outputs (``write(study, out, figures)``); the line is closed however this ends;
+    then the bounce definition and the headline numbers printed. Returns (study, output folder,
+    figures)."""
     t0 = time.perf_counter()
     scene, out, plan, notes = _prepare(args)
-    _print_notes(notes)
-    progress = _start("reproduce", args, scene, plan, t0)
+    print_notes(notes)
+    progress = _start(command, args, scene, plan, t0)
     try:
-        study = R.run_study(scene, workers=args.workers, seed=args.seed, fidelity=False, sections=False,
+        study = R.run_study(scene, workers=args.workers, seed=args.seed, fidelity=fidelity, sections=sections,
                             out_dir=out, plan=plan, definition=args.definition, size=_size(args),
                             progress=progress)
-        progress.status = "writing the figures"
-        progress.show()
-        study.notes = list(notes)
-        t1 = time.perf_counter()
-        paths = R.write_figures(study, out)
-    finally:
-        progress.close()
-    study.walls["figures_s"] = time.perf_counter() - t1
-    study.walls["total_s"] = time.perf_counter() - t0
-    write_json(out / "numbers.json", {"scene_file": str(scene), "quick": study.quick, "size": study.size,
-                                      "backends": list(study.backends), "notes": study.notes,
-                                      "resolution": asdict(study.resolution), "definition": study.definition,
-                                      "reported": study.reported,
-                                      "reported_by_definition": study.reported_by_definition,
-                                      "verdicts": R.verdicts(study),
-                                      "wall_times_s": study.walls})
-    print(f"bounce definition: {study.definition}")
-    for line in R.headline_lines(study):
-        print(line)
-    print(f"wrote {len(paths)} figures (PNG + SVG) to {out / 'figures'} and {out / 'numbers.json'} "
-          f"in {study.walls['total_s']:.1f} s")
-    return 0
-
-
-def run_validate(args: argparse.Namespace) -> int:
-    t0 = time.perf_counter()
-    scene, out, plan, notes = _prepare(args)
-    _print_notes(notes)
-    progress = _start("validate", args, scene, plan, t0)
-    try:
-        study = R.run_study(scene, workers=args.workers, seed=args.seed, fidelity=True,
-                            sections=not args.no_sections, out_dir=out, plan=plan, definition=args.definition,
-                            size=_size(args), progress=progress)
-        progress.status = "writing the figures and the report"
+        progress.status = writing
         progress.show()
         study.notes = list(notes)
         t1 = time.perf_counter()
         figs = R.write_figures(study, out)
         study.walls["figures_s"] = time.perf_counter() - t1
         study.walls["total_s"] = time.perf_counter() - t0
-        summ = R.summary(study)
-        write_json(out / "summary.json", summ)
-        page = R.build_html(study, summ, figs, out)
-        atomic_write(out / "report.html", lambda tmp: tmp.write_text(page, encoding="utf-8"))
+        write(study, out, figs)
     finally:
         progress.close()
     print(f"bounce definition: {study.definition}")
     for line in R.headline_lines(study):
         print(line)
+    return study, out, figs
+
+
+def _write_numbers(study: R.Study, out: Path, figs: dict) -> None:
+    """``reproduce``'s output after the figures: numbers.json."""
+    write_json(out / "numbers.json", {"scene_file": study.scene_path, "quick": study.quick, "size": study.size,
+                                      "backends": list(study.backends), "notes": study.notes,
+                                      "resolution": asdict(study.resolution), "definition": study.definition,
+                                      "reported": study.reported,
+                                      "reported_by_definition": study.reported_by_definition,
+                                      "verdicts": R.verdicts(study),
+                                      "wall_times_s": study.walls})
+
+
+def run_reproduce(args: argparse.Namespace) -> int:
+    study, out, paths = _run("reproduce", args, False, False, "writing the figures", _write_numbers)
+    print(f"wrote {len(paths)} figures (PNG + SVG) to {out / 'figures'} and {out / 'numbers.json'} "
+          f"in {study.walls['total_s']:.1f} s")
+    return 0
+
+
+def _write_report(study: R.Study, out: Path, figs: dict) -> None:
+    """``validate``'s outputs after the figures: summary.json and the self-contained report.html."""
+    summ = R.summary(study)
+    write_json(out / "summary.json", summ)
+    page = R.build_html(study, summ, figs, out)
+    atomic_write(out / "report.html", lambda tmp: tmp.write_text(page, encoding="utf-8"))
+
+
+def run_validate(args: argparse.Namespace) -> int:
+    study, out, _ = _run("validate", args, True, not args.no_sections, "writing the figures and the report",
+                         _write_report)
     for s in study.sections:
         if s.error:
             print(f"warning: section {s.module} failed: {s.error}", file=sys.stderr)
