@@ -6,11 +6,10 @@ from __future__ import annotations
 import html
 import math
 from dataclasses import replace
-from pathlib import Path
 
 from ..studies import assumptions as A
 from ..studies.plans import QuickFull
-from .markup import Section, needs_paper_particles, html_table, size_note
+from .markup import StudyRun, html_table, size_note, study_section
 
 __all__ = ["PLANS", "report_cost", "report_section"]
 
@@ -32,17 +31,16 @@ def report_cost(size: str) -> float:
 
 
 def report_section(scene_path, quick: bool, out_dir, size: str | None = None):
-    """For ``bullet-salt validate`` (a section provider): run the study at plan ``size``
-    (``studies.plans.SIZES``; None: quick or full as ``quick`` says), write its files into
-    ``out_dir`` and return the :class:`bullet_salt.report.sections.Section`."""
-    skipped = needs_paper_particles(scene_path, "Drag beyond Stokes, inclined troughs, elliptical drives")
-    if skipped is not None:
-        return skipped
-    out_dir = Path(out_dir)
-    size = size or ("quick" if quick else "full")
-    plan = PLANS.size(size)
-    result = A.study(scene_path, size == "quick", plan=plan)
-    paths = A.write_outputs(result, out_dir)
+    """For ``bullet-salt validate`` (a section provider): the study at plan ``size`` of
+    :data:`PLANS`, its files written into ``out_dir`` (:func:`.markup.study_section`; a scene
+    without particles A, B, C: a section saying it did not run)."""
+    return study_section(A, "Drag beyond Stokes, inclined troughs, elliptical drives", _html, scene_path, quick,
+                         out_dir, size, plans=PLANS, paper_particles=True)
+
+
+def _html(run: StudyRun) -> tuple[str, dict]:
+    """The section's HTML and its summary.json data."""
+    size, plan, result, paths = run
     head = ["particle", "quantity", "Stokes", "Schiller-Naumann", "SN / Stokes", "z", "matters"]
     agree = [[a["particle"], f"{a['reference_ratio']['ratio']:.3f} ± {a['reference_ratio']['sem']:.3f}",
               f"{a['bullet_ratio']['ratio']:.3f} ± {a['bullet_ratio']['sem']:.3f}", f"{a['z']:+.1f}"]
@@ -69,5 +67,4 @@ def report_section(scene_path, quick: bool, out_dir, size: str | None = None):
             f"{html_table(map_head, A.map_rows(m))}"
             f"<img src='{html.escape(paths['drag'].name)}' alt='drag law'>"
             f"<img src='{html.escape(paths['map'].name)}' alt='inclination and phase map'>")
-    return Section(id="", title="Drag beyond Stokes, inclined troughs, elliptical drives", html=frag,
-                   summary=A.summary(result))
+    return frag, A.summary(result)

@@ -4,23 +4,23 @@ its files written next to the report, the chart's numbers as HTML."""
 from __future__ import annotations
 
 import html
-from pathlib import Path
 
 from ..studies import beds as B
-from .markup import Section, size_note
+from .markup import StudyRun, notes_html, size_note, study_section
 
 __all__ = ["report_section"]
 
 
 def report_section(scene_path, quick: bool, out_dir, size: str | None = None):
-    """For ``bullet-salt validate`` (a section provider): at plan ``size``
-    (``studies.plans.SIZES``; None: quick or full as ``quick`` says) run the bed study, write its files into
-    ``out_dir`` and return the :class:`bullet_salt.report.sections.Section`. The default report
-    runs the study's ``--quick`` plan (its full plan is an hour's work; ``--full`` runs it)."""
-    size = size or ("quick" if quick else "full")
-    small = size != "full"              # default and quick: the study's quick plan
-    result = B.study(scene_path, small)
-    paths = B.write_outputs(result, Path(out_dir))
+    """For ``bullet-salt validate`` (a section provider): the bed study, its files written into
+    ``out_dir`` (:func:`.markup.study_section`). The default report runs the study's ``--quick``
+    plan (its full plan is an hour's work; ``--full`` runs it)."""
+    return study_section(B, "Beds of many grains", _html, scene_path, quick, out_dir, size)
+
+
+def _html(run: StudyRun) -> tuple[str, dict]:
+    """The section's HTML and its summary.json data."""
+    size, _, result, paths = run
     s = B.summary(result)
     esc = html.escape
     pl = result["plan"]
@@ -42,6 +42,6 @@ def report_section(scene_path, quick: bool, out_dir, size: str | None = None):
                      f"mass point from {x['reaches_classical']}</p><table><tr><th>engine</th><th>coverage</th>"
                      f"<th>grains</th><th>velocity [mm/s]</th><th>mean height [D]</th><th>top [D]</th></tr>"
                      f"{rows}</table>")
-    parts += [f"<p class='bad'>Note: {esc(n)}</p>" for n in s["notes"]]
+    parts.append(notes_html(s["notes"]))
     parts.append(f"<img src='{paths['chart'].name}' alt='bed chart'>")
-    return Section(id="", title="Beds of many grains", html="".join(parts), summary=s)
+    return "".join(parts), s

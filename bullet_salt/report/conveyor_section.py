@@ -5,10 +5,9 @@ from __future__ import annotations
 
 import html
 import math
-from pathlib import Path
 
 from ..studies import conveyor as C
-from .markup import Section, size_note, html_table
+from .markup import StudyRun, html_table, size_note, study_section
 
 __all__ = ["report_section"]
 
@@ -18,15 +17,17 @@ def _pct(x: float) -> str:
 
 
 def report_section(scene_path, quick: bool, out_dir, size: str | None = None):
-    """For ``bullet-salt validate`` (a section provider): at plan ``size``
-    (``studies.plans.SIZES``; None: quick or full as ``quick`` says) run the study, write its files into
-    ``out_dir`` and return the :class:`bullet_salt.report.sections.Section`. The default report
-    runs the study's ``--quick`` plan (its full plan is an hour's work; ``--full`` runs it)."""
-    out_dir = Path(out_dir)
-    size = size or ("quick" if quick else "full")
-    small = size != "full"              # default and quick: the study's quick plan
-    result = C.study(scene_path, small)
-    paths = C.write_outputs(result, out_dir)
+    """For ``bullet-salt validate`` (a section provider): the conveyor chart's study, its files
+    written into ``out_dir`` (:func:`.markup.study_section`: below the full size it runs the
+    study's quick plan, the full one being an hour's work)."""
+    return study_section(C, "The classical conveyor design rule against real particles", _html, scene_path, quick,
+                         out_dir, size)
+
+
+def _html(run: StudyRun) -> tuple[str, dict]:
+    """The section's HTML and its summary.json data (the summary's plan, holds, attribution
+    and engines)."""
+    size, _, result, paths = run
     pl = result["plan"]
     holds = [[p, ", ".join(f"{g:g}" for g in h["holds_at"]) or "nowhere on the grid",
               f"{_pct(h['over'])} (Γ = {h['over_gamma']:g})", f"{_pct(h['under'])} (Γ = {h['under_gamma']:g})"]
@@ -53,5 +54,4 @@ def report_section(scene_path, quick: bool, out_dir, size: str | None = None):
             f"<img src='{html.escape(paths['chart'].name)}' alt='conveyor chart'>"
             f"<img src='{html.escape(paths['attribution'].name)}' alt='what carries the difference'>")
     s = C.summary(result)
-    return Section(id="", title="The classical conveyor design rule against real particles", html=frag,
-                   summary={k: s[k] for k in ("plan", "n_tasks", "holds_tolerance", "holds", "attribution", "engines")})
+    return frag, {k: s[k] for k in ("plan", "n_tasks", "holds_tolerance", "holds", "attribution", "engines")}

@@ -1,5 +1,7 @@
 """The report's HTML pieces: the :class:`Section` record every section has (built-in or from
-a provider module) and the helpers that sections share (cells, tables, images, notes)."""
+a provider module), the helpers that sections share (cells, tables, images, notes), and the
+frame of a study's section (:func:`study_section`: the study run at the report's plan size, its
+files written next to the report)."""
 from __future__ import annotations
 
 import base64
@@ -8,15 +10,15 @@ import math
 import re
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Sequence
+from typing import Any, Callable, Iterable, NamedTuple, Sequence
 
 import numpy as np
 
 from ..params import scene_particles
 from .styles import backend_style
 
-__all__ = ["Section", "CSS", "fmt", "label", "html_table", "embed_png", "inline_images",
-           "needs_paper_particles", "size_note"]
+__all__ = ["Section", "CSS", "fmt", "label", "html_table", "embed_png", "inline_images", "notes_html",
+           "needs_paper_particles", "size_note", "StudyRun", "study_section"]
 
 
 @dataclass
@@ -94,6 +96,11 @@ def inline_images(fragment: str, folder: Path) -> str:
     return re.sub(r"src=(['\"])([^'\"]+)\1", repl, fragment)
 
 
+def notes_html(notes: Iterable[str]) -> str:
+    """Each note (an engine left out and why, ...) as a highlighted paragraph ``Note: ...``."""
+    return "".join(f"<p class='bad'>Note: {html.escape(n)}</p>" for n in notes)
+
+
 def needs_paper_particles(scene_path, title: str) -> Section | None:
     """For the sections that compare the paper's particles A, B, C with each other (rotation,
     assumptions): None if the scene has all three, else a section titled ``title`` saying it
@@ -117,3 +124,40 @@ def size_note(size: str, command: str, sizes: str) -> str:
     return (f"<p class='note'>This section is the {what} study: {html.escape(sizes)}. "
             f"<code>bullet-salt validate --full</code> or <code>{html.escape(command)} --out DIR</code> "
             f"runs the full one.</p>")
+
+
+class StudyRun(NamedTuple):
+    """A study run for its section of the report: the plan ``size`` (``studies.plans.SIZES``),
+    the ``plan`` run (None: the study chose its own), the study's ``result`` and the ``paths``
+    of the files it wrote (its ``write_outputs``)."""
+    size: str
+    plan: Any
+    result: Any
+    paths: Any
+
+
+def study_section(study, title: str, render: Callable[[StudyRun], tuple[str, Any]], scene_path, quick: bool,
+                  out_dir, size: str | None = None, *, plans=None, paper_particles: bool = False) -> Section:
+    """The section of the validate report titled ``title`` that a study module ``study`` (its
+    ``study(scene_path, quick, ...)`` and ``write_outputs(result, folder)``) makes, for a
+    section provider's ``report_section``.
+
+    At plan ``size`` (None: quick or full as ``quick`` says) the study runs ``plans.size(size)``
+    (a :class:`bullet_salt.studies.plans.QuickFull`), or with ``plans`` None its own quick plan
+    unless the size is full (a study whose full plan is an hour's work); its files are written
+    into ``out_dir``; ``render(run)`` (a :class:`StudyRun`) gives the section's HTML fragment and
+    its summary.json data. ``paper_particles``: a study that compares the paper's particles A, B,
+    C with each other returns the section saying it did not run when the scene lacks one
+    (:func:`needs_paper_particles`)."""
+    if paper_particles:
+        skipped = needs_paper_particles(scene_path, title)
+        if skipped is not None:
+            return skipped
+    size = size or ("quick" if quick else "full")
+    if plans is None:
+        plan, result = None, study.study(scene_path, size != "full")
+    else:
+        plan = plans.size(size)
+        result = study.study(scene_path, size == "quick", plan=plan)
+    frag, summary = render(StudyRun(size, plan, result, study.write_outputs(result, Path(out_dir))))
+    return Section(id="", title=title, html=frag, summary=summary)

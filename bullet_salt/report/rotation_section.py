@@ -5,11 +5,10 @@ from __future__ import annotations
 
 import html
 from dataclasses import replace
-from pathlib import Path
 
 from ..studies import rotation as R
 from ..studies.plans import QuickFull
-from .markup import Section, needs_paper_particles, size_note
+from .markup import StudyRun, notes_html, size_note, study_section
 
 __all__ = ["PLANS", "report_cost", "report_section"]
 
@@ -30,17 +29,17 @@ def report_cost(size: str) -> float:
 
 
 def report_section(scene_path, quick: bool, out_dir, size: str | None = None):
-    """For ``bullet-salt validate`` (a section provider): run the study at plan ``size``
-    (``studies.plans.SIZES``; None: quick or full as ``quick`` says), write its files into
-    ``out_dir`` and return the :class:`bullet_salt.report.sections.Section`."""
-    skipped = needs_paper_particles(scene_path, "Rotation vs the mass-point assumption")
-    if skipped is not None:
-        return skipped
-    out_dir = Path(out_dir)
-    size = size or ("quick" if quick else "full")
-    plan = PLANS.size(size)
-    result = R.study(scene_path, size == "quick", plan=plan)
-    paths = R.write_outputs(result, out_dir)
+    """For ``bullet-salt validate`` (a section provider): the study at plan ``size`` of
+    :data:`PLANS` in every engine that runs here, its files written into ``out_dir``
+    (:func:`.markup.study_section`; a scene without particles A, B, C: a section saying it did
+    not run)."""
+    return study_section(R, "Rotation vs the mass-point assumption", _html, scene_path, quick, out_dir, size,
+                         plans=PLANS, paper_particles=True)
+
+
+def _html(run: StudyRun) -> tuple[str, dict]:
+    """The section's HTML and its summary.json data."""
+    size, plan, result, paths = run
     esc = html.escape
     rows = "".join(f"<tr>{''.join(f'<td>{esc(c)}</td>' for c in r)}</tr>" for r in R.summary_rows(result["particles"]))
     concl = "".join(f"<tr><td>{esc(c['claim'])}</td><td>{c['mass_point']}</td><td>{c['rotating']}</td>"
@@ -53,7 +52,7 @@ def report_section(scene_path, quick: bool, out_dir, size: str | None = None):
                     f"{a['reference_ratio']['sem']:.3f}</td><td>{a['engine_ratio']['ratio']:.3f} ± "
                     f"{a['engine_ratio']['sem']:.3f}</td><td>{a['z']:+.1f}</td></tr>"
                     for b in engines for a in b["agreement"])
-    notes = "".join(f"<p class='bad'>Note: {esc(n)}</p>" for n in result.get("notes", []))
+    notes = notes_html(result.get("notes", []))
     frag = (size_note(size, "bullet-salt rotation", f"reference {plan.n_particles} particles × {plan.n_events} events "
                       f"per model, engines {plan.bullet_particles} particles × {plan.bullet_t_sim:g} s per model "
                       f"(full: {R.PLANS.full.n_particles} × {R.PLANS.full.n_events}, {R.PLANS.full.bullet_particles} × "
@@ -71,4 +70,4 @@ def report_section(scene_path, quick: bool, out_dir, size: str | None = None):
             f"<img src='{paths['comparison'].name}' alt='rotation comparison'>"
             f"<img src='{paths['map'].name}' alt='rotation map'>"
             f"<img src='{paths['backends'].name}' alt='rotation in every backend'>")
-    return Section(id="", title="Rotation vs the mass-point assumption", html=frag, summary=R.summary(result))
+    return frag, R.summary(result)

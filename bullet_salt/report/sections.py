@@ -14,7 +14,7 @@ from ..stats import DEFINITIONS
 from ..theory import applicability, down_fraction_theory
 from .compare import fig7_data, phase_gap
 from .markup import (CSS, Section, embed_png, fmt, html_table, inline_images, label,  # noqa: F401
-                     needs_paper_particles, size_note)       # (importable here too, as before the split)
+                     needs_paper_particles, notes_html, size_note)  # (importable here too, as before the split)
 from .paper import PAPER
 from .providers import SECTION_PROVIDERS, provider_section, section_cost, section_providers  # noqa: F401 (as above)
 from .record import Study
@@ -403,7 +403,7 @@ def build_html(study: Study, summ: Mapping[str, Any], figs: Mapping[str, Any], o
                         f"sections; <code>--full</code> runs the full study)"),
             "full": "full"}.get(study.size, study.size)
     engines = ", ".join(label(e) for e in study.engines)
-    notes = "".join(f"<p class='bad'>Note: {html.escape(n)}</p>" for n in study.notes)
+    notes = notes_html(study.notes)
     return (f"<!DOCTYPE html><html><head><meta charset='utf-8'><title>bullet-salt validation report</title>"
             f"<style>{CSS}</style></head><body><h1>bullet-salt validation report</h1>"
             f"<p>Kobayakawa et al., particle saltation on an obliquely oscillating plate: the mass-point model in the "

@@ -4,10 +4,9 @@ at the report's plan size, its files written next to the report, its table as HT
 from __future__ import annotations
 
 import html
-from pathlib import Path
 
 from ..studies import shapes as S
-from .markup import Section, size_note
+from .markup import StudyRun, size_note, study_section
 
 __all__ = ["report_cost", "report_section"]
 
@@ -19,13 +18,15 @@ def report_cost(size: str) -> float:
 
 
 def report_section(scene_path, quick: bool, out_dir, size: str | None = None):
-    """For ``bullet-salt validate`` (a section provider): run the study at plan ``size``
-    (``studies.plans.SIZES``; None: quick or full as ``quick`` says), write its files into
-    ``out_dir`` and return the :class:`bullet_salt.report.sections.Section`."""
-    size = size or ("quick" if quick else "full")
-    plan = S.PLANS.size(size)
-    result = S.study(scene_path, size == "quick", plan=plan)
-    paths = S.write_outputs(result, Path(out_dir))
+    """For ``bullet-salt validate`` (a section provider): the study at plan ``size`` of its own
+    plans, its files written into ``out_dir`` (:func:`.markup.study_section`)."""
+    return study_section(S, "Grains that are not spheres: the effective mass point", _html, scene_path, quick,
+                         out_dir, size, plans=S.PLANS)
+
+
+def _html(run: StudyRun) -> tuple[str, dict]:
+    """The section's HTML and its summary.json data (e, μ and χ²/dof per plate and grain)."""
+    size, plan, result, paths = run
     esc = html.escape
     head = "".join(f"<th>{esc(c)}</th>" for c in S.COLUMNS)
     rows = "".join(f"<tr>{''.join(f'<td>{esc(c)}</td>' for c in r)}</tr>" for r in S.summary_rows(result))
@@ -41,5 +42,4 @@ def report_section(scene_path, quick: bool, out_dir, size: str | None = None):
             f"<img src='{paths['figure'].name}' alt='effective mass point per grain'>")
     summary = {f"{r['setting']}/{r['grain']}": {k: r[k] for k in ("e", "sigma_e", "mu", "sigma_mu", "chi2_dof")}
                for r in result["rows"]}
-    return Section(id="", title="Grains that are not spheres: the effective mass point", html=frag,
-                   summary=summary)
+    return frag, summary
