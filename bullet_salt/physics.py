@@ -14,7 +14,7 @@ backend and analysis module. SI units.
   :func:`flight_tilted`, :func:`flight_velocity_tilted` with a tangential gravity g_x);
 - the Schiller-Naumann drag factor f(|v|) = 1 + 0.15 (c|v|)^0.687 (:func:`drag_factor`) and
   the terminal speed it gives (:func:`terminal_speed`); its flight has no closed form
-  (:mod:`bullet_salt.backends.nonlinear_flight` integrates it);
+  (:mod:`bullet_salt.nonlinear_flight` integrates it);
 - the impact law, Eqs. (6) and (10)-(12) of the paper (:func:`impact_law`), and its rotating
   sphere version (:func:`impact_law_spin`, :func:`rotation_rates`; docs/rotation.md).
 

@@ -36,7 +36,7 @@ import math
 import numpy as np
 from numba import njit
 
-from ...nonlinear_flight import CAP, FOUND, MAX_ITER, NEVER, NONE_BEFORE, XTOL
+from ...nonlinear_flight.status import CAP, FOUND, MAX_ITER, NEVER, NONE_BEFORE, XTOL
 from ...physics import apex_time, drag_integrals, flight_axis
 from .parameters import AX, AY, G, K, KR, LAM, MU, PHX, Q, W, params_vector
 
@@ -49,7 +49,7 @@ TWO_PI = 2.0 * math.pi
 #: XTOL: Newton polishing tolerance on event times [s] (1e-13); MAX_ITER: the iteration cap of
 #: one root search (100000; hitting it is counted in attrs["forced_roots"], never seen); and
 #: the statuses FOUND, NONE_BEFORE, NEVER, CAP: one definition for this search and the
-#: nonlinear flight's (:mod:`bullet_salt.nonlinear_flight`).
+#: nonlinear flight's (:mod:`bullet_salt.nonlinear_flight.status`).
 
 #: root-search kinds: the gap of a flight, the slip of a sliding mass point, the contact-point
 #: slip of a sliding sphere, the friction margin of a rolling sphere

@@ -14,9 +14,13 @@ import math
 import numpy as np
 from numba import njit
 
-from ... import nonlinear_flight as nlf
-from ...nonlinear_flight import (CAP, FOUND, NONE_BEFORE, SLIDE_RELEASE, SLIDE_STOPS,
-                                 STICK_RELEASE, STICK_SLIP_BACK, XTOL)
+from ...nonlinear_flight.dop853 import N_STAGES
+from ...nonlinear_flight.gap import apex, gap_root
+from ...nonlinear_flight.parameters import FATV, FATX, FAX, FAY, FC, FGN, FGX, FK, FMU, FPHX, FVT, FW
+from ...nonlinear_flight.riding import (SLIDE_RELEASE, SLIDE_STOPS, STICK_RELEASE, STICK_SLIP_BACK,
+                                        slide_advance, slide_search, stick_search, stick_terms)
+from ...nonlinear_flight.status import CAP, FOUND, NONE_BEFORE, XTOL
+from ...physics import SN_A, SN_B
 from .contact import next_down
 from .parameters import ATOLV, ATOLX, AX, AY, CRE, G, GX, K, MU, PHX, VT, W
 from .plate import advance_phase, friction_holds, plate_max
@@ -30,16 +34,16 @@ __all__ = ["sn_params", "sn_factor", "sn_release_wait", "sn_normal", "sn_mode",
 def sn_params(P):
     """The nonlinear flight's parameter vector F (:mod:`bullet_salt.nonlinear_flight`) from P."""
     F = np.empty(12)
-    F[nlf.FGX], F[nlf.FGN], F[nlf.FK], F[nlf.FC], F[nlf.FVT] = P[GX], P[G], P[K], P[CRE], P[VT]
-    F[nlf.FATX], F[nlf.FATV], F[nlf.FAY], F[nlf.FW] = P[ATOLX], P[ATOLV], P[AY], P[W]
-    F[nlf.FAX], F[nlf.FPHX], F[nlf.FMU] = P[AX], P[PHX], P[MU]
+    F[FGX], F[FGN], F[FK], F[FC], F[FVT] = P[GX], P[G], P[K], P[CRE], P[VT]
+    F[FATX], F[FATV], F[FAY], F[FW] = P[ATOLX], P[ATOLV], P[AY], P[W]
+    F[FAX], F[FPHX], F[FMU] = P[AX], P[PHX], P[MU]
     return F
 
 
 @njit(cache=True, inline="always")
 def sn_factor(P, sp):
     """Schiller-Naumann factor f(sp) = 1 + 0.15 (c sp)^0.687 (c = P[CRE])."""
-    return 1.0 + nlf.SN_A * (P[CRE] * sp) ** nlf.SN_B
+    return 1.0 + SN_A * (P[CRE] * sp) ** SN_B
 
 
 @njit(cache=True)
@@ -75,9 +79,10 @@ def sn_normal(P, sn, cs, vx):
 def sn_mode(F, th, sigma):
     """Contact mode at phase th of a particle at the plate's velocity under nonlinear drag
     (F: :func:`sn_params`): (True, sigma) if friction can hold it
-    (:func:`nonlinear_flight.stick_terms`), else (False, slip sign of the slide that starts)."""
-    n, fs, _dn, _dfs = nlf.stick_terms(F, th)
-    return friction_holds(F[nlf.FMU] * n, fs, sigma)
+    (:func:`bullet_salt.nonlinear_flight.riding.stick_terms`), else (False, slip sign of the
+    slide that starts)."""
+    n, fs, _dn, _dfs = stick_terms(F, th)
+    return friction_holds(F[FMU] * n, fs, sigma)
 
 
 @njit(cache=True)
@@ -90,9 +95,8 @@ def sn_stick_or_slide(P, th, sigma):
 def sn_always_stuck(F):
     """True if a sticking particle provably never slips nor leaves the plate (nonlinear drag):
     the lower bounds of N and of the friction margin over every phase are > 0."""
-    w, ax, ay, k, mu, gx, gn = (F[nlf.FW], F[nlf.FAX], F[nlf.FAY], F[nlf.FK], F[nlf.FMU],
-                                F[nlf.FGX], F[nlf.FGN])
-    fmax = 1.0 + nlf.SN_A * (F[nlf.FC] * w * math.hypot(ax, ay)) ** nlf.SN_B
+    w, ax, ay, k, mu, gx, gn = F[FW], F[FAX], F[FAY], F[FK], F[FMU], F[FGX], F[FGN]
+    fmax = 1.0 + SN_A * (F[FC] * w * math.hypot(ax, ay)) ** SN_B
     nmin = gn - ay * w * w - k * fmax * ay * w
     fmx = ax * w * w + abs(gx) + k * fmax * ax * w
     return nmin > 0.0 and mu * nmin - fmx > 0.0
@@ -101,18 +105,18 @@ def sn_always_stuck(F):
 @njit(cache=True)
 def sn_flight(P, th, y, vx, vy, s0, s_max, hsn, cmax):
     """A flight under nonlinear drag from phase th, height y, velocity (vx, vy): the gap
-    search (:func:`nonlinear_flight.gap_root`, from s0) and the running maximum of y with the
-    flight's apex if it comes first. Out of line, with its own work arrays, so the Stokes
-    kernel does not carry them. Returns (status, s, X, Y, vx, vy, h_next, cmax) at the root
+    search (:func:`bullet_salt.nonlinear_flight.gap.gap_root`, from s0) and the running
+    maximum of y with the flight's apex if it comes first. Out of line, with its own work
+    arrays, so the Stokes kernel does not carry them. Returns (status, s, X, Y, vx, vy, h_next, cmax) at the root
     (or s_max): the displacement (X, Y) and velocity there."""
     F = sn_params(P)
-    wk = np.zeros((nlf.N_STAGES, 4))
+    wk = np.zeros((N_STAGES, 4))
     st = np.zeros(6)
-    status = nlf.gap_root(F, th, y, vx, vy, s0, s_max, hsn, wk, st)
+    status = gap_root(F, th, y, vx, vy, s0, s_max, hsn, wk, st)
     s_hit, hsn = st[0], st[5]
     if vy > 0.0:
         sta = np.zeros(6)
-        nlf.apex(F, vx, vy, hsn, wk, sta)
+        apex(F, vx, vy, hsn, wk, sta)
         if sta[0] < s_hit and y + sta[2] > cmax:
             cmax = y + sta[2]
     return status, s_hit, st[1], st[2], st[3], st[4], hsn, cmax
@@ -128,7 +132,7 @@ def sn_contact(P, cyc, th, x, vx, wr, cmax, stick, sigma, nzero, hsn, s_max):
     next step size."""
     F = sn_params(P)
     ax, ay, w, phx = P[AX], P[AY], P[W], P[PHX]
-    wk = np.zeros((nlf.N_STAGES, 4))
+    wk = np.zeros((N_STAGES, 4))
     st = np.zeros(6)
     th_a = th
     released = False
@@ -136,7 +140,7 @@ def sn_contact(P, cyc, th, x, vx, wr, cmax, stick, sigma, nzero, hsn, s_max):
     if stick:
         if s_max == math.inf and sn_always_stuck(F):
             return END_REST, cyc, th, x, vx, wr, cmax, stick, sigma, released, nzero, capped, 0, hsn
-        s_seg, code, status = nlf.stick_search(F, th, s_max)
+        s_seg, code, status = stick_search(F, th, s_max)
         if status == CAP:
             capped = 1
             if s_max == math.inf:      # no end found: it stays on the plate
@@ -152,7 +156,7 @@ def sn_contact(P, cyc, th, x, vx, wr, cmax, stick, sigma, nzero, hsn, s_max):
             stick = False
             sigma = -1.0 if code == STICK_SLIP_BACK else 1.0
     else:
-        status = nlf.slide_search(F, th, vx, sigma, s_max, hsn, wk, st)
+        status = slide_search(F, th, vx, sigma, s_max, hsn, wk, st)
         s_seg, hsn, code = st[0], st[3], int(st[4])
         if status == CAP:
             capped = 1
@@ -175,7 +179,7 @@ def sn_contact(P, cyc, th, x, vx, wr, cmax, stick, sigma, nzero, hsn, s_max):
         forced = 1
         nzero = 0
         stick = False
-        dX, vx, hsn, _n = nlf.slide_advance(F, th, 0.0, 0.0, vx, 10.0 * XTOL, hsn, sigma, wk)
+        dX, vx, hsn, _n = slide_advance(F, th, 0.0, 0.0, vx, 10.0 * XTOL, hsn, sigma, wk)
         cyc, th = advance_phase(cyc, th, w * 10.0 * XTOL)
         x = x + dX
     return GO_ON, cyc, th, x, vx, wr, cmax, stick, sigma, released, nzero, capped, forced, hsn

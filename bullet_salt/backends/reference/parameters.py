@@ -23,7 +23,7 @@ import math
 
 import numpy as np
 
-from ...nonlinear_flight import speed_scale, tolerances
+from ...nonlinear_flight.parameters import speed_scale, tolerances
 from ...params import Scene
 from ...physics import gravity_components, rotation_rates, terminal_speed
 
