@@ -272,7 +272,8 @@ def test_the_kernel_names_its_codes_and_columns():
 
 #: subpackages split by concept (issue 21): every module stays small, and docs/architecture.md
 #: names each one
-SPLIT = ("backends/bullet", "backends/mujoco", "backends/stepping", "studies/sweep", "studies/cases")
+SPLIT = ("backends/bullet", "backends/mujoco", "backends/stepping", "studies/sweep", "studies/cases",
+         "nonlinear_flight")
 #: the sweep's modules bottom-up: each imports only those before it (no circle)
 SWEEP_ORDER = ("spec", "tasks", "summary", "store", "worker", "executors", "maps", "run")
 
@@ -338,6 +339,9 @@ CASES_ORDER = ("records", "start", "exact", "probes", "checks", "loader", "run",
 #: the calibration's modules bottom-up
 CALIBRATE_ORDER = ("parameters", "targets", "surface", "settings", "camera", "noise", "samples", "fitter",
                    "outputs", "pipeline")
+#: the nonlinear flight's modules bottom-up (the method, the searches' statuses, the parameter
+#: vector F, the integrator, the gap search, riding the plate, the flight law)
+NONLINEAR_FLIGHT_ORDER = ("dop853", "status", "parameters", "integrator", "gap", "riding", "law")
 #: the one module of cli/ that the subcommand modules import (cli/__init__ loads them by name)
 CLI_SHARED = "common"
 
@@ -373,6 +377,11 @@ def test_the_report_studies_and_cli_modules_import_only_downwards():
             if target.startswith("bullet_salt.cli") and target != me and path.stem != "__init__" \
                     and target != f"bullet_salt.cli.{CLI_SHARED}":
                 bad.append(f"{me}:{line} imports {target} (a subcommand module imports only cli.{CLI_SHARED})")
+    assert not bad, "\n".join(bad)
+
+
+def test_the_nonlinear_flight_modules_import_only_downwards():
+    bad = _within("nonlinear_flight", NONLINEAR_FLIGHT_ORDER)
     assert not bad, "\n".join(bad)
 
 
@@ -463,6 +472,7 @@ def _rules_text() -> str:
             f"studies/sweep/ bottom-up: {' '.join(SWEEP_ORDER)}",
             f"studies/calibrate/ bottom-up: {' '.join(CALIBRATE_ORDER)}",
             f"studies/cases/ bottom-up: {' '.join(CASES_ORDER)}",
+            f"nonlinear_flight/ bottom-up: {' '.join(NONLINEAR_FLIGHT_ORDER)}",
             f"cli/ subcommand modules import: cli.{CLI_SHARED}"]
     return "\n".join(out)
 
