@@ -2,17 +2,19 @@
 interleaved: the paired measurement for a loaded machine.
 
     python scripts/bench_kernel_pair.py OTHER_CHECKOUT [--events 50000] [--pairs 10] [--processes 9]
-        [--inertia-factor C] [--workdir DIR] [--json out.json]
+        [--inertia-factor C] [--drag stokes | schiller-naumann] [--workdir DIR] [--json out.json]
 
 The other checkout's ``bullet_salt`` is copied (file times kept) to ``--workdir`` as the package
 ``bullet_salt_other`` (its imports are relative), so both trees' reference kernels are loaded
 side by side, each compiled from its own source and cached next to it (the first run compiles).
 For particles A, B, C of ``models/paper.toml`` each pair calls the two kernels directly, back to
 back in random order, on the same start for ``--events`` events (Stokes mass point, or with
-``--inertia-factor C`` the rotating sphere of I = C m r²; no t_end, no skip), timing each
-call by the thread's CPU clock and the wall clock. Machine load that drifts over seconds hits
-both calls of a pair alike. The two kernels are built in random order
-and the whole measurement is repeated in ``--processes`` fresh processes: within one process
+``--inertia-factor C`` the rotating sphere of I = C m r²; with ``--drag schiller-naumann`` the
+kernel's integrated flights and riding searches of ``bullet_salt.nonlinear_flight`` (mass point
+only); no t_end, no skip), timing each call by the thread's CPU clock and the wall clock.
+Machine load that drifts over seconds hits both calls of a pair alike. The two kernels are
+built in random order and the whole measurement is repeated in ``--processes`` fresh
+processes: within one process
 the placement of code and buffers can favour one kernel by 5-10 % (two identical copies built
 in a fixed order differed that much), and a new process draws a new placement. Reported per
 particle and clock: the median over the processes of each process's median paired ratio
@@ -44,10 +46,13 @@ ROOT = Path(__file__).resolve().parent.parent
 class Kernel:
     """One tree's kernel, called directly on a scene and a start."""
 
-    def __init__(self, pkg: str, particle: str, n: int, inertia: float = float("inf")):
+    def __init__(self, pkg: str, particle: str, n: int, inertia: float = float("inf"),
+                 drag: str = "stokes"):
         mod = importlib.import_module(pkg)
         ref = importlib.import_module(f"{pkg}.backends.reference")
         scene = mod.load_scene(ROOT / "models" / "paper.toml", particle)
+        if drag != "stokes":
+            scene = scene.replace(**{"fluid.drag_law": drag})
         st = importlib.import_module(f"{pkg}.simulate").random_starts(scene, 1, 1).iloc[0]
         key = importlib.import_module(f"{pkg}.scatter").stream_key(1, 0)
         self.run_particle = ref.run_particle
@@ -85,7 +90,7 @@ def _child(args) -> dict:
     for p in "ABC":
         pkgs = ["bullet_salt", "bullet_salt_other"]
         rng.shuffle(pkgs)
-        built = {pkg: Kernel(pkg, p, args.events, args.inertia_factor) for pkg in pkgs}
+        built = {pkg: Kernel(pkg, p, args.events, args.inertia_factor, args.drag) for pkg in pkgs}
         ks = {"this": built["bullet_salt"], "other": built["bullet_salt_other"]}
         rows = {t: k()[2] for t, k in ks.items()}          # compile / load, and warm up
         assert rows["this"] == rows["other"] == args.events, rows
@@ -116,6 +121,8 @@ def main() -> None:
                     help="c of I = c m r^2: the rotating sphere's kernel path (0.4: a solid "
                          "sphere); default inf, the mass point")
     ap.add_argument("--processes", type=int, default=9)
+    ap.add_argument("--drag", choices=("stokes", "schiller-naumann"), default="stokes",
+                    help="the scenes' drag law (default: stokes, the paper's)")
     ap.add_argument("--workdir", type=Path, default=Path(tempfile.gettempdir()) / "bench_kernel_pair")
     ap.add_argument("--json", default=None)
     ap.add_argument("--child", type=int, default=None, help=argparse.SUPPRESS)
@@ -130,15 +137,15 @@ def main() -> None:
     for i in range(args.processes):
         cmd = [sys.executable, str(Path(__file__).resolve()), str(args.other), "--events",
                str(args.events), "--pairs", str(args.pairs), "--workdir", str(args.workdir),
-               "--inertia-factor", str(args.inertia_factor),
+               "--inertia-factor", str(args.inertia_factor), "--drag", args.drag,
                "--child", str(i)]
         res = subprocess.run(cmd, capture_output=True, text=True, check=True)
         runs.append(json.loads(res.stdout.strip().splitlines()[-1]))
         print(f"process {i}: " + ", ".join(f"{p} {runs[-1]['particles'][p]['cpu']['ratio']:.3f}"
                                            for p in "ABC") + " (cpu ratio)", flush=True)
     loads = [x for r in runs for x in r["load_average"]]
-    print(f"\n{args.events} events, {args.pairs} pairs per process, {args.processes} processes; "
-          f"load average {_spread(loads)}")
+    print(f"\n{args.drag} drag, {args.events} events, {args.pairs} pairs per process, "
+          f"{args.processes} processes; load average {_spread(loads)}")
     print(f"{'particle':>8} {'clock':>5} {'this [s]':>9} {'other [s]':>9}  this/other: median over "
           f"processes [min, max]")
     for p in "ABC":
@@ -147,8 +154,8 @@ def main() -> None:
             print(f"{p:>8} {c:>5} {statistics.median(x['this_s'] for x in v):9.4f} "
                   f"{statistics.median(x['other_s'] for x in v):9.4f}  {_spread([x['ratio'] for x in v])}")
     if args.json:
-        Path(args.json).write_text(json.dumps({"events": args.events, "pairs": args.pairs,
-                                               "processes": runs}, indent=1))
+        Path(args.json).write_text(json.dumps({"drag": args.drag, "events": args.events,
+                                               "pairs": args.pairs, "processes": runs}, indent=1))
 
 
 def _spread(v: list[float]) -> str:
