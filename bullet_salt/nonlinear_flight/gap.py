@@ -24,7 +24,7 @@ from ..physics import SN_A, SN_B, TWO_PI
 from .dop853 import work_array
 from .integrator import accel, advance
 from .parameters import FATV, FATX, FAY, FC, FGN, FGX, FK, FVT, FW
-from .status import CAP, FOUND, MAX_ITER, NONE_BEFORE, XTOL
+from .status import CAP, FOUND, MAX_ITER, NONE_BEFORE, XTOL, bracketed_step
 
 __all__ = ["drag_bounds", "gap_terms", "gap_root", "apex", "next_contact"]
 
@@ -140,16 +140,8 @@ def _polish(F, th0, y0, s0, X0, Y0, vx0, vy0, h, lo, hi, s_max, wk, st):
             sb, Xb, Yb, vxb, vyb = x, X, Y, vx, vy
         else:
             hi = x
-        xn = 0.5 * (lo + hi)
-        if qd != 0.0:
-            dx = q / qd
-            den = 1.0 - 0.5 * dx * q2 / qd
-            if den > 0.5:
-                dx = dx / den
-            xh = x - dx
-            if lo <= xh <= hi:
-                xn = xh
-        if abs(xn - x) <= XTOL or hi - lo <= XTOL:
+        xn, done = bracketed_step(x, q, qd, q2, lo, hi)
+        if done:
             x = xn
             X, Y, vx, vy, h, nst = advance(Xb, Yb, vxb, vyb, x - sb, h, gx, gn, k, c, atx, atv, wk)
             break

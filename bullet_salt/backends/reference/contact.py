@@ -36,7 +36,7 @@ import math
 import numpy as np
 from numba import njit
 
-from ...nonlinear_flight.status import CAP, FOUND, MAX_ITER, NEVER, NONE_BEFORE, XTOL
+from ...nonlinear_flight.status import CAP, FOUND, MAX_ITER, NEVER, NONE_BEFORE, XTOL, bracketed_step
 from ...physics import apex_time, drag_integrals, flight_axis
 from .parameters import AX, AY, G, K, KR, LAM, MU, PHX, Q, W, params_vector
 
@@ -258,16 +258,8 @@ def polish(kind, P, th0, y0, v0, sigma, c0, c1, c2, s0, lo, hi, s_max):
             lo = x
         else:
             hi = x
-        xn = 0.5 * (lo + hi)
-        if qd != 0.0:
-            dx = q / qd
-            den = 1.0 - 0.5 * dx * q2 / qd
-            if den > 0.5:
-                dx = dx / den
-            xh = x - dx
-            if lo <= xh <= hi:
-                xn = xh
-        if abs(xn - x) <= XTOL or hi - lo <= XTOL:
+        xn, done = bracketed_step(x, q, qd, q2, lo, hi)
+        if done:
             x = xn
             break
         x = xn
