@@ -39,7 +39,7 @@ import numpy as np
 
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT / "scripts"))
-from ab_tables import _same as same_bits  # noqa: E402  (the engines' A/B script: one bitwise comparison)
+from ab_tables import differences  # noqa: E402  (the engines' A/B script: one bitwise comparison)
 #: attrs that are wall-clock measurements (never compared)
 TIMING = {"wall_time_s", "kernel_time_s", "loop_time_s"}
 #: store digests of arrays instead of the arrays (--digest)
@@ -198,17 +198,7 @@ def _rows(v) -> int:
 
 def compare(old: Path, new: Path) -> int:
     a, b = pickle.loads(old.read_bytes()), pickle.loads(new.read_bytes())
-    bad = []
-    for k in sorted(a.keys() | b.keys()):
-        if k not in a or k not in b:
-            bad.append(f"{k}: only in {'old' if k in a else 'new'}")
-        elif not same_bits(a[k], b[k]):
-            detail = ""
-            if isinstance(a[k], dict) and "columns" in a[k] and "columns" in b[k]:
-                cols = [c for c in a[k]["columns"] if not same_bits(a[k]["columns"][c], b[k]["columns"].get(c))]
-                attrs = [c for c in a[k]["attrs"] if not same_bits(a[k]["attrs"][c], b[k]["attrs"].get(c))]
-                detail = f" columns {cols} attrs {attrs}"
-            bad.append(f"{k}: differs{detail}")
+    bad = differences(a, b)
     errors = sorted(k for k, v in a.items() if isinstance(v, dict) and "error" in v)
     print(f"{len(a)} results ({sum(_rows(v) for v in a.values())} rows) compared: {len(bad)} differ"
           + (f"; runs that raised (in both, same message): {errors}" if errors else ""))

@@ -155,8 +155,9 @@ def _same(a, b) -> bool:
     return a == b
 
 
-def compare(old: Path, new: Path) -> int:
-    a, b = pickle.loads(old.read_bytes()), pickle.loads(new.read_bytes())
+def differences(a: dict, b: dict) -> list[str]:
+    """One line per result of two stored runs that is not bit-identical (or in one only),
+    naming the table columns and attrs that differ."""
     bad = []
     for k in sorted(a.keys() | b.keys()):
         if k not in a or k not in b:
@@ -168,6 +169,12 @@ def compare(old: Path, new: Path) -> int:
                 attrs = [c for c in a[k]["attrs"] if not _same(a[k]["attrs"][c], b[k]["attrs"].get(c))]
                 detail = f" columns {cols} attrs {attrs}"
             bad.append(f"{k}: differs{detail}")
+    return bad
+
+
+def compare(old: Path, new: Path) -> int:
+    a, b = pickle.loads(old.read_bytes()), pickle.loads(new.read_bytes())
+    bad = differences(a, b)
     n_rows = sum(len(next(iter(v["columns"].values()))) for v in a.values()
                  if isinstance(v, dict) and v.get("columns"))
     print(f"{len(a)} results ({n_rows} table rows) compared: {len(bad)} differ")
