@@ -29,7 +29,7 @@ from typing import Any
 from numba import njit
 
 __all__ = ["SPIN_CONVENTION", "drag_integrals", "flight_axis", "flight", "flight_tilted",
-           "flight_velocity_tilted", "flight_velocity", "apex_time", "impact_law", "impact_law_spin",
+           "flight_velocity_tilted", "flight_velocity", "apex_time", "impact_law", "impact_law_spin", "capped_slip_change",
            "gravity_components", "plate_state", "normal_coeffs", "stick_coeffs", "slide_coeffs",
            "drag_factor", "terminal_speed", "rotation_rates", "release_phases"]
 
@@ -143,15 +143,22 @@ def impact_law_spin(vx1, vy1, wr1, vsx, vsy, e, mu, q):
     μ (1 + e)(vsy - vy1) (Coulomb, μ Jy/m) capped at |u|/(1 + q) so the slip stops, never reverses.
     """
     vy2 = vsy - e * (vy1 - vsy)
-    dv = mu * (1.0 + e) * (vsy - vy1)
-    u = vx1 - wr1 - vsx
+    d = capped_slip_change(mu * (1.0 + e) * (vsy - vy1), vx1 - wr1 - vsx, q)
+    return vx1 + d, vy2, wr1 - q * d
+
+
+@njit(cache=True, inline="always")
+def capped_slip_change(dv, u, q):
+    """The change of v_x of a rotating sphere whose contact point slips at u, from a Coulomb
+    impulse of size dv = μ J_y/m (Eqs. 10-12 with rotation): |Δv_x| = min(dv, |u|/(1 + q)),
+    opposite to u, so the slip stops but never reverses (0 if u = 0); ω r changes by -q Δv_x."""
     cap = abs(u) / (1.0 + q)
     d = dv if dv < cap else cap
     if u > 0.0:
         d = -d
     elif u == 0.0:
         d = 0.0
-    return vx1 + d, vy2, wr1 - q * d
+    return d
 
 
 # --- inclined plate, elliptical drive, forces on a particle riding the plate ------------------

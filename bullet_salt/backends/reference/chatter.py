@@ -38,6 +38,7 @@ import math
 
 from numba import njit
 
+from ...physics import capped_slip_change
 from ...scatter import restitution_draw
 from .parameters import AX, AY, E, G, GX, KR, MU, PHX, Q, SPREAD, W
 
@@ -274,13 +275,7 @@ def collapse(P, k, th0, u0, w0, wr0, ckey, s_max, cn, cf, b):
             elif w != 0.0:              # the slip stops (Eq. 12): exactly 0, the new base
                 bw, dw, w = 0.0, 0.0, 0.0
         else:
-            uc = w - wr
-            cap = abs(uc) / (1.0 + qq)
-            d = dv if dv < cap else cap
-            if uc > 0.0:
-                d = -d
-            elif uc == 0.0:
-                d = 0.0
+            d = capped_slip_change(dv, w - wr, qq)
             dw += d
             dwr -= qq * d
             w = bw + dw
